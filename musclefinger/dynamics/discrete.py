@@ -248,6 +248,8 @@ class DiscreteMechanics:
             fsym = ca.SX.sym("f", 0)
             self._force_map = ca.Function("muscle_generalized_force", [q, fsym],
                                           [ca.SX.zeros(nv)], ["q", "f"], ["Q"])
+        #: ``(q, F) -> Q``: the generalised force of muscle tensions F [N] at q [N m]
+        self.muscle_force_map = self._force_map
         self.tension = ca.Function("tension", [q, dl], [tension], ["q", "dl_cc"], ["F"])
         self.generalized_force = ca.Function("Q", [q, dl], [gen_force], ["q", "dl_cc"], ["Q"])
         self.force_balance = ca.Function("force_balance", [q, dl, vcc, act], [fb],

@@ -104,6 +104,11 @@ _SETTLED = 1e-13
 #: clean one, so a run with frequent fallbacks does not redo long chunk tails).
 _MIN_CHUNK = 16
 
+#: Rules for the CC state between nodes: the paper's trapezoidal rule (22), and backward
+#: Euler ``(dl_CC(n+1) - dl_CC(n)) / h = v_CC(n+1)`` (L-stable; the DMOCC default, see
+#: :mod:`musclefinger.ocp.transcription`).
+MUSCLE_RULES = ("trapezoid", "backward_euler")
+
 
 def check_time_grid(dt_s: float, t_end_s: float) -> int:
     """Return the number of steps for a time step and end time (ParameterError if bad)."""
@@ -341,19 +346,27 @@ class VariationalIntegrator:
         Steps per CasADi call.
     sym, mechanics:
         Reuse an existing :class:`~musclefinger.SymbolicModel` / :class:`DiscreteMechanics`.
+    muscle_rule:
+        The CC state between nodes: ``"trapezoid"`` (eq. 22, the paper's) or
+        ``"backward_euler"`` (:data:`MUSCLE_RULES`).
     """
 
     def __init__(self, model, muscles: MuscleSet, dt_s: float, *, smooth: bool = False,
                  tol: float = 1e-9, max_iter: int = 50, del_iterations: int = 3,
                  muscle_iterations: int = 5, compile: bool | str = "auto",
                  chunk: int = 2000, compile_threshold: int = 50000, sym=None,
-                 mechanics: DiscreteMechanics | None = None) -> None:
+                 mechanics: DiscreteMechanics | None = None,
+                 muscle_rule: str = "trapezoid") -> None:
         check_time_grid(dt_s, dt_s)
         if compile not in (True, False, "auto"):
             raise ParameterError("compile must be True, False or 'auto'", field="compile",
                                  value=compile, valid="True, False, 'auto'")
+        if muscle_rule not in MUSCLE_RULES:
+            raise ParameterError("unknown rule for the CC state", field="muscle_rule",
+                                 value=muscle_rule, valid=", ".join(MUSCLE_RULES))
         from ..symbolic import SymbolicModel
 
+        self.muscle_rule = muscle_rule
         self.model = model
         self.muscles = muscles
         self.h = float(dt_s)
@@ -426,7 +439,7 @@ class VariationalIntegrator:
         self._node = self._node_function()
 
         def step_function(name, u, v1):
-            dl1 = dl0 + 0.5 * h * (v0 + v1)
+            dl1 = self._dl_next(dl0, v0, v1)
             xn, y = self._finish_sx(X, A, u, dl1, v1)
             xn, y = ca.cse([xn, y])
             return ca.Function(name, [X, A], [xn, y], ["X", "A"], ["X_next", "Y"])
@@ -478,7 +491,16 @@ class VariationalIntegrator:
                                    regularize=True)
             for k, m in enumerate(self.muscles.muscles)]) if self.nm else ca.SX.zeros(0)
 
+    def _dl_next(self, dl0, v0, v1):
+        """CC elongation at the next node from the rule: eq. (22) or backward Euler."""
+        if self.muscle_rule == "backward_euler":
+            return dl0 + self.h * v1
+        return dl0 + 0.5 * self.h * (v0 + v1)
+
     def _trapezoid(self, dl0, dl1, v0, v1):
+        if self.muscle_rule == "backward_euler" and self.nm:
+            return ((dl1 - dl0) / self.h - v1) / ca.DM(
+                [abs(m.hill.v_max_m_s) for m in self.muscles.muscles])
         return ca.vertcat(*[
             trapezoidal_residual(dl0[k], dl1[k], v0[k], v1[k], self.h,
                                  scale_m_s=abs(m.hill.v_max_m_s))
@@ -510,7 +532,7 @@ class VariationalIntegrator:
         l1 = dm.muscle_lengths(q1)
         vs = ca.SX.sym("vs", nm)
         lo, hi = ca.SX.sym("lo", nm), ca.SX.sym("hi", nm)
-        g = self._force_balance(l1, dl0 + 0.5 * h * (v0 + vs), vs, A)
+        g = self._force_balance(l1, self._dl_next(dl0, v0, vs), vs, A)
         # each residual depends on its own muscle's v only: the Jacobian is diagonal
         dg = ca.diag(ca.jacobian(g, vs))
         # safeguarded Newton ("rtsafe") for the decreasing scalar residual g(v): the

@@ -1,40 +1,20 @@
-"""DMOCC: discrete mechanics and optimal control of a muscle-driven grasp (paper section 6).
+"""DMOCC: build, solve and verify an optimal control problem (paper section 6).
 
-The constraints are the equations of the forward variational integrator, from the same
-:class:`~musclefinger.dynamics.discrete.DiscreteMechanics` (discrete Lagrangian, forces and
-muscle model), so the optimum is a trajectory of the discrete forced mechanics:
+:class:`DMOCC` takes a :class:`~.problem.Problem` (or the grasp's short form,
+:class:`GraspProblem`) with its model and muscle set, builds the transcription
+(:mod:`.transcription`) and its sparse derivatives (:mod:`.assembly`) once, and
+:meth:`DMOCC.solve` runs the solver (:mod:`.solver`) from an initial guess, turns the
+optimum into a :class:`~musclefinger.dynamics.trajectory.Trajectory` and verifies it
+(:mod:`.verify`). :func:`solve_problem` does all of it from a problem alone.
 
-* decision variables on the Lie group: each node's configuration is
-  ``q_n = integrate(q_ref_n, d_n)`` with ``d_n`` in the tangent space of the initial guess
-  ``q_ref_n`` (a local chart per node), so every iterate is on the group and the MCP
-  quaternion stays unit to round-off; ``q_0`` is the start; the CC elongations ``dl_CC``,
-  CC velocities ``v_CC`` and activations ``A in [A0, 1]`` of every muscle at every node;
-  all scaled to order one (tangent offsets in rad, the muscle state as the SEC elongation
-  ``dl_SEC = l_MTC - dl_CC - l_m`` by 1 mm, v_CC by |v_max|);
-* constraints: rest at the start through the discrete Legendre transform,
-  ``p-_0 = -D1 L_d(q_0, q_1) - h/2 Q_0 = 0``; the forced discrete Euler-Lagrange
-  equations (eq. 8) at every interior node; the muscle force balance (13) in implicit form
-  at every node and the trapezoidal rule (22) on every interval, with the muscle starting
-  isometric (``v_CC(0) = 0``); activations changing no faster than eq. (14) allows
-  (``|dA/dt| <= 1/tau``, optional); the fingertip at the final node inside a target box in the
-  x-z plane; optionally rest at the end (``p+_N = 0``) and bounds on the joint angles;
-* objective: a registered integrand (default eq. 24, squared muscle forces) by the
-  trapezoidal rule, scaled by its value at the initial guess.
-
-IPOPT (exact Hessian, MUMPS) solves it through CasADi. After every solve the result is
-verified: the largest scaled DEL residual, the unit-norm error of the quaternions, the joint
-bounds and the target, and a forward re-simulation of the optimal activations with the
-variational integrator (same time step and curves: the consistency gap; and, for the model
-error, a time step ten times finer with the published, non-smooth curves). IPOPT's status
-is reported as it is; ``success`` is true only for ``Solve_Succeeded`` with the fingertip in
-the target. Ctrl-C ends the solve after the current iteration with the last iterate kept
-and ``status = "Interrupted_By_User"``.
+``success`` is true only when the solver reports ``Solve_Succeeded`` (or the acceptable
+level) *and* every verification check holds (targets reached, bounds kept, discrete
+equations at round-off); the solver's status is reported as it is.
 """
 
 from __future__ import annotations
 
 import math
-import signal
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -45,15 +25,28 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics.discrete import DiscreteMechanics
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
-from ..dynamics.variational import VariationalIntegrator
 from ..errors import ConvergenceError, MuscleFingerError, OCPError
-from ..muscles.path import MuscleSet
-from .objectives import Node, Objective, get_objective
+from .assembly import NLPFunctions, assemble, parameters
+from .objectives import Objective, get_objective, register_objective
+from .problem import (
+    FinalConfiguration,
+    FinalRest,
+    FrameTarget,
+    Guess,
+    Horizon,
+    JointBounds,
+    MuscleOptions,
+    Problem,
+    SolverOptions,
+)
+from .solver import SolveReport, solve_nlp
 from .spiral import fit_spiral, spiral_through_endpoints
+from .transcription import Transcription
+from .verify import Verification, verify_solution
 
-__all__ = ["GraspProblem", "GraspSolution", "DMOCC", "solve_grasp", "DEFAULT_TARGET_BOX_M"]
+__all__ = ["GraspProblem", "Solution", "GraspSolution", "DMOCC", "solve_grasp", "solve_problem",
+           "DEFAULT_TARGET_BOX_M", "load_problem_models"]
 
 #: Default target for the fingertip at the final node, (x_min, x_max, z_min, z_max) [m]:
 #: 6 mm squares below and in front of the straight fingertip (0.0946, 0, 0), reached by
@@ -64,20 +57,19 @@ __all__ = ["GraspProblem", "GraspSolution", "DMOCC", "solve_grasp", "DEFAULT_TAR
 #: (0.068, -0.045) m.
 DEFAULT_TARGET_BOX_M = (0.070, 0.076, -0.046, -0.040)
 
-#: Scale of the SEC elongation variable [m] (the SEC works over about 1 mm).
-_SEC_SCALE_M = 1e-3
+#: The paper's guess on the bundled finger (MFDP, MFDS, MED): flexors fully activated, the
+#: extensor at A0 (section 5).
+PAPER_GUESS_ACTIVATION = (1.0, 1.0, 0.01)
 
 
 @dataclass(frozen=True)
 class GraspProblem:
-    """Settings of the grasp optimal control problem.
+    """The grasp of the paper in short form (see :meth:`to_problem`).
 
     Attributes
     ----------
-    nodes:
-        Number of time nodes (>= 3); the horizon is ``(nodes - 1) dt_s``.
-    dt_s:
-        Time step h [s].
+    nodes, dt_s:
+        Time nodes and step [s]; the horizon is ``(nodes - 1) dt_s``.
     target_box_m:
         (x_min, x_max, z_min, z_max) of the fingertip at the final node [m].
     objective:
@@ -85,36 +77,24 @@ class GraspProblem:
     rest_to_rest:
         Also require zero discrete momentum at the final node.
     activation_rate_limit:
-        Limit the activation's rate of change to ``|dA/dt| <= 1/tau`` per muscle, the
-        fastest rise of eq. (14)'s step response (tau = 65 ms in Table 1), as
-        ``|A(n+1) - A(n)| <= h / tau``. Without it the optimiser is free to switch an
-        activation between its bounds from node to node: the trapezoidal rule (22) admits
-        v_CC sequences that alternate in sign, and the forces the paper reports as
-        oscillating come from that freedom.
+        ``|A(n+1) - A(n)| <= h / tau`` per muscle (eq. 14's fastest rise).
     activation_regularization:
-        Adds ``c int sum A^2 dt`` to the objective, with c chosen so that the term is this
-        fraction of the objective on the reference forward run (flexors fully activated,
-        extensors at A0; default 1 %), the same whatever the initial guess. Eq. (24) does not
-        penalise the activations at all; where they hardly change the forces they are then
-        undetermined, and the bilinear A f_l f_v of eq. (13) makes the exact Hessian
-        strongly indefinite: IPOPT then crawls. The summary reports both terms. 0 gives
-        the bare objective.
+        Weight of the ``activations`` term beside the objective (each term normalised by
+        its nominal scale, see :mod:`.objectives`): 1e-2 makes a fully active muscle cost
+        1 % of a muscle pulling with F_im. Eq. (24) alone leaves activations undetermined
+        where they hardly change the forces; 0 gives the bare objective.
     joint_bounds:
-        ``"model"`` (the URDF ranges: revolute joints directly, the spherical MCP on its
-        flexion angle about y), a mapping ``joint -> (lo, hi)`` [rad], or None.
+        ``"model"`` (the URDF ranges), a mapping ``joint -> (lo, hi)`` [rad], or None.
     smooth:
-        Use the C2 Hill curves (needed for IPOPT's exact Hessian).
-    guess:
-        ``"forward"``: a forward simulation (as the paper does), with activations
-        ``guess_activation`` (default: flexors fully activated, extensors at A0); or the
-        path of a previous ``solution.npz``.
-    max_iter, tol, print_level:
-        IPOPT options.
-    compile:
-        Compile the stage Jacobians and Hessians to C (cached on disk, keyed by their
-        source, so a second solve of the same model and step loads them): ``True``
-        compiles (about 25 s for the finger, then each derivative evaluation is about 6
-        times faster), ``False`` never, ``"auto"`` uses compiled ones already in the cache.
+        The C2 Hill curves (IPOPT's exact Hessian needs them).
+    muscle_rule:
+        The CC state between nodes (:class:`~.problem.MuscleOptions`): ``backward_euler``
+        (default) or the paper's ``trapezoid`` (eq. 22).
+    guess, guess_activation:
+        ``"forward"`` or a previous ``solution.npz``; the guess's constant activations
+        (default: the paper's, flexors fully on and the extensor at A0).
+    max_iter, tol, print_level, hessian, compile, ipopt_options:
+        Solver settings (:class:`~.problem.SolverOptions`).
     """
 
     nodes: int = 101
@@ -126,668 +106,496 @@ class GraspProblem:
     activation_regularization: float = 1e-2
     joint_bounds: str | Mapping[str, tuple[float, float]] | None = "model"
     smooth: bool = True
+    muscle_rule: str = "backward_euler"
     guess: str | Path = "forward"
-    guess_activation: tuple[float, ...] | None = None
+    guess_activation: tuple[float, ...] | None = PAPER_GUESS_ACTIVATION
     max_iter: int = 1000
     tol: float = 1e-9
-    print_level: int = 5
-    expand: bool = False
+    print_level: int = 0
+    hessian: str = "exact"
     compile: bool | str = "auto"
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if isinstance(self.nodes, bool) or not isinstance(self.nodes, (int, np.integer)) \
-                or self.nodes < 3:
-            raise OCPError("the problem needs at least 3 time nodes (one interior node for "
-                           "the discrete Euler-Lagrange equations)", field="nodes",
-                           value=self.nodes, valid="an integer >= 3")
-        if not isinstance(self.dt_s, (int, float)) or not math.isfinite(self.dt_s) \
-                or self.dt_s <= 0:
-            raise OCPError("the time step must be positive", field="dt", value=self.dt_s,
-                           valid="dt > 0 s")
-        box = tuple(float(x) for x in self.target_box_m)
-        if len(box) != 4 or not all(math.isfinite(x) for x in box):
-            raise OCPError("the target box needs four finite numbers", field="target",
-                           value=self.target_box_m, valid="XMIN XMAX ZMIN ZMAX in metres")
-        if not (box[0] < box[1] and box[2] < box[3]):
-            raise OCPError("the target box is empty", field="target", value=box,
-                           valid="XMIN < XMAX and ZMIN < ZMAX")
-        object.__setattr__(self, "target_box_m", box)
-        get_objective(self.objective)  # unknown names fail here, with a suggestion
-        for name in ("max_iter",):
-            if int(getattr(self, name)) < 0:
-                raise OCPError(f"{name} must be >= 0", field=name, value=getattr(self, name))
+        box = self.target_box_m
+        if isinstance(box, (str, bytes)) or not hasattr(box, "__len__") or len(box) != 4:
+            raise OCPError("the target box needs four numbers", field="target",
+                           value=box, valid="XMIN XMAX ZMIN ZMAX in metres")
+        self.to_problem()  # every field validated once, here
 
     @property
     def horizon_s(self) -> float:
         """Duration T = (nodes - 1) h [s]."""
         return (self.nodes - 1) * self.dt_s
 
+    def to_problem(self) -> Problem:
+        """The general :class:`Problem` this short form stands for."""
+        b = self.target_box_m
+        target = FrameTarget.box("fingertip", {"x": (b[0], b[1]), "z": (b[2], b[3])})
+        if target.lower_m[0] >= target.upper_m[0] or target.lower_m[1] >= target.upper_m[1]:
+            raise OCPError("the target box is empty", field="target", value=tuple(b),
+                           valid="XMIN < XMAX and ZMIN < ZMAX")
+        terms: list = [target]
+        if self.rest_to_rest:
+            terms.append(FinalRest())
+        jb = self.joint_bounds
+        if jb == "model":
+            terms.append(JointBounds("model"))
+        elif isinstance(jb, Mapping):
+            terms.append(JointBounds(None, dict(jb)))
+        elif jb is not None:
+            raise OCPError("joint_bounds must be 'model', a mapping or None",
+                           field="joint_bounds", value=jb, valid="'model', a mapping, None")
+        obj = self.objective
+        if isinstance(obj, Objective):
+            register_objective(obj.name, obj.integrand, obj.description, replace=True,
+                               scale=obj.scale)
+            obj = obj.name
+        get_objective(obj)
+        reg = self.activation_regularization
+        if isinstance(reg, bool) or not isinstance(reg, (int, float)) or not math.isfinite(reg) \
+                or reg < 0:
+            raise OCPError("must be a finite number >= 0", field="activation_regularization",
+                           value=reg, valid=">= 0")
+        weights = {obj: 1.0}
+        if reg > 0 and obj != "activations":
+            weights["activations"] = float(reg)
+        return Problem(
+            model="finger", muscles="finger", horizon=Horizon(self.nodes, self.dt_s),
+            terms=tuple(terms), objective=weights,
+            muscle=MuscleOptions(smooth=self.smooth, rate_limit=self.activation_rate_limit,
+                                 rule=self.muscle_rule),
+            guess=Guess(kind=str(self.guess), activation=self.guess_activation),
+            solver=SolverOptions(max_iter=self.max_iter, tol=self.tol,
+                                 print_level=self.print_level, hessian=self.hessian,
+                                 compile=self.compile, ipopt=dict(self.ipopt_options)),
+            name="grasp")
+
 
 @dataclass
-class GraspSolution:
-    """The solved (or failed) grasp, verified; every number in SI unless named otherwise."""
+class Solution:
+    """A solved (or failed) problem, verified; SI units unless named otherwise.
 
-    problem: GraspProblem
+    Attributes
+    ----------
+    problem:
+        The problem solved.
+    status, success:
+        The solver's status, and whether it succeeded *and* every verification check
+        holds.
+    report:
+        The solver's :class:`~.solver.SolveReport`.
+    verification:
+        The :class:`~.verify.Verification`.
+    trajectory, guess:
+        The optimum and the initial guess, node by node.
+    torques, guess_torques:
+        Actuator torques (N + 1, nu) [N m or N] of the optimum and of the guess.
+    objective_terms:
+        Each objective term's integral in its own unit, e.g. ``forces`` [N^2 s].
+    build_time_s:
+        Building the transcription and its functions (compilation included).
+    """
+
+    problem: Problem
     status: str
     success: bool
-    iterations: int
-    wall_time_s: float
-    objective: float
-    initial_objective: float
+    report: SolveReport
+    verification: Verification
     trajectory: Trajectory
     guess: Trajectory
-    verification: dict
-    spiral: dict
-    ipopt_stats: dict = field(default_factory=dict)
+    torques: np.ndarray
+    guess_torques: np.ndarray
+    actuated_dofs: tuple[str, ...]
+    objective: float
+    initial_objective: float
+    objective_terms: dict[str, float]
+    build_time_s: float = 0.0
+    verify_time_s: float = 0.0
+    spiral: dict = field(default_factory=dict)
+
+    @property
+    def iterations(self) -> int:
+        """Solver iterations."""
+        return self.report.iterations
+
+    @property
+    def wall_time_s(self) -> float:
+        """Solver wall time [s]."""
+        return self.report.solve_time_s
 
     def summary(self) -> dict:
         """The numbers of ``summary.json``."""
         p = self.problem
-        tip = self.trajectory.fingertip_m[-1]
-        return {
-            "status": self.status,
-            "success": bool(self.success),
-            "objective": self.objective,
-            "objective_name": get_objective(p.objective).name,
-            "iterations": self.iterations,
-            "wall_time_s": self.wall_time_s,
-            "initial_objective": self.initial_objective,
-            "nodes": p.nodes,
-            "dt": p.dt_s,
-            "horizon_s": p.horizon_s,
-            "rest_to_rest": p.rest_to_rest,
-            "smooth_curves": p.smooth,
-            "target_box": list(p.target_box_m),
-            "fingertip_final": [float(x) for x in tip],
-            **self.verification,
-            **self.spiral,
+        out = {
+            "problem": p.name, "status": self.status, "success": bool(self.success),
+            "objective": self.objective, "initial_objective": self.initial_objective,
+            "objective_weights": dict(p.objective),
+            "objective_terms": self.objective_terms,
+            "iterations": self.report.iterations,
+            "restoration_iterations": self.report.restoration_iterations,
+            "wall_time_s": self.report.solve_time_s, "build_time_s": self.build_time_s,
+            "verify_time_s": self.verify_time_s,
+            "function_time_s": self.report.function_time_s,
+            "solver_phases": self.report.phases,
+            "model": p.model, "muscles": p.muscles, "nodes": p.horizon.nodes,
+            "dt": p.horizon.dt_s, "horizon_s": p.horizon.duration_s,
+            "rest_to_rest": p.final_rest, "smooth_curves": p.muscle.smooth,
+            "actuated_dofs": list(self.actuated_dofs),
         }
+        targets = p.terms_of(FrameTarget)
+        if targets:
+            t = targets[0]
+            out["target"] = {"frame": t.frame, "components": t.components,
+                             "lower_m": list(t.lower_m), "upper_m": list(t.upper_m)}
+            if t.frame == "fingertip" and t.components == "xz":
+                out["target_box"] = [t.lower_m[0], t.upper_m[0], t.lower_m[1], t.upper_m[1]]
+        if self.trajectory.fingertip_m is not None:
+            out["fingertip_final"] = [float(x) for x in self.trajectory.fingertip_m[-1]]
+        out.update(self.verification.summary())
+        out.update(self.spiral)
+        return out
+
+
+#: Former name of :class:`Solution`.
+GraspSolution = Solution
+
+
+def load_problem_models(problem: Problem):
+    """The model and muscle set a problem names (paths relative to its file)."""
+    from ..model import load_model
+    from ..muscles import load_muscles
+
+    base = Path(problem.source).parent if problem.source else None
+
+    def resolve(name: str) -> str:
+        if base is not None and (name.endswith(".urdf") or name.endswith(".toml")):
+            cand = base / name
+            if cand.exists():
+                return str(cand)
+        return name
+
+    model = load_model(resolve(problem.model))
+    muscles = None
+    if problem.muscles is not None:
+        muscles = load_muscles(model, resolve(problem.muscles))
+    return model, muscles
 
 
 class DMOCC:
-    """Builds the NLP once for a model, muscle set and problem; :meth:`solve` runs IPOPT."""
+    """Builds the NLP once for a model, muscle set and problem; :meth:`solve` runs it.
 
-    def __init__(self, model, muscles: MuscleSet, problem: GraspProblem, *, sym=None) -> None:
-        from ..symbolic import SymbolicModel
+    Parameters
+    ----------
+    model, muscles:
+        The :class:`~musclefinger.Model` and :class:`~musclefinger.MuscleSet` (None for
+        a torque-driven problem).
+    problem:
+        A :class:`Problem` or :class:`GraspProblem`.
+    """
 
-        if model.fingertip_frame is None:
-            raise OCPError("the model has no fingertip frame", file=model.source,
-                           valid="a model with a frame named 'fingertip'")
-        self.model, self.muscles, self.problem = model, muscles, problem
-        self.sym = sym or SymbolicModel(model.pin)
-        self.dm = DiscreteMechanics(self.sym, muscles, smooth=problem.smooth)
-        self.objective = get_objective(problem.objective)
-        nq, nv, nm = self.dm.sizes.nq, self.dm.sizes.nv, self.dm.sizes.nm
-        self.nq, self.nv, self.nm, self.N = nq, nv, nm, problem.nodes - 1
-        self.h = float(problem.dt_s)
-        data = model.pin.createData()
-        g0 = pin.computeGeneralizedGravity(model.pin, data, model.neutral())
-        arms = np.abs(muscles.moment_arms(model.neutral()))
-        f_im = np.array([m.hill.f_im_n for m in muscles.muscles])
-        self.tau_scale = float(np.max(np.abs(g0)) + f_im @ arms.max(axis=1)) or 1.0
-        self.p_scale = self.h * self.tau_scale
-        self.v_scale = np.array([abs(m.hill.v_max_m_s) for m in muscles.muscles])
-        self.a0 = np.array([m.hill.a0 for m in muscles.muscles])
-        self._tip = self.sym.frame_position(model.fingertip_frame)
-        self._angles = self._joint_angle_function()
+    def __init__(self, model, muscles, problem: Problem | GraspProblem, *, sym=None) -> None:
+        if isinstance(problem, GraspProblem):
+            problem = problem.to_problem()
+        if not isinstance(problem, Problem):
+            raise OCPError("expects a Problem or GraspProblem", field="problem",
+                           value=type(problem).__name__, valid="Problem, GraspProblem")
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.model = model
+        self.tr = Transcription(problem, model, muscles, sym=sym)
+        self.muscles = self.tr.muscles
+        self.sym = self.tr.sym
+        self.nlp: NLPFunctions = assemble(self.tr, compile_fn=self._compile_fn())
+        self._unpack = self.tr.unpack_function().map(self.tr.N + 1)
+        self.lbx, self.ubx = self.tr.variable_bounds()
+        self.lbg, self.ubg = self.tr.constraint_bounds()
+        self.build_time_s = time.perf_counter() - t0
 
     # ----------------------------------------------------------------------------------
-    def _joint_angle_function(self):
-        """(q) -> the bounded joint angles, with their bounds; None if unbounded."""
-        jb = self.problem.joint_bounds
-        if jb is None:
+    def _compile_fn(self):
+        mode = self.problem.solver.compile
+        if mode is False:
             return None
-        q = ca.SX.sym("q", self.nq)
-        mdl = self.model.pin
-        exprs, lo, hi, names = [], [], [], []
-        bounds: dict[str, tuple[float, float]] = {}
-        if jb == "model":
-            for i in range(1, mdl.njoints):
-                j = mdl.joints[i]
-                name = mdl.names[i]
-                short = j.shortname()
-                if short in ("JointModelRX", "JointModelRY", "JointModelRZ",
-                             "JointModelRevoluteUnaligned"):
-                    bounds[name] = (float(mdl.lowerPositionLimit[j.idx_q]),
-                                    float(mdl.upperPositionLimit[j.idx_q]))
-            for ball in self.model.fused:
-                # the flexion (middle, y) revolute of the fused triple gives the range
-                rev = self.model.unfused
-                jid = rev.getJointId(ball.revolute_joints[1])
-                iq = rev.joints[jid].idx_q
-                bounds[ball.name] = (float(rev.lowerPositionLimit[iq]),
-                                     float(rev.upperPositionLimit[iq]))
-        elif isinstance(jb, Mapping):
-            bounds = {str(k): (float(v[0]), float(v[1])) for k, v in jb.items()}
-        else:
-            raise OCPError("joint_bounds must be 'model', a mapping or None",
-                           field="joint_bounds", value=jb)
-        for name, (lo_i, hi_i) in bounds.items():
-            jid = self.model.joint_id(name)
-            j = mdl.joints[jid]
-            short = j.shortname()
-            if not (lo_i < hi_i):
-                raise OCPError("empty joint range", field=f"joint_bounds.{name}",
-                               value=(lo_i, hi_i), valid="lo < hi [rad]")
-            if short == "JointModelSpherical":
-                rot = self.sym.joint_placement(name)(q)[0]  # world rotation of the ball
-                parent = mdl.parents[jid]
-                if parent != 0:
-                    raise OCPError("angle bounds on a spherical joint need it on the base",
-                                   field=f"joint_bounds.{name}")
-                rel = ca.mtimes(mdl.jointPlacements[jid].rotation.T, rot)
-                exprs.append(ca.atan2(rel[0, 2], rel[0, 0]))  # flexion about y
-            elif short in ("JointModelRX", "JointModelRY", "JointModelRZ",
-                           "JointModelRevoluteUnaligned", "JointModelPX", "JointModelPY",
-                           "JointModelPZ", "JointModelPrismaticUnaligned"):
-                exprs.append(q[j.idx_q])
+        from ..dynamics.variational import compiled_function, has_compiler
+
+        if not has_compiler():
+            return None
+
+        def compile_all(fns: list[ca.Function]) -> list[ca.Function]:
+            out = []
+            for fn in fns:
+                c = compiled_function(fn, cached_only=(mode == "auto"))
+                out.append(c if c is not None else fn)
+            return out
+
+        return compile_all
+
+    # ----------------------------------------------------------------------------------
+    def initial_guess(self) -> tuple[Trajectory, np.ndarray]:
+        """The guess trajectory on the nodes, and its torques (N + 1, nu)."""
+        g = self.problem.guess
+        kind = g.kind
+        if kind == "auto":
+            kind = "interpolate" if self.problem.terms_of(FinalConfiguration) else "forward"
+        if kind == "forward":
+            return self._forward_guess()
+        if kind == "interpolate":
+            return self._interpolated_guess()
+        return self._previous_guess(Path(kind))
+
+    def _guess_levels(self) -> tuple[np.ndarray, np.ndarray]:
+        tr, g = self.tr, self.problem.guess
+        if tr.nm:
+            act = g.activation
+            if act is None:
+                levels = tr.a0.copy()
+            elif isinstance(act, dict):
+                levels = tr.a0.copy()
+                for k, v in act.items():
+                    levels[self.muscles.names.index(k)] = v
             else:
-                raise OCPError("joint bounds are supported on revolute, prismatic and base "
-                               "spherical joints", field=f"joint_bounds.{name}", value=short)
-            lo.append(lo_i)
-            hi.append(hi_i)
-            names.append(name)
-        if not exprs:
-            return None
-        f = ca.Function("joint_angles", [q], [ca.vertcat(*exprs)])
-        return f, np.array(lo), np.array(hi), names
-
-    # ----------------------------------------------------------------------------------
-    def initial_guess(self) -> Trajectory:
-        """The forward simulation (or previous result) sampled on the OCP's nodes."""
-        p = self.problem
-        if p.guess == "forward":
-            return self._forward_guess(p.guess_activation)
-        return self._previous_guess(Path(p.guess))
-
-    def _is_reference_guess(self) -> bool:
-        return self.problem.guess == "forward" and self.problem.guess_activation is None
-
-    def _forward_guess(self, guess_activation) -> Trajectory:
-        """A forward simulation with constant activations (default: flexors on, others A0)."""
-        p = self.problem
-        if guess_activation is not None:
-            levels = np.asarray(guess_activation, dtype=float)
+                levels = np.asarray(act, dtype=float)
+            levels = np.clip(levels, tr.a0, 1.0)
         else:
-            levels = np.array([1.0 if m.role == "flexor" else m.hill.a0
-                               for m in self.muscles.muscles])
-        sched = ActivationSchedule.constant(levels, self.muscles.hill)
-        # at the problem's own step the guess satisfies the discrete equations exactly;
-        # if Newton cannot follow at that step, a finer run is subsampled
+            levels = np.zeros(0)
+        tau = np.zeros(tr.nu)
+        if g.torque is not None:
+            if len(g.torque) != tr.nu:
+                raise OCPError(f"the problem has {tr.nu} actuated degrees of freedom",
+                               file=self.problem.source, field="guess.torque",
+                               value=list(g.torque), valid=f"{tr.nu} numbers")
+            tau = np.clip(np.asarray(g.torque), tr.tau_lower, tr.tau_upper)
+        return levels, tau
+
+    def _forward_guess(self) -> tuple[Trajectory, np.ndarray]:
+        """A forward simulation at constant controls, sampled on the nodes."""
+        from ..dynamics.variational import VariationalIntegrator
+        from ..muscles.path import MuscleSet
+
+        tr = self.tr
+        levels, tau = self._guess_levels()
+        muscles = self.muscles if tr.nm else MuscleSet(self.model, ())
+        sched = ActivationSchedule.constant(levels, muscles.hill) if tr.nm \
+            else ActivationSchedule.constant(np.zeros(0), ())
+        kw: dict[str, Any] = {"q0": tr.q_start}
+        if self.problem.start.velocity is not None:
+            kw["v0"] = np.asarray(self.problem.start.velocity)
+        if tr.nu and np.any(tau != 0):
+            from ..dynamics import JointTorqueSchedule  # type: ignore[attr-defined]
+
+            full = np.zeros(tr.nv)
+            full[tr.actuated_dofs] = tau
+            kw["joint_torques"] = JointTorqueSchedule.constant(full)
         last: Exception | None = None
+        T = self.problem.horizon.duration_s
         for k in (1, 2, 5, 10, 20):
-            vi = VariationalIntegrator(self.model, self.muscles, self.h / k,
-                                       smooth=p.smooth, compile=False, sym=self.sym)
+            vi = VariationalIntegrator(self.model, muscles, tr.h / k,
+                                       smooth=self.problem.muscle.smooth, compile=False,
+                                       sym=self.sym, muscle_rule=self.problem.muscle.rule)
             try:
-                return _subsample(vi.run(sched, p.horizon_s), k)
+                traj = vi.run(sched, T, **kw)
+                return _subsample(traj, k), np.tile(tau, (tr.N + 1, 1))
             except ConvergenceError as exc:
                 last = exc
         raise OCPError(f"the forward simulation for the initial guess failed: {last}",
-                       field="guess", value="forward")
+                       field="guess.kind", value="forward",
+                       valid="'interpolate' or a previous solution")
 
-    def _previous_guess(self, path: Path) -> Trajectory:
-        """A previous solution.npz, resampled onto the nodes."""
+    def _interpolated_guess(self) -> tuple[Trajectory, np.ndarray]:
+        """The geodesic from the start to the final configuration; muscles isometric."""
+        tr = self.tr
+        finals = self.problem.terms_of(FinalConfiguration)
+        if not finals:
+            raise OCPError("an interpolated guess needs a final configuration term",
+                           file=self.problem.source, field="guess.kind", value="interpolate",
+                           valid="'forward', or add a final configuration")
+        q1 = np.asarray(finals[0].configuration, dtype=float)
+        s = np.linspace(0.0, 1.0, tr.N + 1)
+        q = np.array([pin.interpolate(self.model.pin, tr.q_start, q1, float(si)) for si in s])
+        levels, tau = self._guess_levels()
+        n = tr.N + 1
+        if tr.nm:
+            dl = np.array([self.muscles.isometric_states(qi, levels,
+                                                         self.problem.muscle.smooth)
+                           for qi in q])
+            act = np.tile(levels, (n, 1))
+        else:
+            dl = act = np.zeros((n, 0))
+        return _guess_trajectory(self.model, tr, q, dl, np.zeros_like(dl), act), \
+            np.tile(tau, (n, 1))
+
+    def _previous_guess(self, path: Path) -> tuple[Trajectory, np.ndarray]:
+        """A previous solution.npz (and its controls.npz), resampled onto the nodes."""
         from ..results import load_npz
 
+        tr = self.tr
         z = load_npz(path, ("t_s", "q", "dl_cc_m", "v_cc_m_s", "activation"))
-        if z["q"].shape[1] != self.nq or z["activation"].shape[1] != self.nm:
+        t_old = np.asarray(z["t_s"], dtype=float)
+        if z["q"].ndim != 2 or z["q"].shape[1] != tr.nq or z["q"].shape[0] != t_old.size:
             raise OCPError("the previous result does not match the model", file=path,
-                           field="q", value=z["q"].shape, valid=f"(n, {self.nq})")
-        return _resample_guess(self.model, z, self.problem)
+                           field="q", value=z["q"].shape, valid=f"(n, {tr.nq})")
+        for k in ("dl_cc_m", "v_cc_m_s", "activation"):
+            if z[k].ndim != 2 or z[k].shape != (t_old.size, tr.nm):
+                raise OCPError("the previous result does not match the muscle set", file=path,
+                               field=k, value=z[k].shape, valid=f"({t_old.size}, {tr.nm})")
+        if t_old.size < 2 or not np.all(np.diff(t_old) > 0):
+            raise OCPError("the previous result's times do not increase", file=path,
+                           field="t_s", value=t_old[:5].tolist(), valid="increasing times")
+        for k in ("t_s", "q", "dl_cc_m", "v_cc_m_s", "activation"):
+            if not np.all(np.isfinite(z[k])):
+                raise OCPError("the previous result holds non-finite values", file=path,
+                               field=k, value="NaN/inf", valid="finite numbers")
+        tau_old = np.zeros((t_old.size, tr.nu))
+        ctrl = path.with_name("controls.npz")
+        if tr.nu and ctrl.is_file():
+            c = load_npz(ctrl, ("tau",))
+            if c["tau"].shape == (t_old.size, tr.nu):
+                tau_old = c["tau"]
+        t_new = np.clip(tr.h * np.arange(tr.N + 1), t_old[0], t_old[-1])
+        idx = np.clip(np.searchsorted(t_old, t_new, side="right") - 1, 0, t_old.size - 2)
+        s = (t_new - t_old[idx]) / (t_old[idx + 1] - t_old[idx])
+        q = np.array([pin.interpolate(self.model.pin, z["q"][i], z["q"][i + 1], float(si))
+                      for i, si in zip(idx, s, strict=True)])
+
+        def lin(a):
+            return a[idx] + (a[idx + 1] - a[idx]) * s[:, None]
+
+        return _guess_trajectory(self.model, tr, q, lin(z["dl_cc_m"]), lin(z["v_cc_m_s"]),
+                                 lin(z["activation"])), lin(tau_old)
 
     # ----------------------------------------------------------------------------------
-    def _stage_functions(self):
-        """Per-node and per-interval SX functions of the scaled node variables.
+    def start_point(self, guess: Trajectory, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x0, NLP parameters) of a guess."""
+        x0, ref = self.tr.start_point(guess.q, guess.dl_cc_m, guess.v_cc_m_s,
+                                      guess.activation, tau)
+        return x0, parameters(self.tr, ref)
 
-        A node's variables are ``w = (d, dl_CC / 10 mm, v_CC / |v_max|, A)``; its
-        configuration is ``integrate(q_ref, d)``. Each function is built once and mapped
-        over the horizon, so building and differentiating the NLP costs the same for any
-        number of nodes.
-        """
-        dm, sym, h = self.dm, self.sym, self.h
-        nq, nv, nm = self.nq, self.nv, self.nm
-        nw = nv + 3 * nm
-        vs = ca.DM(self.v_scale)
+    def objective_value(self, x: np.ndarray, p: np.ndarray) -> tuple[float, dict[str, float]]:
+        """The objective in its own units, and each term's integral (unweighted)."""
+        tr = self.tr
+        N = tr.N
+        W = np.asarray(x).reshape(tr.nw, N + 1, order="F")
+        R = np.asarray(p[:-1]).reshape(tr.nq, N + 1, order="F")
+        terms = {}
+        total = 0.0
+        for name, fn in tr.objective_terms.items():
+            vals = np.asarray(fn.map(N + 1)(W, R)).ravel()
+            terms[name] = float(tr.h * vals @ tr.quadrature)
+            total += tr.problem.objective[name] * terms[name]
+        return total, terms
 
-        l_m = ca.DM([m.hill.l_m_m for m in self.muscles.muscles])
-
-        def unpack(w, qr):
-            # the muscle state is carried as the SEC elongation: dl_CC = l_MTC(q) - dl_SEC
-            # - l_m (eq. 20). The SEC is stiff (8 N/mm) against a light finger; with dl_SEC
-            # as the variable its force depends on that variable alone, not on a small
-            # difference of the configuration and the CC length, which conditions the NLP.
-            q = sym.integrate(qr, w[:nv])
-            dl_sec = _SEC_SCALE_M * w[nv:nv + nm]
-            dl_cc = dm.muscle_lengths(q) - dl_sec - l_m
-            return q, dl_cc, vs * w[nv + nm:nv + 2 * nm], w[nv + 2 * nm:]
-
-        w0, w1, w2 = (ca.SX.sym(n, nw) for n in ("w0", "w1", "w2"))
-        r0, r1, r2 = (ca.SX.sym(n, nq) for n in ("qr0", "qr1", "qr2"))
-        qa, la, va, aa = unpack(w0, r0)
-        qb, lb, vb, ab = unpack(w1, r1)
-        qc, lc, _, _ = unpack(w2, r2)
-        f = {}
-        f["del"] = ca.Function("del_stage", [w0, w1, w2, r0, r1, r2],
-                               [dm.del_residual(qa, qb, qc, lb, h) / self.p_scale])
-        f["interval"] = ca.Function("interval_stage", [w0, w1, r0, r1], [
-            dm.trapezoid(la, lb, va, vb, h)]) if nm else None
-        f["p0"] = ca.Function("p0", [w0, w1, r0, r1],
-                              [dm.momentum_left(qa, qb, la, h) / self.p_scale])
-        f["pN"] = ca.Function("pN", [w0, w1, r0, r1],
-                              [dm.momentum_right(qa, qb, lb, h) / self.p_scale])
-        tip = self._tip(qa)
-        f["tip"] = ca.Function("tip", [w0, r0], [ca.vertcat(tip[0], tip[2])])
-        f_im = ca.DM([m.hill.f_im_n for m in self.muscles.muscles])
-        pcsa = ca.DM([m.hill.pcsa_m2 for m in self.muscles.muscles])
-        node = Node(qa, la, va, aa, dm.tension(qa, la), f_im, pcsa)
-        try:
-            phi = self.objective.integrand(node)
-        except (RuntimeError, TypeError, ValueError, AttributeError) as exc:
-            raise OCPError(f"objective {self.objective.name!r} could not be built: {exc}",
-                           field="objective", value=self.objective.name) from exc
-        phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
-        if phi.numel() != 1:
-            raise OCPError("an objective's integrand must be a scalar", field="objective",
-                           value=self.objective.name)
-        f["fb"] = ca.Function("force_balance_stage", [w0, r0], [dm.force_balance(qa, la, va, aa)])
-        f["phi_obj"] = ca.Function("objective_stage", [w0, r0], [phi])
-        f["phi_act"] = ca.Function("activation_stage", [w0, r0], [ca.sumsqr(aa)])
-        if self._angles is not None:
-            f["angles"] = ca.Function("angle_stage", [w0, r0], [self._angles[0](qa)])
-        f["unpack"] = ca.Function("unpack_node", [w0, r0], [qa, la, va, aa])
-        return f, nw
-
-    def _build(self, guess: Trajectory):
-        """The NLP, its bounds and start, and its derivatives assembled stage by stage.
-
-        Every constraint and the objective are sums of small stage functions of one to three
-        consecutive nodes. Their Jacobians and Lagrangian Hessians are computed per stage
-        (dense SX blocks, built once) and scattered into the global sparse matrices by a
-        constant index map, so a derivative evaluation costs N stage evaluations instead of
-        one sweep of the whole graph per colour of the global sparsity pattern.
-        """
-        N, nv, nm = self.N, self.nv, self.nm
-        p = self.problem
-        f, nw = self._stage_functions()
-        qref = ca.DM(guess.q.T)  # nq x (N+1)
-        W = ca.MX.sym("w", nw, N + 1)
-        box = p.target_box_m
-        w = np.ones(N + 1)
-        w[0] = w[-1] = 0.5
-        # stages: (function, first node, number of nodes spanned, count, bounds)
-        stages = [(f["p0"], 0, 2, 1, 0.0, 0.0, True),
-                  (f["del"], 0, 3, N - 1, 0.0, 0.0, True)]
-        if nm:
-            # nonlinear too: dl_CC = l_MTC(q) - dl_SEC - l_m depends on the configuration
-            stages.append((f["interval"], 0, 2, N, 0.0, 0.0, True))
-        stages.append((f["fb"], 0, 1, N + 1, 0.0, 0.0, True))
-        if p.rest_to_rest:
-            stages.append((f["pN"], N - 1, 2, 1, 0.0, 0.0, True))
-        stages.append((f["tip"], N, 1, 1, [box[0], box[2]], [box[1], box[3]], True))
-        if self._angles is not None:
-            _, lo, hi, _ = self._angles
-            stages.append((f["angles"], 1, 1, N, lo, hi, True))
-        g_parts, lbg, ubg, blocks = [], [], [], []
-        row = 0
-        for fn, first, span, count, lo, hi, nonlinear in stages:
-            args = [W[:, first + a:first + a + count] for a in range(span)]
-            args += [qref[:, first + a:first + a + count] for a in range(span)]
-            out = fn.map(count)(*args) if count > 1 else fn(*args)
-            m_out = fn.size1_out(0)
-            g_parts.append(ca.vec(out))
-            lbg.append(np.tile(np.ravel(lo) if np.ndim(lo) else [lo] * m_out, count))
-            ubg.append(np.tile(np.ravel(hi) if np.ndim(hi) else [hi] * m_out, count))
-            blocks.append((fn, first, span, count, row, m_out, nonlinear))
-            row += m_out * count
-        # linear: activation rate limits
-        if nm and p.activation_rate_limit:
-            lim = np.tile(self.h / np.array([m.hill.tau_s for m in self.muscles.muscles]), N)
-            ia = slice(nv + 2 * nm, nw)
-            g_parts.append(ca.vec(W[ia, 1:] - W[ia, :-1]))
-            lbg.append(-lim)
-            ubg.append(lim)
-            rate_rows = (row, nm * N)
-            row += nm * N
-        else:
-            rate_rows = None
-        g_all = ca.vertcat(*g_parts)
-        # the objective, plus a small regularising term c int sum A^2 dt, c set so that the
-        # term is `activation_regularization` of the objective on the reference forward run
-        # (the paper's guess: flexors on, extensors at A0), whatever the initial guess is,
-        # so that a warm start solves the same problem
-        x = ca.vec(W)
-        ref = guess if self._is_reference_guess() else self._forward_guess(None)
-        x_ref = self._start(ref, nw)[0]
-        q_ref = ca.DM(ref.q.T)
-        parts = {k: float(ca.Function("j", [x], [self.h * ca.mtimes(
-            f[k].map(N + 1)(W, q_ref), ca.DM(w))])(x_ref)) for k in ("phi_obj", "phi_act")}
-        eps = float(p.activation_regularization)
-        self.reg_weight = eps * parts["phi_obj"] / parts["phi_act"] \
-            if eps > 0 and parts["phi_act"] > 0 and parts["phi_obj"] > 0 else 0.0
-        wi, ri = ca.SX.sym("w", nw), ca.SX.sym("r", self.nq)
-        obj_node = ca.Function("phi_stage", [wi, ri], [
-            f["phi_obj"](wi, ri) + self.reg_weight * f["phi_act"](wi, ri)])
-        phi = obj_node.map(N + 1)(W, qref)
-        J = self.h * ca.mtimes(phi, ca.DM(w))
-        self._J = ca.Function("J", [x], [J])
-        self._J_parts = {k: ca.Function(k, [x], [self.h * ca.mtimes(
-            f[k].map(N + 1)(W, qref), ca.DM(w))]) for k in ("phi_obj", "phi_act")}
-        self._unpack = ca.Function("unpack", [x], list(f["unpack"].map(N + 1)(W, qref)))
-
-        # bounds and start
-        lbx = np.full((nw, N + 1), -np.inf)
-        ubx = np.full((nw, N + 1), np.inf)
-        lbx[:nv, 0] = ubx[:nv, 0] = 0.0
-        lbx[nv + nm:nv + 2 * nm, 0] = ubx[nv + nm:nv + 2 * nm, 0] = 0.0
-        lbx[nv + 2 * nm:, :] = self.a0[:, None]
-        ubx[nv + 2 * nm:, :] = 1.0
-        x0 = self._start(guess, nw)[0]
-        lbx, ubx = lbx.ravel("F"), ubx.ravel("F")
-        j0 = float(self._J(x0))
-        self.j_scale = j0 if j0 > 0 and math.isfinite(j0) else 1.0
-        nlp = {"x": x, "f": J / self.j_scale, "g": g_all}
-        derivs = self._derivatives(W, qref, blocks, rate_rows, obj_node, w, nw, row)
-        return nlp, x0, lbx, ubx, np.concatenate(lbg), np.concatenate(ubg), derivs, j0
-
-    def _maybe_compiled(self, fn: ca.Function) -> ca.Function:
-        """``fn`` compiled to C (cached on disk) when the problem asks for it."""
-        from ..dynamics.variational import compiled_function, has_compiler
-
-        mode = self.problem.compile
-        if mode is False or not has_compiler():
-            return fn
-        if mode == "auto":
-            cached = compiled_function(fn, cached_only=True)
-            return cached if cached is not None else fn
-        out = compiled_function(fn)
-        return out if out is not None else fn
-
-    def _start(self, guess: Trajectory, nw: int) -> tuple[np.ndarray]:
-        """The scaled node variables of a guess trajectory, as one vector."""
-        N, nv, nm = self.N, self.nv, self.nm
-        x0 = np.zeros((nw, N + 1))
-        l_m = np.array([m.hill.l_m_m for m in self.muscles.muscles])
-        l_mtc = np.asarray(self.dm.muscle_lengths.map(N + 1)(ca.DM(guess.q.T)))
-        x0[nv:nv + nm] = (l_mtc - guess.dl_cc_m.T - l_m[:, None]) / _SEC_SCALE_M
-        x0[nv + nm:nv + 2 * nm] = guess.v_cc_m_s.T / self.v_scale[:, None]
-        x0[nv + nm:nv + 2 * nm, 0] = 0.0
-        x0[nv + 2 * nm:] = np.clip(guess.activation.T, self.a0[:, None], 1.0)
-        return (x0.ravel("F"),)
-
-    def _derivatives(self, W, qref, blocks, rate_rows, obj_node, w, nw, ng):
-        """jac_g and hess_lag functions for IPOPT, assembled from stage blocks."""
-        N = self.N
-        nx = nw * (N + 1)
-        x = ca.vec(W)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", ng)
-        jac_vals, jac_rows, jac_cols = [], [], []
-        hes_vals, hes_rows, hes_cols = [], [], []
-
-        def node_cols(first: int, span: int, count: int) -> np.ndarray:
-            # global variable index of each stage input entry: (count, span * nw)
-            base = (first + np.arange(count))[:, None] * nw
-            return base + np.arange(span * nw)[None, :]
-
-        for fn, first, span, count, row0, m_out, nonlinear in blocks:
-            wi = [ca.SX.sym(f"w{a}", nw) for a in range(span)]
-            ri = [ca.SX.sym(f"r{a}", fn.size1_in(span + a)) for a in range(span)]
-            wv = ca.vertcat(*wi)
-            out = fn(*wi, *ri)
-            jb = self._maybe_compiled(ca.Function(f"ocp_{fn.name()}_jac", [*wi, *ri],
-                                                  [ca.densify(ca.jacobian(out, wv))]))
-            args = [W[:, first + a:first + a + count] for a in range(span)]
-            args += [qref[:, first + a:first + a + count] for a in range(span)]
-            jv = jb.map(count)(*args) if count > 1 else jb(*args)  # m_out x (span nw count)
-            jac_vals.append(ca.vec(jv))
-            cols = node_cols(first, span, count)
-            # entry (i, k) of stage c: row row0 + c m_out + i, column cols[c, k]
-            c_idx, i_idx, k_idx = np.meshgrid(np.arange(count), np.arange(m_out),
-                                              np.arange(span * nw), indexing="ij")
-            # vec(jv) is column-major over the (m_out, span nw count) matrix
-            order = np.lexsort((i_idx.ravel(), k_idx.ravel(), c_idx.ravel()))
-            jac_rows.append((row0 + c_idx * m_out + i_idx).ravel()[order])
-            jac_cols.append(cols[c_idx, k_idx].ravel()[order])
-            if not nonlinear:
-                continue
-            lam = ca.SX.sym("lam", m_out)
-            hb = self._maybe_compiled(ca.Function(f"ocp_{fn.name()}_hess", [*wi, *ri, lam], [
-                ca.densify(ca.hessian(ca.dot(lam, out), wv)[0])]))
-            lam_stage = ca.reshape(lam_g[row0:row0 + m_out * count], m_out, count)
-            hv = hb.map(count)(*args, lam_stage) if count > 1 else hb(*args, lam_stage)
-            hes_vals.append(ca.vec(hv))
-            hes_rows.append(np.repeat(cols, span * nw, axis=1).ravel())  # row = col index of
-            hes_cols.append(np.tile(cols, (1, span * nw)).ravel())       # the stage entry
-        if rate_rows is not None:
-            r0, n_rate = rate_rows
-            nm = self.nm
-            ia = self.nv + 2 * nm
-            k = np.arange(n_rate)
-            node = k // nm + 1
-            comp = k % nm
-            jac_vals.append(ca.DM(np.concatenate([np.ones(n_rate), -np.ones(n_rate)])))
-            jac_rows.append(np.concatenate([r0 + k, r0 + k]))
-            jac_cols.append(np.concatenate([node * nw + ia + comp,
-                                            (node - 1) * nw + ia + comp]))
-        # objective: sigma * h * w_n / J_scale * phi(node n)
-        wi = ca.SX.sym("w0", nw)
-        ri = ca.SX.sym("r0", self.nq)
-        sig = ca.SX.sym("sig")
-        ho = self._maybe_compiled(ca.Function("ocp_objective_hess", [wi, ri, sig], [
-            ca.densify(ca.hessian(sig * obj_node(wi, ri), wi)[0])]))
-        sig_n = lam_f * self.h / self.j_scale * ca.DM(w).T
-        hes_vals.append(ca.vec(ho.map(N + 1)(W, qref, sig_n)))
-        cols = node_cols(0, 1, N + 1)
-        hes_rows.append(np.repeat(cols, nw, axis=1).ravel())
-        hes_cols.append(np.tile(cols, (1, nw)).ravel())
-
-        def assemble(vals, rows, cols, n_rows, n_cols, upper):
-            rows, cols = np.concatenate(rows), np.concatenate(cols)
-            vals = ca.vertcat(*vals)
-            keep = np.flatnonzero(rows <= cols) if upper else np.arange(rows.size)
-            key = rows[keep] * n_cols + cols[keep]
-            uniq, inv = np.unique(key, return_inverse=True)
-            scatter = ca.DM(ca.Sparsity.triplet(uniq.size, rows.size, inv.tolist(),
-                                                keep.tolist()), 1.0)
-            sp = ca.Sparsity.triplet(n_rows, n_cols, (uniq // n_cols).tolist(),
-                                     (uniq % n_cols).tolist())
-            # Sparsity.triplet orders the nonzeros column-major; sort the keys likewise
-            order = np.lexsort((uniq // n_cols, uniq % n_cols))
-            perm = ca.DM(ca.Sparsity.triplet(uniq.size, uniq.size, list(range(uniq.size)),
-                                             order.tolist()), 1.0)
-            return ca.MX(sp, ca.mtimes(perm, ca.mtimes(scatter, vals)))
-
-        jac = assemble(jac_vals, jac_rows, jac_cols, ng, nx, upper=False)
-        hes = assemble(hes_vals, hes_rows, hes_cols, nx, nx, upper=True)
-        p_sym = ca.MX.sym("p", 0)
-        return {
-            "jac_g": (jac, x, p_sym),
-            "hess_lag": ca.Function("nlp_hess_l", [x, p_sym, lam_f, lam_g], [hes],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        }
+    def solve(self, guess: tuple[Trajectory, np.ndarray] | Trajectory | None = None) -> Solution:
+        """Solve from ``guess`` (default :meth:`initial_guess`), verify, and return."""
+        if guess is None:
+            guess = self.initial_guess()
+        if isinstance(guess, Trajectory):
+            guess = (guess, np.zeros((guess.t_s.size, self.tr.nu)))
+        gtraj, gtau = guess
+        if gtraj.q.shape != (self.tr.N + 1, self.tr.nq):
+            raise OCPError("the guess does not match the problem's nodes", field="guess",
+                           value=gtraj.q.shape, valid=f"({self.tr.N + 1}, {self.tr.nq})")
+        x0, par = self.start_point(gtraj, gtau)
+        j0, _ = self.objective_value(x0, par)
+        report = solve_nlp(self.nlp, x0, par, self.lbx, self.ubx, self.lbg, self.ubg,
+                           self.problem.solver)
+        t0 = time.perf_counter()
+        traj, tau = self.trajectory(report.x, par)
+        ver = verify_solution(self.tr, traj, tau)
+        obj, terms = self.objective_value(report.x, par)
+        success = report.solved and ver.ok
+        spiral = _spiral_summary(traj.fingertip_m) if traj.fingertip_m is not None \
+            and self.problem.terms_of(FrameTarget) else {}
+        names = self.model.pin.names
+        dof_names = tuple(_dof_name(self.model, i) for i in self.tr.actuated_dofs)
+        del names
+        return Solution(problem=self.problem, status=report.status, success=success,
+                        report=report, verification=ver, trajectory=traj, guess=gtraj,
+                        torques=tau, guess_torques=gtau, actuated_dofs=dof_names,
+                        objective=obj, initial_objective=j0, objective_terms=terms,
+                        build_time_s=self.build_time_s,
+                        verify_time_s=time.perf_counter() - t0, spiral=spiral)
 
     # ----------------------------------------------------------------------------------
-    def solve(self, guess: Trajectory | None = None) -> GraspSolution:
-        """Solve with IPOPT, verify, and return the :class:`GraspSolution`."""
-        p = self.problem
-        guess = guess or self.initial_guess()
-        nlp, x0, lbx, ubx, lbg, ubg, derivs, j0 = self._build(guess)
-        jac, xs, ps = derivs["jac_g"]
-        jac_g = ca.Function("nlp_jac_g", [xs, ps], [nlp["g"], jac], ["x", "p"],
-                            ["g", "jac_g_x"])
-        cb = _IterationCallback(nlp["x"].shape[0], nlp["g"].shape[0])
-        opts = {
-            "ipopt.print_level": p.print_level,
-            "print_time": False,
-            "ipopt.max_iter": int(p.max_iter),
-            "ipopt.tol": p.tol,
-            "ipopt.constr_viol_tol": min(p.tol, 1e-9),
-            "ipopt.linear_solver": "mumps",
-            "ipopt.hessian_approximation": "exact",
-            "ipopt.mu_strategy": "monotone",
-            "ipopt.sb": "yes",
-            "iteration_callback": cb,
-            "expand": p.expand,
-            "hess_lag": derivs["hess_lag"],
-            "jac_g": jac_g,
-        }
-        opts.update({f"ipopt.{k}" if not k.startswith("ipopt.") else k: v
-                     for k, v in p.ipopt_options.items()})
-        solver = ca.nlpsol("dmocc", "ipopt", nlp, opts)
-        old = None
-        try:
-            old = signal.signal(signal.SIGINT, cb.request_stop)
-        except ValueError:  # not in the main thread
-            old = None
-        wall = time.perf_counter()
-        try:
-            res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            x = np.asarray(res["x"]).reshape(-1)
-        except RuntimeError as exc:  # a CasADi evaluation error
-            if cb.last_x is None:
-                raise OCPError(f"IPOPT failed before its first iterate: {exc}") from exc
-            x = cb.last_x
-        finally:
-            if old is not None:
-                signal.signal(signal.SIGINT, old)
-        wall = time.perf_counter() - wall
-        stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
-        if cb.stop:
-            status = "Interrupted_By_User"
-            if cb.last_x is not None:
-                x = cb.last_x
-        traj = self._trajectory(x, guess)
-        obj = float(self._J(x))
-        name = "objective_" + self.objective.name.split("(")[0]
-        terms = {name: float(self._J_parts["phi_obj"](x)),
-                 "activation_regularization_term": self.reg_weight * float(
-                     self._J_parts["phi_act"](x)),
-                 "activation_regularization_weight": self.reg_weight}
-        verification = self.verify(traj, x)
-        in_target = verification["in_target"]
-        success = bool(stats.get("success", False)) and status == "Solve_Succeeded" \
-            and in_target and not cb.stop
-        spiral = _spiral_summary(traj.fingertip_m)
-        spiral.update(terms)
-        return GraspSolution(
-            problem=p, status=status, success=success,
-            iterations=int(stats.get("iter_count", cb.iterations)), wall_time_s=wall,
-            objective=obj, initial_objective=j0, trajectory=traj, guess=guess,
-            verification=verification, spiral=spiral,
-            ipopt_stats={k: stats[k] for k in ("return_status", "iter_count", "success")
-                         if k in stats},
-        )
-
-    # ----------------------------------------------------------------------------------
-    def _trajectory(self, x: np.ndarray, guess: Trajectory) -> Trajectory:
-        Q, L, V, A = (np.asarray(m) for m in self._unpack(x))
-        Q = Q.reshape(self.nq, -1)
-        N, h, dm = self.N, self.h, self.dm
+    def trajectory(self, x: np.ndarray, p: np.ndarray) -> tuple[Trajectory, np.ndarray]:
+        """The trajectory and torques of an NLP point."""
+        tr = self.tr
+        N, h, dm = tr.N, tr.h, tr.dm
+        W = ca.DM(np.asarray(x).reshape(tr.nw, N + 1, order="F"))
+        R = ca.DM(np.asarray(p[:-1]).reshape(tr.nq, N + 1, order="F"))
+        Q, L, V, A, U, F, LM = (np.asarray(m) for m in self._unpack(W, R))
+        Q = Q.reshape(tr.nq, -1)
+        tau = U.T.reshape(N + 1, tr.nu) if tr.nu else np.zeros((N + 1, 0))
+        gen = tr.selection @ tau.T if tr.nu else np.zeros((tr.nv, N + 1))
         mdl = self.model.pin
         data = mdl.createData()
-        p = np.zeros((N + 1, self.nv))
-        p[0] = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel()
-        p[1:] = np.asarray(dm.momentum_right.map(N)(Q[:, :-1], Q[:, 1:], L[:, 1:], h)).T
-        v = np.empty_like(p)
+        pm = np.zeros((N + 1, tr.nv))
+        pm[0] = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel() \
+            - 0.5 * h * gen[:, 0]
+        pm[1:] = (np.asarray(dm.momentum_right.map(N)(Q[:, :-1], Q[:, 1:], L[:, 1:], h))
+                  + 0.5 * h * gen[:, 1:]).T
+        v = np.empty_like(pm)
         kin, pot = np.empty(N + 1), np.empty(N + 1)
-        tip = np.empty((N + 1, 3))
-        fid = self.model.frame_id(self.model.fingertip_frame)
+        fid = self.model.frame_id(self.model.fingertip_frame) if self.model.fingertip_frame \
+            else None
+        tip = np.empty((N + 1, 3)) if fid is not None else None
         for i in range(N + 1):
             m = pin.crba(mdl, data, Q[:, i])
             m = np.triu(m) + np.triu(m, 1).T
-            v[i] = np.linalg.solve(m, p[i])
-            kin[i] = 0.5 * p[i] @ v[i]
+            v[i] = np.linalg.solve(m, pm[i])
+            kin[i] = 0.5 * pm[i] @ v[i]
             pot[i] = pin.computePotentialEnergy(mdl, data, Q[:, i])
-            pin.framesForwardKinematics(mdl, data, Q[:, i])
-            tip[i] = data.oMf[fid].translation
-        f = np.asarray(dm.tension.map(N + 1)(Q, L)).T
+            if fid is not None:
+                pin.framesForwardKinematics(mdl, data, Q[:, i])
+                tip[i] = data.oMf[fid].translation
+        u = np.asarray(self.sym.difference.map(N)(Q[:, :-1], Q[:, 1:]))
+        qf = np.asarray(dm.generalized_force.map(N + 1)(Q, L)) + gen
         work = np.zeros(N + 1)
-        work[1:] = np.cumsum(dm.work_increment(Q[:, :-1], Q[:, 1:], L[:, :-1], L[:, 1:]))
+        work[1:] = np.cumsum(np.sum(0.5 * (qf[:, :-1] + qf[:, 1:]) * u, axis=0))
         ang = imp = None
-        if dm.angular_momentum is not None:
-            ang = np.asarray(dm.angular_momentum.map(N + 1)(Q, p.T)).T
+        if dm.angular_momentum is not None and not tr.nu:
+            ang = np.asarray(dm.angular_momentum.map(N + 1)(Q, pm.T)).T
             inc = np.asarray(dm.moment_increment.map(N)(Q[:, :-1], Q[:, 1:], L[:, :-1],
                                                         L[:, 1:], h)).T
             imp = np.vstack([np.zeros(3), np.cumsum(inc, axis=0)])
-        return Trajectory(
+        nm = tr.nm
+        traj = Trajectory(
             model=self.model.name, integrator="dmocc", t_s=h * np.arange(N + 1), q=Q.T.copy(),
-            v=v, activation=A.T.copy(), dl_cc_m=L.T.copy(), v_cc_m_s=V.T.copy(),
-            l_mtc_m=np.asarray(dm.muscle_lengths.map(N + 1)(Q)).T, f_mtc_n=f,
-            kinetic_j=kin, potential_j=pot, work_j=work, muscle_names=self.muscles.names,
-            fingertip_m=tip, p=p, angular_momentum=ang, angular_impulse=imp, dt_s=h,
-        )
+            v=v, activation=A.T.reshape(N + 1, nm), dl_cc_m=L.T.reshape(N + 1, nm),
+            v_cc_m_s=V.T.reshape(N + 1, nm), l_mtc_m=LM.T.reshape(N + 1, nm),
+            f_mtc_n=F.T.reshape(N + 1, nm), kinetic_j=kin, potential_j=pot, work_j=work,
+            muscle_names=self.muscles.names if nm else (), fingertip_m=tip, p=pm,
+            angular_momentum=ang, angular_impulse=imp, dt_s=h)
+        return traj, tau
 
-    # ----------------------------------------------------------------------------------
-    def verify(self, traj: Trajectory, x: np.ndarray) -> dict:
-        """Post-solve checks; every number is recomputed from the solution."""
-        dm, h, N = self.dm, self.h, self.N
-        Q, L = traj.q.T, traj.dl_cc_m.T
-        r_p0 = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel()
-        r_del = np.asarray(dm.del_residual.map(N - 1)(Q[:, :-2], Q[:, 1:-1], Q[:, 2:],
-                                                      L[:, 1:-1], h))
-        del_max = float(max(np.max(np.abs(r_del), initial=0.0), np.max(np.abs(r_p0))))
-        pn = np.asarray(dm.momentum_right(Q[:, -2], Q[:, -1], L[:, -1], h)).ravel()
-        fb = np.asarray(dm.force_balance.map(N + 1)(Q, L, traj.v_cc_m_s.T, traj.activation.T))
-        tr = np.asarray(dm.trapezoid.map(N)(L[:, :-1], L[:, 1:], traj.v_cc_m_s.T[:, :-1],
-                                            traj.v_cc_m_s.T[:, 1:], h))
-        quat_err = 0.0
-        mdl = self.model.pin
-        for i in range(1, mdl.njoints):
-            j = mdl.joints[i]
-            if j.shortname() in ("JointModelSpherical", "JointModelFreeFlyer"):
-                s = j.idx_q + (3 if j.shortname() == "JointModelFreeFlyer" else 0)
-                quat_err = max(quat_err, float(np.max(np.abs(
-                    np.linalg.norm(traj.q[:, s:s + 4], axis=1) - 1.0))))
-        tip = traj.fingertip_m[-1]
-        box = self.problem.target_box_m
-        tol = 1e-8
-        in_target = bool(box[0] - tol <= tip[0] <= box[1] + tol
-                         and box[2] - tol <= tip[2] <= box[3] + tol)
-        bounds_ok, bounds_violation = True, 0.0
-        if self._angles is not None:
-            fa, lo, hi, _ = self._angles
-            ang = np.asarray(fa.map(N + 1)(Q))
-            viol = np.maximum(lo[:, None] - ang, ang - hi[:, None])[:, 1:]
-            bounds_violation = float(max(np.max(viol), 0.0))
-            bounds_ok = bounds_violation <= tol
-        out = {
-            "in_target": in_target,
-            "del_residual_max": del_max / self.p_scale,
-            "del_residual_max_abs": del_max,
-            "momentum_scale_p": self.p_scale,
-            "final_momentum_max_abs": float(np.max(np.abs(pn))),
-            "final_momentum_max_rel": float(np.max(np.abs(pn)) / self.p_scale),
-            "force_balance_residual_max": float(np.max(np.abs(fb))),
-            "trapezoid_residual_max": float(np.max(np.abs(tr), initial=0.0)),
-            "unit_norm_error": quat_err,
-            "joint_bounds_ok": bounds_ok,
-            "joint_bounds_violation_max": bounds_violation,
-        }
-        out.update(self._resimulate(traj))
-        return out
 
-    def _resimulate(self, traj: Trajectory) -> dict:
-        sched = ActivationSchedule.sampled(traj.t_s, np.clip(
-            traj.activation, self.a0[None, :], 1.0), self.muscles.hill)
-        out: dict[str, Any] = {}
-        for key, k, smooth in (("resim", 1, self.problem.smooth), ("resim_fine", 10, False)):
-            try:
-                vi = VariationalIntegrator(self.model, self.muscles, self.h / k, smooth=smooth,
-                                           compile=False, sym=self.sym)
-                sim = vi.run(sched, traj.t_s[-1], q0=traj.q[0], dl_cc0_m=traj.dl_cc_m[0])
-                gap = float(np.linalg.norm(sim.fingertip_m[-1] - traj.fingertip_m[-1]))
-                out[f"{key}_gap_m"] = gap
-                out[f"{key}_fingertip_final"] = [float(x) for x in sim.fingertip_m[-1]]
-                out[f"{key}_converged"] = True
-            except ConvergenceError as exc:
-                out[f"{key}_gap_m"] = None
-                out[f"{key}_converged"] = False
-                out[f"{key}_message"] = str(exc)
-        out["resim_dt"] = self.h
-        out["resim_fine_dt"] = self.h / 10
-        return out
+def _dof_name(model, idx_v: int) -> str:
+    mdl = model.pin
+    for i in range(1, mdl.njoints):
+        j = mdl.joints[i]
+        if j.idx_v <= idx_v < j.idx_v + j.nv:
+            return mdl.names[i] if j.nv == 1 else f"{mdl.names[i]}[{idx_v - j.idx_v}]"
+    return str(idx_v)
+
+
+def _guess_trajectory(model, tr: Transcription, q, dl, vcc, act) -> Trajectory:
+    n = q.shape[0]
+    zeros = np.zeros(n)
+    tip = None
+    if model.fingertip_frame:
+        mdl = model.pin
+        data = mdl.createData()
+        fid = model.frame_id(model.fingertip_frame)
+        tip = np.empty((n, 3))
+        for i in range(n):
+            pin.framesForwardKinematics(mdl, data, q[i])
+            tip[i] = data.oMf[fid].translation
+    nm = tr.nm
+    return Trajectory(model=model.name, integrator="guess", t_s=tr.h * np.arange(n), q=q,
+                      v=np.zeros((n, model.nv)), activation=act, dl_cc_m=dl, v_cc_m_s=vcc,
+                      l_mtc_m=np.zeros((n, nm)), f_mtc_n=np.zeros((n, nm)), kinetic_j=zeros,
+                      potential_j=zeros, work_j=zeros, fingertip_m=tip,
+                      muscle_names=tr.muscles.names if nm else (), dt_s=tr.h)
 
 
 def _spiral_summary(tip: np.ndarray) -> dict:
@@ -817,74 +625,17 @@ def _subsample(fine: Trajectory, k: int) -> Trajectory:
     return replace(fine, t_s=fine.t_s[sl].copy(), dt_s=fine.dt_s * k, residual=None, **kw)
 
 
-def _resample_guess(model, z: dict, problem: GraspProblem) -> Trajectory:
-    """A previous solution as a guess, linearly resampled (on the group) onto the nodes."""
-    t_old = z["t_s"]
-    t_new = problem.dt_s * np.arange(problem.nodes)
-    t_new = np.clip(t_new, t_old[0], t_old[-1])
-    idx = np.clip(np.searchsorted(t_old, t_new, side="right") - 1, 0, t_old.size - 2)
-    s = (t_new - t_old[idx]) / (t_old[idx + 1] - t_old[idx])
-    q = np.array([pin.interpolate(model.pin, z["q"][i], z["q"][i + 1], float(si))
-                  for i, si in zip(idx, s, strict=True)])
-
-    def lin(a):
-        return a[idx] + (a[idx + 1] - a[idx]) * s[:, None]
-
-    n = t_new.size
-    zeros = np.zeros(n)
-    return Trajectory(model=model.name, integrator="guess", t_s=problem.dt_s * np.arange(n),
-                      q=q, v=np.zeros((n, model.nv)), activation=lin(z["activation"]),
-                      dl_cc_m=lin(z["dl_cc_m"]), v_cc_m_s=lin(z["v_cc_m_s"]),
-                      l_mtc_m=np.zeros((n, z["activation"].shape[1])),
-                      f_mtc_n=np.zeros((n, z["activation"].shape[1])), kinetic_j=zeros,
-                      potential_j=zeros, work_j=zeros, dt_s=problem.dt_s)
+def solve_problem(problem: Problem, *, model=None, muscles=None) -> Solution:
+    """Load the problem's model and muscles (unless given), build, solve and verify."""
+    if model is None:
+        model, loaded = load_problem_models(problem)
+        muscles = loaded if muscles is None else muscles
+    return DMOCC(model, muscles, problem).solve()
 
 
-class _IterationCallback(ca.Callback):
-    """Records IPOPT's iterates and stops the solve when asked (Ctrl-C)."""
-
-    def __init__(self, nx: int, ng: int) -> None:
-        ca.Callback.__init__(self)
-        self.nx, self.ng = nx, ng
-        self.last_x: np.ndarray | None = None
-        self.iterations = 0
-        self.stop = False
-        self.construct("dmocc_iterations", {})
-
-    def request_stop(self, signum=None, frame=None) -> None:
-        self.stop = True
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "ret"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        n = ca.nlpsol_out(i)
-        if n == "f":
-            return ca.Sparsity.scalar()
-        if n in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if n in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        self.last_x = np.asarray(arg[0]).reshape(-1).copy()
-        self.iterations += 1
-        return [1 if self.stop else 0]
-
-
-def solve_grasp(model, muscles: MuscleSet, problem: GraspProblem | None = None,
-                **changes: Any) -> GraspSolution:
-    """Build and solve the grasp DMOCC problem (``changes`` override ``problem``'s fields)."""
+def solve_grasp(model, muscles, problem: GraspProblem | None = None,
+                **changes: Any) -> Solution:
+    """Build and solve the grasp (``changes`` override ``problem``'s fields)."""
     problem = problem or GraspProblem()
     if changes:
         problem = replace(problem, **changes)

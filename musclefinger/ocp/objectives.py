@@ -16,7 +16,15 @@ name            integrand                                            unit
 ``weighted``    forces/F_im^2 + activations, an equal-weight sum of   1
                 the normalised terms (build others with
                 :func:`weighted`)
+``torques``     sum of squared joint torques of the torque actuators  N^2 m^2
 ==============  ===================================================  ==========
+
+Each objective has a nominal scale (:attr:`Objective.scale`, a function of the
+:class:`Scales` of the problem): the value of its integrand at a typical state (e.g.
+``sum F_im^2`` for the forces, the number of muscles for the activations, the squared
+torque bounds for the torques). A problem's objective ``sum_k w_k int phi_k dt`` is solved
+as ``sum_k w_k int phi_k dt / (T scale_k)``, so weights are dimensionless and the scaled
+objective is of order one, the same for any initial guess.
 
 Users add their own with :func:`register_objective`, e.g.::
 
@@ -30,10 +38,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from ..errors import ParameterError, UnknownNameError
 
-__all__ = ["Node", "Objective", "register_objective", "get_objective", "objective_names",
+__all__ = ["Node", "Scales", "Objective", "register_objective", "get_objective", "objective_names",
            "weighted"]
 
 
@@ -49,6 +58,9 @@ class Node:
         Per muscle: CC elongation [m], CC velocity [m/s], activation [-], MTC force [N].
     f_im_n, pcsa_m2:
         Per muscle constants: maximal isometric force [N], cross-section [m^2].
+    tau:
+        Torques of the torque actuators, per actuated degree of freedom [N m or N]
+        (empty without torque actuators).
     """
 
     q: Any
@@ -58,6 +70,24 @@ class Node:
     f_mtc_n: Any
     f_im_n: Any
     pcsa_m2: Any
+    tau: Any = None
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Constants from which objectives take their nominal scale.
+
+    Attributes
+    ----------
+    f_im_n, pcsa_m2:
+        Per muscle: maximal isometric force [N] and cross-section [m^2].
+    tau_max:
+        Per actuated degree of freedom: the larger absolute torque bound [N m or N].
+    """
+
+    f_im_n: Any
+    pcsa_m2: Any
+    tau_max: Any
 
 
 @dataclass(frozen=True)
@@ -67,14 +97,29 @@ class Objective:
     name: str
     integrand: Callable[[Node], Any]
     description: str = ""
+    scale: Callable[[Scales], float] | float = 1.0
+
+    def nominal(self, scales: Scales) -> float:
+        """The nominal value of the integrand (positive, finite) for these constants."""
+        val = self.scale(scales) if callable(self.scale) else self.scale
+        val = float(val)
+        if not (val > 0 and val < float("inf")):
+            raise ParameterError(f"objective {self.name!r} has no usable scale here",
+                                 field="scale", value=val, valid="a positive finite number")
+        return val
 
 
 _REGISTRY: dict[str, Objective] = {}
 
 
 def register_objective(name: str, integrand: Callable[[Node], Any], description: str = "",
-                       *, replace: bool = False) -> Objective:
-    """Add an objective to the registry (``replace=True`` to overwrite a name)."""
+                       *, replace: bool = False,
+                       scale: Callable[[Scales], float] | float = 1.0) -> Objective:
+    """Add an objective to the registry (``replace=True`` to overwrite a name).
+
+    ``scale`` is the integrand's nominal value (a number, or a function of
+    :class:`Scales`), by which a problem divides it.
+    """
     if not isinstance(name, str) or not name:
         raise ParameterError("an objective needs a non-empty name", field="name", value=name)
     if not callable(integrand):
@@ -83,7 +128,7 @@ def register_objective(name: str, integrand: Callable[[Node], Any], description:
     if name in _REGISTRY and not replace:
         raise ParameterError(f"objective {name!r} exists already (pass replace=True)",
                              field="name", value=name)
-    obj = Objective(name, integrand, description)
+    obj = Objective(name, integrand, description, scale)
     _REGISTRY[name] = obj
     return obj
 
@@ -117,13 +162,25 @@ def weighted(weights: Mapping[str, float], name: str | None = None) -> Objective
         raise ParameterError("a weighted objective needs at least one term", field="weights")
     label = name or "weighted(" + ", ".join(f"{o.name}={w:g}" for o, w in terms) + ")"
     return Objective(label, lambda n: sum(w * o.integrand(n) for o, w in terms),
-                     "weighted sum of " + ", ".join(o.name for o, _ in terms))
+                     "weighted sum of " + ", ".join(o.name for o, _ in terms),
+                     lambda s: sum(w * o.nominal(s) for o, w in terms))
+
+
+def _sum(x: Any) -> float:
+    return float(np.sum(np.asarray(x, dtype=float)))
 
 
 register_objective("forces", lambda n: _sumsq(n.f_mtc_n),
-                   "squared muscle forces, sum F_MTC^2 [N^2] (eq. 24)")
-register_objective("activations", lambda n: _sumsq(n.act), "squared activations, sum A^2 [-]")
+                   "squared muscle forces, sum F_MTC^2 [N^2] (eq. 24)",
+                   scale=lambda s: _sum(np.square(s.f_im_n)))
+register_objective("activations", lambda n: _sumsq(n.act), "squared activations, sum A^2 [-]",
+                   scale=lambda s: float(np.size(s.f_im_n)))
 register_objective("stress", lambda n: _sumsq(n.f_mtc_n / n.pcsa_m2),
-                   "squared muscle stress, sum (F_MTC / pcsa)^2 [Pa^2]")
+                   "squared muscle stress, sum (F_MTC / pcsa)^2 [Pa^2]",
+                   scale=lambda s: _sum(np.square(np.asarray(s.f_im_n) / np.asarray(s.pcsa_m2))))
 register_objective("weighted", lambda n: _sumsq(n.f_mtc_n / n.f_im_n) + _sumsq(n.act),
-                   "sum (F_MTC/F_im)^2 + sum A^2, equal weights of the normalised terms [-]")
+                   "sum (F_MTC/F_im)^2 + sum A^2, equal weights of the normalised terms [-]",
+                   scale=lambda s: 2.0 * float(np.size(s.f_im_n)))
+register_objective("torques", lambda n: _sumsq(n.tau),
+                   "squared joint torques of the torque actuators, sum tau^2 [N^2 m^2]",
+                   scale=lambda s: _sum(np.square(s.tau_max)))

@@ -1,0 +1,184 @@
+"""Sparse derivatives of a DMOCC NLP, assembled stage by stage.
+
+Every constraint and the objective are sums of small stage functions of one to three
+consecutive nodes (:class:`~.transcription.Block`). Their Jacobians and Lagrangian
+Hessians are differentiated once per stage *as sparse SX matrices*, only their structural
+nonzeros are evaluated (mapped over the horizon), and a constant index map scatters them
+into the global sparse matrices. So an evaluation costs N small stage evaluations, the
+NLP's sparsity is the true one (no densified blocks), and nothing depends on N but the map
+counts.
+
+Why by hand: CasADi's automatic sparse Jacobian and Hessian of the whole mapped NLP graph
+colour the global pattern and sweep the graph once per colour, each sweep through every
+stage; the stage structure is known here and used directly.
+
+The functions returned (``f``, ``g``, ``grad_f``, ``jac_g``, ``hess_lag``) take
+``(x, p)`` with ``p = (vec(references), h)``: one build serves every guess and step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .transcription import Transcription
+
+__all__ = ["NLPFunctions", "assemble"]
+
+
+@dataclass
+class NLPFunctions:
+    """The NLP's functions and sizes (every function takes ``x`` and ``p``)."""
+
+    nx: int
+    ng: int
+    np: int
+    f: ca.Function
+    g: ca.Function
+    grad_f: ca.Function
+    jac_g: ca.Function
+    hess_lag: ca.Function
+    hess_objective: ca.Function
+    x: ca.MX
+    p: ca.MX
+    nnz_jac: int
+    nnz_hess: int
+    stage_functions: dict[str, ca.Function]
+
+
+def _nz_function(name: str, inputs: list, expr: ca.SX, upper: bool = False):
+    """A function of the structural nonzeros of a sparse SX matrix, with their indices."""
+    if upper:
+        expr = ca.triu(expr)
+    sp = expr.sparsity()
+    rows, cols = sp.get_triplet()
+    nz = ca.vertcat(*[expr.nz[k] for k in range(expr.nnz())]) if expr.nnz() else ca.SX(0, 1)
+    return ca.Function(name, inputs, [nz]), np.asarray(rows, dtype=np.int64), \
+        np.asarray(cols, dtype=np.int64)
+
+
+def _global_matrix(vals: list, rows: list, cols: list, n_rows: int, n_cols: int) -> ca.MX:
+    """Sum the triplets (duplicates add) into an MX of the union sparsity."""
+    rows_a = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    cols_a = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
+    v = ca.vertcat(*vals) if vals else ca.MX(0, 1)
+    key = cols_a * n_rows + rows_a  # column-major order, as CasADi stores nonzeros
+    uniq, inv = np.unique(key, return_inverse=True)
+    sp = ca.Sparsity.triplet(n_rows, n_cols, (uniq % n_rows).tolist(),
+                             (uniq // n_rows).tolist())
+    if uniq.size == rows_a.size:  # no duplicates: a permutation (gather)
+        order = np.argsort(key, kind="stable")
+        return ca.MX(sp, v[order.tolist()])
+    scatter = ca.DM(ca.Sparsity.triplet(uniq.size, rows_a.size, inv.tolist(),
+                                        list(range(rows_a.size))), 1.0)
+    return ca.MX(sp, ca.mtimes(scatter, v))
+
+
+def assemble(tr: Transcription, *, compile_fn: Callable[[list[ca.Function]],
+                                                         list[ca.Function]] | None = None
+             ) -> NLPFunctions:
+    """The NLP functions of a transcription (stage functions compiled by ``compile_fn``)."""
+    N, nw, nq = tr.N, tr.nw, tr.nq
+    nx = nw * (N + 1)
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", nq * (N + 1) + 1)
+    W = ca.reshape(X, nw, N + 1)
+    R = ca.reshape(P[:nq * (N + 1)], nq, N + 1)
+    H = P[nq * (N + 1)]
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", tr.ng)
+
+    # the stage functions and their derivative functions, built once, compiled together
+    specs: list[tuple[str, ca.Function]] = []
+    meta: dict[str, tuple] = {}
+    for b in tr.blocks:
+        w = [ca.SX.sym(f"w{a}", nw) for a in range(b.span)]
+        r = [ca.SX.sym(f"r{a}", nq) for a in range(b.span)]
+        h = ca.SX.sym("h")
+        out = b.fn(*w, *r, h)
+        wv = ca.vertcat(*w)
+        jf, jr, jc = _nz_function(f"{b.name}_jac", [*w, *r, h], ca.jacobian(out, wv))
+        specs += [(b.name, b.fn), (jf.name(), jf)]
+        entry = [jf, jr, jc, None, None, None]
+        if not b.linear:
+            lam = ca.SX.sym("lam", b.m)
+            hess = ca.hessian(ca.dot(lam, out), wv)[0]
+            hf, hr, hc = _nz_function(f"{b.name}_hess", [*w, *r, h, lam], hess, upper=True)
+            specs.append((hf.name(), hf))
+            entry[3:] = [hf, hr, hc]
+        meta[b.name] = entry
+    w0, r0, h0 = ca.SX.sym("w", nw), ca.SX.sym("r", nq), ca.SX.sym("h")
+    sig = ca.SX.sym("sig")
+    phi = tr.phi(w0, r0, h0)
+    of = ca.Function("objective_node", [w0, r0, h0], [phi])
+    ogf = ca.Function("objective_grad", [w0, r0, h0], [ca.gradient(phi, w0)])
+    ohf, ohr, ohc = _nz_function("objective_hess", [w0, r0, h0, sig],
+                                 ca.hessian(sig * phi, w0)[0], upper=True)
+    specs += [("objective_node", of), ("objective_grad", ogf), ("objective_hess", ohf)]
+    fns = [f for _, f in specs]
+    if compile_fn is not None:
+        fns = compile_fn(fns)
+    compiled = {name: f for (name, _), f in zip(specs, fns, strict=True)}
+
+    def call(fn: ca.Function, first: int, span: int, count: int, *extra):
+        args = [W[:, first + a:first + a + count] for a in range(span)]
+        args += [R[:, first + a:first + a + count] for a in range(span)]
+        args.append(ca.repmat(H, 1, count) if count > 1 else H)
+        args += list(extra)
+        return fn.map(count)(*args) if count > 1 else fn(*args)
+
+    g_parts, jac_vals, jac_rows, jac_cols = [], [], [], []
+    hes_vals, hes_rows, hes_cols = [], [], []
+    for b in tr.blocks:
+        jf, jr, jc, hf, hr, hc = meta[b.name]
+        g_parts.append(ca.vec(call(compiled[b.name], b.first, b.span, b.count)))
+        jv = call(compiled[jf.name()], b.first, b.span, b.count)  # nnz x count
+        jac_vals.append(ca.vec(jv))
+        c = np.arange(b.count)[:, None]
+        jac_rows.append((b.row0 + c * b.m + jr[None, :]).ravel())
+        jac_cols.append(((b.first + c) * nw + jc[None, :]).ravel())
+        if hf is not None:
+            lam_stage = ca.reshape(lam_g[b.row0:b.row0 + b.m * b.count], b.m, b.count)
+            hv = call(compiled[hf.name()], b.first, b.span, b.count, lam_stage)
+            hes_vals.append(ca.vec(hv))
+            hes_rows.append(((b.first + c) * nw + hr[None, :]).ravel())
+            hes_cols.append(((b.first + c) * nw + hc[None, :]).ravel())
+    # objective: h sum_n w_n phi_n
+    wq = ca.DM(tr.quadrature).T
+    phis = call(compiled["objective_node"], 0, 1, N + 1)
+    f_expr = H * ca.mtimes(phis, wq.T)
+    grads = call(compiled["objective_grad"], 0, 1, N + 1)  # nw x (N+1)
+    grad_expr = ca.vec(grads * ca.repmat(H * wq, nw, 1))
+    sig_n = lam_f * H * wq
+    hv = call(compiled["objective_hess"], 0, 1, N + 1, sig_n)
+    c = np.arange(N + 1)[:, None]
+    hes_vals.append(ca.vec(hv))
+    hes_rows.append((c * nw + ohr[None, :]).ravel())
+    hes_cols.append((c * nw + ohc[None, :]).ravel())
+
+    g_expr = ca.vertcat(*g_parts)
+    jac = _global_matrix(jac_vals, jac_rows, jac_cols, tr.ng, nx)
+    hes = _global_matrix(hes_vals, hes_rows, hes_cols, nx, nx)
+    # the objective's part alone, on the full pattern (Gauss-Newton-like Hessian)
+    hes_o = _global_matrix([ca.DM.zeros(sum(v.numel() for v in hes_vals[:-1]), 1),
+                            hes_vals[-1]], hes_rows, hes_cols, nx, nx)
+    f = ca.Function("nlp_f", [X, P], [f_expr], ["x", "p"], ["f"])
+    g = ca.Function("nlp_g", [X, P], [g_expr], ["x", "p"], ["g"])
+    grad_f = ca.Function("nlp_grad_f", [X, P], [f_expr, grad_expr], ["x", "p"],
+                         ["f", "grad_f_x"])
+    jac_g = ca.Function("nlp_jac_g", [X, P], [g_expr, jac], ["x", "p"], ["g", "jac_g_x"])
+    hess_lag = ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [hes],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    hess_objective = ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [hes_o],
+                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return NLPFunctions(nx, tr.ng, int(P.numel()), f, g, grad_f, jac_g, hess_lag,
+                        hess_objective, X, P, jac.nnz(), hes.nnz(), compiled)
+
+
+def parameters(tr: Transcription, references: np.ndarray) -> np.ndarray:
+    """The NLP parameter vector ``(vec(references), h)``."""
+    return np.concatenate([np.asarray(references, dtype=float).ravel("F"), [tr.h]])
+

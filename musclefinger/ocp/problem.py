@@ -1,0 +1,753 @@
+"""Optimal control problems declared apart from their transcription and solver.
+
+A :class:`Problem` is data: which model and muscle set, which joint-torque actuators, the
+horizon, the start, the terms (targets, final conditions, bounds) and the objective as a
+weighted sum of registered terms, plus the settings of the muscle discretisation, the
+initial guess and the solver. It knows nothing of the grasp: the grasp is one instance
+(the bundled problem file ``grasp.toml``, see :mod:`.problem_file`). The DMOCC
+transcription (:mod:`.transcription`) turns a problem into an NLP, :mod:`.solver` runs
+IPOPT on it and :mod:`.verify` checks the result.
+
+Every field is validated here, by type and range, when the object is made; names of
+frames, joints and muscles are checked against the model when the problem is transcribed
+(:func:`check_against_model`). Units are SI: metres, radians, seconds, newtons, N m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import OCPError, closest
+
+__all__ = [
+    "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
+    "JointBounds", "FramePathBounds", "MuscleOptions", "Guess", "SolverOptions", "Problem",
+    "Term", "check_against_model", "IPOPT_OPTION_TYPES",
+]
+
+_AXES = "xyz"
+
+
+# --------------------------------------------------------------------------------------
+# validation helpers (one rule each, used by every field)
+# --------------------------------------------------------------------------------------
+def _where(owner: str, name: str) -> str:
+    return f"{owner}.{name}" if owner else name
+
+
+def _int(value: Any, name: str, *, lo: int | None = None, owner: str = "") -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise OCPError("must be an integer", field=_where(owner, name), value=value,
+                       valid=f"an integer >= {lo}" if lo is not None else "an integer")
+    if lo is not None and value < lo:
+        raise OCPError(f"must be at least {lo}", field=_where(owner, name), value=value,
+                       valid=f"an integer >= {lo}")
+    return int(value)
+
+
+def _float(value: Any, name: str, *, positive: bool = False, nonneg: bool = False,
+           owner: str = "", unit: str = "") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise OCPError("must be a number", field=_where(owner, name), value=value,
+                       valid=f"a finite number{' [' + unit + ']' if unit else ''}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise OCPError("must be finite", field=_where(owner, name), value=value,
+                       valid="a finite number")
+    if positive and v <= 0:
+        raise OCPError("must be positive", field=_where(owner, name), value=value,
+                       valid=f"> 0{' ' + unit if unit else ''}")
+    if nonneg and v < 0:
+        raise OCPError("must not be negative", field=_where(owner, name), value=value,
+                       valid=f">= 0{' ' + unit if unit else ''}")
+    return v
+
+
+def _vector(value: Any, name: str, *, size: int | None = None, owner: str = "",
+            allow_inf: bool = False) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise OCPError("must be a list of numbers", field=_where(owner, name), value=value,
+                       valid="a list of numbers" + (f" of length {size}" if size else ""))
+    out = []
+    for i, x in enumerate(value):
+        if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+            raise OCPError("must be a number", field=f"{_where(owner, name)}[{i}]", value=x,
+                           valid="a number")
+        x = float(x)
+        if math.isnan(x) or (not allow_inf and not math.isfinite(x)):
+            raise OCPError("must be finite", field=f"{_where(owner, name)}[{i}]", value=x,
+                           valid="a finite number")
+        out.append(x)
+    if size is not None and len(out) != size:
+        raise OCPError(f"needs {size} entries", field=_where(owner, name), value=list(value),
+                       valid=f"a list of {size} numbers")
+    return tuple(out)
+
+
+def _bool(value: Any, name: str, owner: str = "") -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise OCPError("must be true or false", field=_where(owner, name), value=value,
+                       valid="true or false")
+    return bool(value)
+
+
+def _choice(value: Any, name: str, choices: Sequence[Any], owner: str = "") -> Any:
+    if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
+        ok = False
+    else:
+        ok = any(value is c or (type(value) is type(c) and value == c) for c in choices)
+    if not ok:
+        hint = closest(str(value), [str(c) for c in choices]) if isinstance(value, str) else None
+        raise OCPError("is not one of the choices", field=_where(owner, name), value=value,
+                       valid=", ".join(repr(c) for c in choices),
+                       hint=f"did you mean {hint!r}?" if hint else None)
+    return value
+
+
+def _name(value: Any, name: str, owner: str = "") -> str:
+    if not isinstance(value, str) or not value:
+        raise OCPError("must be a non-empty name", field=_where(owner, name), value=value,
+                       valid="a frame, joint or muscle name of the model")
+    return value
+
+
+def _components(value: Any, owner: str) -> str:
+    if not isinstance(value, str) or not value or any(c not in _AXES for c in value) \
+            or len(set(value)) != len(value):
+        raise OCPError("must be a set of world axes", field=_where(owner, "components"),
+                       value=value, valid="distinct letters of 'xyz', e.g. 'xz'")
+    return "".join(sorted(value))
+
+
+def _bounds_pair(lo: tuple[float, ...], hi: tuple[float, ...], owner: str,
+                 names: tuple[str, str] = ("lower", "upper"), strict: bool = True) -> None:
+    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        if (a >= b) if strict else (a > b):
+            raise OCPError("the range is empty" if strict else "the bounds are inverted",
+                           field=f"{owner}.{names[0]}/{names[1]}[{i}]", value=(a, b),
+                           valid=f"{names[0]} {'<' if strict else '<='} {names[1]}")
+
+
+# --------------------------------------------------------------------------------------
+# the parts of a problem
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Horizon:
+    """The time grid: ``nodes`` time nodes ``t_n = n dt_s``, n = 0 .. nodes - 1.
+
+    Attributes
+    ----------
+    nodes:
+        Number of time nodes (>= 3: the discrete Euler-Lagrange equations (eq. 8) need
+        one interior node).
+    dt_s:
+        Time step h [s].
+    """
+
+    nodes: int = 101
+    dt_s: float = 5e-4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "nodes", _int(self.nodes, "nodes", lo=3, owner="horizon"))
+        object.__setattr__(self, "dt_s", _float(self.dt_s, "dt_s", positive=True,
+                                                owner="horizon", unit="s"))
+
+    @property
+    def duration_s(self) -> float:
+        """T = (nodes - 1) dt [s]."""
+        return (self.nodes - 1) * self.dt_s
+
+
+@dataclass(frozen=True)
+class Start:
+    """The state at t = 0.
+
+    Attributes
+    ----------
+    configuration:
+        q(0) in Pinocchio's coordinates (nq entries; unit quaternions for spherical
+        joints), or None for the model's neutral configuration.
+    velocity:
+        v(0) [rad/s, m/s] (nv entries), or None for rest. The start enters the discrete
+        problem through the discrete Legendre transform, ``p-_0 = M(q_0) v(0)``, as in
+        the forward integrator.
+    """
+
+    configuration: tuple[float, ...] | None = None
+    velocity: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("configuration", "velocity"):
+            val = getattr(self, name)
+            if val is not None:
+                object.__setattr__(self, name, _vector(val, name, owner="start"))
+
+
+@dataclass(frozen=True)
+class TorqueActuator:
+    """A joint-torque (or force) actuator on every degree of freedom of one joint.
+
+    The torque ``tau`` enters the forced discrete Euler-Lagrange equations (eq. 8) as the
+    muscles do, through trapezoidal discrete forces ``f-_n = f+_n = h/2 tau_n`` (eq. 6).
+
+    Attributes
+    ----------
+    joint:
+        Joint name.
+    lower, upper:
+        Bounds per degree of freedom of the joint [N m for rotations, N for translations];
+        a single number applies to every degree of freedom.
+    """
+
+    joint: str
+    lower: float | tuple[float, ...] = -1.0
+    upper: float | tuple[float, ...] = 1.0
+
+    def __post_init__(self) -> None:
+        owner = "torques"
+        _name(self.joint, "joint", owner)
+        for name in ("lower", "upper"):
+            val = getattr(self, name)
+            if isinstance(val, (Sequence, np.ndarray)) and not isinstance(val, str):
+                object.__setattr__(self, name, _vector(val, name, owner=f"{owner}.{self.joint}"))
+            else:
+                object.__setattr__(self, name, _float(val, name, owner=f"{owner}.{self.joint}"))
+
+    def bounds(self, ndof: int) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) arrays of length ``ndof``."""
+        out = []
+        for name in ("lower", "upper"):
+            val = getattr(self, name)
+            arr = np.full(ndof, val) if isinstance(val, float) else np.asarray(val)
+            if arr.size != ndof:
+                raise OCPError(f"the joint has {ndof} degrees of freedom",
+                               field=f"torques.{self.joint}.{name}", value=val,
+                               valid=f"one number or a list of {ndof}")
+            out.append(arr.astype(float))
+        _bounds_pair(tuple(out[0]), tuple(out[1]), f"torques.{self.joint}")
+        return out[0], out[1]
+
+
+@dataclass(frozen=True)
+class FrameTarget:
+    """A frame's world position at the final node inside a box (or at a point).
+
+    Attributes
+    ----------
+    frame:
+        Frame name (e.g. ``fingertip``).
+    lower_m, upper_m:
+        Box corners for the chosen components [m] (equal for a point target).
+    components:
+        Which world components are constrained, e.g. ``"xz"``.
+    """
+
+    frame: str
+    lower_m: tuple[float, ...]
+    upper_m: tuple[float, ...]
+    components: str = "xyz"
+
+    def __post_init__(self) -> None:
+        owner = "target"
+        _name(self.frame, "frame", owner)
+        comps = _components(self.components, owner)
+        object.__setattr__(self, "components", comps)
+        n = len(comps)
+        lo = _vector(self.lower_m, "lower_m", size=n, owner=owner)
+        hi = _vector(self.upper_m, "upper_m", size=n, owner=owner)
+        _bounds_pair(lo, hi, owner, ("lower_m", "upper_m"), strict=False)
+        object.__setattr__(self, "lower_m", lo)
+        object.__setattr__(self, "upper_m", hi)
+
+    @classmethod
+    def point(cls, frame: str, point_m: Sequence[float], tolerance_m: float = 0.0,
+              components: str = "xyz") -> FrameTarget:
+        """A point target with a tolerance per component [m] (a cube of half-width)."""
+        tol = _float(tolerance_m, "tolerance_m", nonneg=True, owner="target", unit="m")
+        comps = _components(components, "target")
+        p = _vector(point_m, "point_m", size=len(comps), owner="target")
+        return cls(frame, tuple(x - tol for x in p), tuple(x + tol for x in p), comps)
+
+    @classmethod
+    def box(cls, frame: str, box: Mapping[str, Sequence[float]]) -> FrameTarget:
+        """From ``{"x": (lo, hi), "z": (lo, hi)}`` [m]."""
+        if not isinstance(box, Mapping) or not box:
+            raise OCPError("a box needs at least one axis", field="target.box_m", value=box,
+                           valid="e.g. {x = [0.07, 0.076], z = [-0.046, -0.04]}")
+        comps = _components("".join(box), "target")
+        lo, hi = [], []
+        for axis in comps:
+            pair = _vector(box[axis], f"box_m.{axis}", size=2, owner="target")
+            lo.append(pair[0])
+            hi.append(pair[1])
+        return cls(frame, tuple(lo), tuple(hi), comps)
+
+    @property
+    def indices(self) -> tuple[int, ...]:
+        """World axes constrained (0 = x, 1 = y, 2 = z)."""
+        return tuple(_AXES.index(c) for c in self.components)
+
+
+@dataclass(frozen=True)
+class FinalConfiguration:
+    """The configuration at the final node, within a tolerance.
+
+    Imposed on the group as ``|difference(q_target, q_N)| <= tolerance`` per tangent
+    component [rad or m] of the joints named (all joints when None).
+    """
+
+    configuration: tuple[float, ...]
+    tolerance: float = 0.0
+    joints: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "configuration", _vector(self.configuration, "configuration",
+                                                          owner="final"))
+        object.__setattr__(self, "tolerance", _float(self.tolerance, "tolerance", nonneg=True,
+                                                     owner="final"))
+        if self.joints is not None:
+            if isinstance(self.joints, str) or not isinstance(self.joints, Sequence):
+                raise OCPError("must be a list of joint names", field="final.joints",
+                               value=self.joints, valid="a list of joint names")
+            object.__setattr__(self, "joints", tuple(_name(j, "joints", "final")
+                                                     for j in self.joints))
+
+
+@dataclass(frozen=True)
+class FinalRest:
+    """Zero discrete momentum at the final node, ``p+_N = 0`` (rest-to-rest)."""
+
+
+@dataclass(frozen=True)
+class JointBounds:
+    """Joint-range bounds at every node after the first.
+
+    ``source="model"`` takes the URDF ranges (revolute and prismatic joints directly, a
+    fused spherical joint on the base by its flexion angle about y, from the middle
+    revolute of the triple it was fused from); ``ranges`` adds or overrides
+    ``joint -> (lo, hi)`` [rad or m].
+    """
+
+    source: str | None = "model"
+    ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _choice(self.source, "source", ("model", None), owner="joint_bounds")
+        if not isinstance(self.ranges, Mapping):
+            raise OCPError("must be a table joint -> [lo, hi]", field="joint_bounds.ranges",
+                           value=self.ranges, valid="e.g. {pip = [0.0, 1.9]}")
+        out = {}
+        for k, v in self.ranges.items():
+            pair = _vector(v, str(k), size=2, owner="joint_bounds.ranges")
+            _bounds_pair((pair[0],), (pair[1],), f"joint_bounds.ranges.{k}")
+            out[_name(k, "ranges", "joint_bounds")] = pair
+        object.__setattr__(self, "ranges", out)
+
+
+@dataclass(frozen=True)
+class FramePathBounds:
+    """A frame's world position inside a box at every node after the first [m]."""
+
+    frame: str
+    lower_m: tuple[float, ...]
+    upper_m: tuple[float, ...]
+    components: str = "xyz"
+
+    def __post_init__(self) -> None:
+        owner = "path"
+        _name(self.frame, "frame", owner)
+        comps = _components(self.components, owner)
+        object.__setattr__(self, "components", comps)
+        lo = _vector(self.lower_m, "lower_m", size=len(comps), owner=owner, allow_inf=True)
+        hi = _vector(self.upper_m, "upper_m", size=len(comps), owner=owner, allow_inf=True)
+        _bounds_pair(lo, hi, owner, ("lower_m", "upper_m"))
+        object.__setattr__(self, "lower_m", lo)
+        object.__setattr__(self, "upper_m", hi)
+
+    @property
+    def indices(self) -> tuple[int, ...]:
+        """World axes constrained (0 = x, 1 = y, 2 = z)."""
+        return tuple(_AXES.index(c) for c in self.components)
+
+
+Term = FrameTarget | FinalConfiguration | FinalRest | JointBounds | FramePathBounds
+
+
+@dataclass(frozen=True)
+class MuscleOptions:
+    """How the muscles are discretised in the NLP.
+
+    Attributes
+    ----------
+    smooth:
+        The C2 Hill curves (IPOPT's exact Hessian needs them).
+    rate_limit:
+        ``|A(n+1) - A(n)| <= h / tau``: activations change no faster than eq. (14)'s step
+        response allows (tau of each muscle).
+    rule:
+        The CC state between nodes. ``"trapezoid"`` is the paper's eq. (22),
+        ``(dl_CC(n+1) - dl_CC(n)) / h = (v_CC(n) + v_CC(n+1)) / 2``; ``"backward_euler"``
+        (the default) is ``(dl_CC(n+1) - dl_CC(n)) / h = v_CC(n+1)``. With the CC velocity
+        an algebraic variable of the force balance (13) at each node, the trapezoidal rule
+        propagates any perturbation of v_CC undamped and alternating in sign from node to
+        node (its amplification factor is -1 however stiff the muscle), the ringing seen
+        in the extensor's v_CC, and a nearly flat direction of the NLP; backward Euler is
+        L-stable and couples each v_CC to its own interval only. Measured on the N = 50
+        grasp benchmark: 206 IPOPT iterations (trapezoid) against 112 (backward Euler)
+        with the exact Hessian, 127 against 81 with the hybrid strategy. Backward Euler
+        is first order in the muscle state; the skeleton stays second order. The forward
+        re-simulation uses the same rule, so its gap stays at round-off.
+    """
+
+    smooth: bool = True
+    rate_limit: bool = True
+    rule: str = "backward_euler"
+
+    def __post_init__(self) -> None:
+        for name in ("smooth", "rate_limit"):
+            object.__setattr__(self, name, _bool(getattr(self, name), name, "muscle"))
+        _choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
+
+
+@dataclass(frozen=True)
+class Guess:
+    """The initial guess of the NLP.
+
+    Attributes
+    ----------
+    kind:
+        ``"forward"``: a forward simulation with the variational integrator at constant
+        controls (as in the paper); ``"interpolate"``: the geodesic from the start to the
+        final configuration term (muscles in isometric equilibrium); ``"auto"``:
+        ``interpolate`` where a final configuration is given, else ``forward``; or the path
+        of a previous ``solution.npz``, resampled onto the nodes.
+    activation:
+        Constant activations of the forward guess per muscle, in the muscle set's order,
+        or a table ``muscle -> A``; None: every muscle at its A0.
+    torque:
+        Constant torques of the forward guess per actuated degree of freedom [N m, N]; None:
+        zero.
+    """
+
+    kind: str = "auto"
+    activation: tuple[float, ...] | Mapping[str, float] | None = None
+    torque: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.kind, Path):
+            object.__setattr__(self, "kind", str(self.kind))
+        if not isinstance(self.kind, str) or not self.kind:
+            raise OCPError("must be 'forward', 'interpolate', 'auto' or a solution.npz path",
+                           field="guess.kind", value=self.kind,
+                           valid="'forward', 'interpolate', 'auto' or a path")
+        if self.kind not in ("forward", "interpolate", "auto") and not self.kind.endswith(".npz"):
+            hint = closest(self.kind, ("forward", "interpolate", "auto"))
+            raise OCPError("is neither a guess kind nor a .npz file", field="guess.kind",
+                           value=self.kind, valid="'forward', 'interpolate', 'auto' or a "
+                           "path ending in .npz", hint=f"did you mean {hint!r}?" if hint else None)
+        act = self.activation
+        if isinstance(act, Mapping):
+            out = {}
+            for k, v in act.items():
+                a = _float(v, str(k), owner="guess.activation")
+                if not 0.0 <= a <= 1.0:
+                    raise OCPError("an activation lies in [A0, 1]", field=f"guess.activation.{k}",
+                                   value=v, valid="0 <= A <= 1")
+                out[_name(k, "activation", "guess")] = a
+            object.__setattr__(self, "activation", out)
+        elif act is not None:
+            vec = _vector(act, "activation", owner="guess")
+            bad = [a for a in vec if not 0.0 <= a <= 1.0]
+            if bad:
+                raise OCPError("an activation lies in [A0, 1]", field="guess.activation",
+                               value=bad[0], valid="0 <= A <= 1")
+            object.__setattr__(self, "activation", vec)
+        if self.torque is not None:
+            object.__setattr__(self, "torque", _vector(self.torque, "torque", owner="guess"))
+
+
+#: IPOPT options a problem may set, with their value type (misspelt names are refused
+#: before IPOPT starts, with a suggestion).
+IPOPT_OPTION_TYPES: dict[str, type] = {
+    "tol": float, "acceptable_tol": float, "acceptable_iter": int, "constr_viol_tol": float,
+    "dual_inf_tol": float, "compl_inf_tol": float, "max_iter": int, "max_cpu_time": float,
+    "max_wall_time": float, "mu_strategy": str, "mu_init": float, "mu_oracle": str,
+    "linear_solver": str, "hessian_approximation": str, "limited_memory_max_history": int,
+    "nlp_scaling_method": str, "obj_scaling_factor": float, "bound_push": float,
+    "bound_frac": float, "bound_relax_factor": float, "warm_start_init_point": str,
+    "warm_start_bound_push": float, "warm_start_mult_bound_push": float,
+    "print_level": int, "print_frequency_iter": int, "derivative_test": str,
+    "expect_infeasible_problem": str, "start_with_resto": str, "fixed_variable_treatment": str,
+    "honor_original_bounds": str, "check_derivatives_for_naninf": str, "mumps_mem_percent": int,
+    "mumps_pivtol": float, "ma57_automatic_scaling": str, "alpha_for_y": str,
+    "recalc_y": str, "max_soc": int, "watchdog_shortened_iter_trigger": int,
+    "accept_every_trial_step": str, "limited_memory_initialization": str,
+    "nlp_scaling_max_gradient": float, "adaptive_mu_globalization": str,
+    "hessian_constant": str, "jac_c_constant": str, "jac_d_constant": str,
+    "least_square_init_primal": str, "least_square_init_duals": str,
+}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of the NLP solver.
+
+    Attributes
+    ----------
+    max_iter, tol, print_level:
+        IPOPT's iteration limit, tolerance and verbosity (0 .. 12).
+    hessian:
+        ``"exact"``: IPOPT with the exact Lagrangian Hessian; ``"gauss-newton"``: the
+        objective's Hessian only (positive semidefinite; robust far from the solution,
+        linear convergence near it); ``"hybrid"`` (default): Gauss-Newton iterations to
+        ``hybrid_tol``, then the exact Hessian from there (IPOPT warm-started with the
+        iterate and its multipliers), which converges fast.
+    hybrid_tol:
+        Where ``hybrid`` switches to the exact Hessian (IPOPT's overall tolerance).
+    compile:
+        Compile the per-iteration functions to C (cached on disk): ``True``, ``False`` or
+        ``"auto"`` (when a C compiler is present).
+    solver:
+        ``"ipopt"`` (MUMPS) or ``"fatrop"`` (structure-exploiting, where CasADi carries it).
+    ipopt:
+        Further IPOPT options by name (checked against :data:`IPOPT_OPTION_TYPES`).
+    """
+
+    max_iter: int = 1000
+    tol: float = 1e-9
+    print_level: int = 0
+    hessian: str = "exact"
+    hybrid_tol: float = 1e-3
+    compile: bool | str = "auto"
+    solver: str = "ipopt"
+    ipopt: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        o = "solver"
+        object.__setattr__(self, "max_iter", _int(self.max_iter, "max_iter", lo=0, owner=o))
+        object.__setattr__(self, "tol", _float(self.tol, "tol", positive=True, owner=o))
+        object.__setattr__(self, "hybrid_tol", _float(self.hybrid_tol, "hybrid_tol",
+                                                      positive=True, owner=o))
+        pl = _int(self.print_level, "print_level", lo=0, owner=o)
+        if pl > 12:
+            raise OCPError("IPOPT's print level is 0 .. 12", field="solver.print_level",
+                           value=pl, valid="0 .. 12")
+        object.__setattr__(self, "print_level", pl)
+        _choice(self.hessian, "hessian", ("exact", "gauss-newton", "hybrid"), owner=o)
+        _choice(self.compile, "compile", (True, False, "auto"), owner=o)
+        _choice(self.solver, "solver", ("ipopt", "fatrop"), owner=o)
+        if not isinstance(self.ipopt, Mapping):
+            raise OCPError("must be a table of IPOPT options", field="solver.ipopt",
+                           value=self.ipopt, valid="e.g. {mu_strategy = 'adaptive'}")
+        opts = {}
+        for k, v in self.ipopt.items():
+            key = str(k).removeprefix("ipopt.")
+            typ = IPOPT_OPTION_TYPES.get(key)
+            if typ is None:
+                hint = closest(key, IPOPT_OPTION_TYPES)
+                raise OCPError("is not an IPOPT option this package passes on",
+                               field=f"solver.ipopt.{key}", value=v,
+                               valid="one of IPOPT's options (see IPOPT_OPTION_TYPES)",
+                               hint=f"did you mean {hint!r}?" if hint else None)
+            if typ is float:
+                v = _float(v, key, owner="solver.ipopt")
+            elif typ is int:
+                v = _int(v, key, owner="solver.ipopt")
+            elif not isinstance(v, str):
+                raise OCPError("must be a string", field=f"solver.ipopt.{key}", value=v,
+                               valid="a string option value")
+            opts[key] = v
+        object.__setattr__(self, "ipopt", opts)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """An optimal control problem: model, actuators, horizon, start, terms, objective.
+
+    Attributes
+    ----------
+    model:
+        A bundled model name (``finger``, ``arm``, ...), a URDF path, or a robot name.
+    muscles:
+        The muscle set: a bundled name, a muscle-set TOML path, or None for none.
+    torques:
+        Joint-torque actuators (alone, for torque-driven models, or beside muscles as
+        reserve actuators).
+    horizon, start:
+        The time grid and the state at t = 0.
+    terms:
+        Targets, final conditions and bounds (:data:`Term`).
+    objective:
+        Weights of registered objective terms (:mod:`.objectives`), e.g.
+        ``{"forces": 1.0, "activations": 0.01}``. Each term's integral is divided by its
+        nominal scale (``Objective.scale``) and by the duration, so the weights are
+        dimensionless and the scaled objective is of order one.
+    muscle, guess, solver:
+        Muscle discretisation, initial guess, solver settings.
+    name:
+        A label for results.
+    source:
+        The problem file it was read from, if any (relative paths in the problem are
+        resolved against its folder).
+    """
+
+    model: str = "finger"
+    muscles: str | None = None
+    torques: tuple[TorqueActuator, ...] = ()
+    horizon: Horizon = field(default_factory=Horizon)
+    start: Start = field(default_factory=Start)
+    terms: tuple[Term, ...] = ()
+    objective: Mapping[str, float] = field(default_factory=lambda: {"forces": 1.0})
+    muscle: MuscleOptions = field(default_factory=MuscleOptions)
+    guess: Guess = field(default_factory=Guess)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    name: str = "problem"
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.model, Path):
+            object.__setattr__(self, "model", str(self.model))
+        _name(self.model, "model")
+        if self.muscles is not None:
+            if isinstance(self.muscles, Path):
+                object.__setattr__(self, "muscles", str(self.muscles))
+            _name(self.muscles, "muscles")
+        for name, typ in (("horizon", Horizon), ("start", Start), ("muscle", MuscleOptions),
+                          ("guess", Guess), ("solver", SolverOptions)):
+            if not isinstance(getattr(self, name), typ):
+                raise OCPError(f"must be a {typ.__name__}", field=name,
+                               value=type(getattr(self, name)).__name__, valid=typ.__name__)
+        torques = tuple(self.torques)
+        seen = set()
+        for t in torques:
+            if not isinstance(t, TorqueActuator):
+                raise OCPError("must be TorqueActuator objects", field="torques",
+                               value=type(t).__name__, valid="TorqueActuator(joint, lo, hi)")
+            if t.joint in seen:
+                raise OCPError("two actuators on one joint", field="torques", value=t.joint,
+                               valid="one actuator per joint")
+            seen.add(t.joint)
+        object.__setattr__(self, "torques", torques)
+        terms = tuple(self.terms)
+        term_types = (FrameTarget, FinalConfiguration, FinalRest, JointBounds,
+                      FramePathBounds)
+        for t in terms:
+            if not isinstance(t, term_types):
+                raise OCPError("is not a problem term", field="terms", value=type(t).__name__,
+                               valid=", ".join(c.__name__ for c in term_types))
+        for typ in (FinalConfiguration, FinalRest, JointBounds):
+            if sum(isinstance(t, typ) for t in terms) > 1:
+                raise OCPError(f"at most one {typ.__name__} term", field="terms",
+                               value=typ.__name__, valid="one")
+        object.__setattr__(self, "terms", terms)
+        if self.muscles is None and not torques:
+            raise OCPError("the problem has no actuators", field="muscles/torques",
+                           value=None, valid="a muscle set, torque actuators, or both")
+        from .objectives import get_objective
+
+        if not isinstance(self.objective, Mapping) or not self.objective:
+            raise OCPError("needs at least one weighted term", field="objective",
+                           value=self.objective, valid="e.g. {forces = 1.0}")
+        obj = {}
+        for k, v in self.objective.items():
+            get_objective(k)  # unknown names fail with a suggestion
+            obj[str(k)] = _float(v, str(k), nonneg=True, owner="objective")
+        if not any(w > 0 for w in obj.values()):
+            raise OCPError("every weight is zero", field="objective", value=obj,
+                           valid="at least one positive weight")
+        object.__setattr__(self, "objective", obj)
+        _name(self.name, "name")
+
+    # -- conveniences ------------------------------------------------------------------
+    def terms_of(self, typ: type) -> tuple:
+        """The terms of one kind."""
+        return tuple(t for t in self.terms if isinstance(t, typ))
+
+    @property
+    def final_rest(self) -> bool:
+        """Whether the problem ends at rest."""
+        return bool(self.terms_of(FinalRest))
+
+    def replace(self, **changes: Any) -> Problem:
+        """A copy with fields replaced (unknown names refused with a suggestion)."""
+        names = {f.name for f in fields(self)}
+        for k in changes:
+            if k not in names:
+                hint = closest(k, names)
+                raise OCPError("is not a field of Problem", field=k, value=changes[k],
+                               valid=", ".join(sorted(names)),
+                               hint=f"did you mean {hint!r}?" if hint else None)
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def check_against_model(problem: Problem, model, muscles) -> None:
+    """Check the problem's names and sizes against a loaded model and muscle set."""
+    src = problem.source
+    joints = set(model.joint_names)
+    frames = set(model.frame_names)
+    for t in problem.torques:
+        if t.joint not in joints:
+            hint = closest(t.joint, joints)
+            raise OCPError("the model has no such joint", file=src, field="torques.joint",
+                           value=t.joint, valid=", ".join(sorted(joints)),
+                           hint=f"did you mean {hint!r}?" if hint else None)
+    for t in problem.terms:
+        frame = getattr(t, "frame", None)
+        if frame is not None and frame not in frames:
+            hint = closest(frame, frames)
+            raise OCPError("the model has no such frame", file=src,
+                           field=f"{type(t).__name__}.frame", value=frame,
+                           valid="a frame of the model",
+                           hint=f"did you mean {hint!r}?" if hint else None)
+        if isinstance(t, JointBounds):
+            for j in t.ranges:
+                if j not in joints:
+                    hint = closest(j, joints)
+                    raise OCPError("the model has no such joint", file=src,
+                                   field="joint_bounds.ranges", value=j,
+                                   valid=", ".join(sorted(joints)),
+                                   hint=f"did you mean {hint!r}?" if hint else None)
+        if isinstance(t, FinalConfiguration):
+            if len(t.configuration) != model.nq:
+                raise OCPError(f"the model has nq = {model.nq}", file=src,
+                               field="final.configuration", value=len(t.configuration),
+                               valid=f"{model.nq} numbers")
+            for j in t.joints or ():
+                if j not in joints:
+                    raise OCPError("the model has no such joint", file=src,
+                                   field="final.joints", value=j,
+                                   valid=", ".join(sorted(joints)))
+    st = problem.start
+    if st.configuration is not None and len(st.configuration) != model.nq:
+        raise OCPError(f"the model has nq = {model.nq}", file=src, field="start.configuration",
+                       value=len(st.configuration), valid=f"{model.nq} numbers")
+    if st.velocity is not None and len(st.velocity) != model.nv:
+        raise OCPError(f"the model has nv = {model.nv}", file=src, field="start.velocity",
+                       value=len(st.velocity), valid=f"{model.nv} numbers")
+    nm = len(muscles) if muscles is not None else 0
+    act = problem.guess.activation
+    if isinstance(act, tuple) and len(act) != nm:
+        raise OCPError(f"the muscle set has {nm} muscles", file=src, field="guess.activation",
+                       value=list(act), valid=f"{nm} activations")
+    if isinstance(act, dict):
+        names = set(muscles.names) if nm else set()
+        for k in act:
+            if k not in names:
+                hint = closest(k, names)
+                raise OCPError("the muscle set has no such muscle", file=src,
+                               field="guess.activation", value=k, valid=", ".join(sorted(names)),
+                               hint=f"did you mean {hint!r}?" if hint else None)
+    if nm == 0:
+        for k, w in problem.objective.items():
+            if w > 0 and k in ("forces", "activations", "stress", "weighted"):
+                raise OCPError("the objective weighs muscle terms but the problem has no "
+                               "muscles", file=src, field=f"objective.{k}", value=w,
+                               valid="torque terms (e.g. 'torques') for a torque-driven problem")

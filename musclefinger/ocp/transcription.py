@@ -1,0 +1,461 @@
+"""DMOCC transcription: a :class:`~.problem.Problem` as a sparse NLP (paper section 6).
+
+The constraints are the equations of the forward variational integrator, from the same
+:class:`~musclefinger.dynamics.discrete.DiscreteMechanics` (discrete Lagrangian, forces and
+muscle model), so the optimum is a trajectory of the discrete forced mechanics.
+
+Decision variables, node by node (``w_n``, each scaled to order one):
+
+* ``d_n`` (nv): the configuration on the Lie group, ``q_n = integrate(r_n, d_n)`` in a
+  local chart about a reference ``r_n`` (the initial guess), so every iterate is on the
+  group and quaternions stay unit to round-off; ``d_0 = 0`` with ``r_0`` the start;
+* per muscle: the SEC elongation ``dl_SEC / 1 mm`` (the CC elongation follows from eq. 20,
+  ``dl_CC = l_MTC(q) - dl_SEC - l_m``; with the SEC elongation as the variable the muscle
+  force depends on that variable alone), the CC velocity ``v_CC / |v_max|`` and the
+  activation ``A in [A0, 1]``;
+* per actuated degree of freedom: the torque over its larger bound.
+
+The references ``r_n`` and the step h are parameters of the NLP, not constants, so one
+built NLP serves every guess, warm start and step.
+
+Constraints (stage functions of one to three consecutive nodes, mapped over the horizon):
+
+* start: the discrete Legendre transform ``p-_0 = -D1 L_d(q_0, q_1) - h/2 (Q_0 + tau_0)``
+  equals ``M(q_0) v(0)`` (zero at rest);
+* the forced discrete Euler-Lagrange equations (eq. 8) at every interior node,
+  ``D2 L_d(q_{n-1}, q_n) + D1 L_d(q_n, q_{n+1}) + h (Q_n + tau_n) = 0``, with the trapezoidal
+  discrete forces ``f-_n = f+_n = h/2 (Q_n + tau_n)`` (eq. 6) of muscles and actuators;
+* the muscle force balance (13) at every node and the trapezoidal rule (22) on every
+  interval, the muscle starting isometric (``v_CC(0) = 0``); activations changing no faster
+  than eq. (14) allows (optional);
+* the terms of the problem: frame targets at the final node, final rest ``p+_N = 0``, a
+  final configuration, joint bounds and frame path bounds at every node after the first.
+
+Scaling: the DEL rows by ``h tau_scale`` (:func:`generalized_force_scale`), the muscle rows
+by F_im and |v_max|, frame positions by a length of the model (1 % of the frame's reach,
+at least 1 mm), so that constraint violations and multipliers are of order one.
+
+The derivatives IPOPT needs are assembled from per-stage sparse Jacobians and Hessians
+(:mod:`.assembly`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from ..dynamics.discrete import DiscreteMechanics
+from ..errors import OCPError
+from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
+from .objectives import Node, Scales, get_objective
+from .problem import (
+    FinalConfiguration,
+    FrameTarget,
+    FramePathBounds,
+    JointBounds,
+    Problem,
+    check_against_model,
+)
+
+__all__ = ["Transcription", "Block", "generalized_force_scale", "SEC_SCALE_M"]
+
+#: Scale of the SEC elongation variable [m] (the SEC works over about 1 mm).
+SEC_SCALE_M = 1e-3
+
+
+def generalized_force_scale(model, muscles, torque_bounds: np.ndarray | None = None) -> float:
+    """A generalised-force scale of the model [N m]: gravity, muscle reach and actuators.
+
+    ``max|g(q_neutral)| + sum_k F_im,k max_j |r_kj| + max|tau_bounds|`` (``r`` the moment
+    arms at the neutral configuration); 1 when all are zero.
+    """
+    data = model.pin.createData()
+    g0 = pin.computeGeneralizedGravity(model.pin, data, model.neutral())
+    total = float(np.max(np.abs(g0), initial=0.0))
+    if muscles is not None and len(muscles):
+        arms = np.abs(muscles.moment_arms(model.neutral()))
+        f_im = np.array([m.hill.f_im_n for m in muscles.muscles])
+        total += float(f_im @ arms.max(axis=1))
+    if torque_bounds is not None and np.size(torque_bounds):
+        total += float(np.max(np.abs(torque_bounds)))
+    return total if total > 0 and math.isfinite(total) else 1.0
+
+
+@dataclass(frozen=True)
+class Block:
+    """A family of constraint rows: one stage function mapped over consecutive nodes.
+
+    ``fn(w_first, ..., w_first+span-1, r_first, ..., r_first+span-1, h)`` gives ``m`` rows
+    for each of ``count`` stages starting at node ``first``; rows ``row0 ..``.
+    """
+
+    name: str
+    fn: ca.Function
+    first: int
+    span: int
+    count: int
+    row0: int
+    m: int
+    lower: np.ndarray
+    upper: np.ndarray
+    linear: bool = False
+
+
+class Transcription:
+    """The NLP of one problem on one model and muscle set, built once.
+
+    Attributes
+    ----------
+    nw:
+        Variables per node; the NLP has ``nw (N + 1)`` variables, ordered node by node.
+    blocks:
+        The constraint families (:class:`Block`), in row order.
+    layout:
+        Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau``.
+    """
+
+    def __init__(self, problem: Problem, model, muscles, *, sym=None) -> None:
+        from ..symbolic import SymbolicModel
+
+        nm = len(muscles) if muscles is not None else 0
+        check_against_model(problem, model, muscles if nm else None)
+        self.problem, self.model = problem, model
+        self.muscles = muscles if nm else None
+        self.sym = sym or SymbolicModel(model.pin)
+        self.dm = DiscreteMechanics(self.sym, self.muscles, smooth=problem.muscle.smooth)
+        self.nq, self.nv, self.nm = model.nq, model.nv, nm
+        self.N = problem.horizon.nodes - 1
+        self.h = problem.horizon.dt_s
+        self._actuators()
+        self.tau_scale = generalized_force_scale(model, self.muscles, self.tau_unit)
+        hills = [m.hill for m in self.muscles.muscles] if nm else []
+        self.v_scale = np.array([abs(p.v_max_m_s) for p in hills])
+        self.a0 = np.array([p.a0 for p in hills])
+        self.l_m = np.array([p.l_m_m for p in hills])
+        self.f_im = np.array([p.f_im_n for p in hills])
+        self.pcsa = np.array([p.pcsa_m2 for p in hills])
+        self.tau_s = np.array([p.tau_s for p in hills])
+        nv, nu = self.nv, self.nu
+        self.layout = {"d": slice(0, nv), "sec": slice(nv, nv + nm),
+                       "vcc": slice(nv + nm, nv + 2 * nm), "act": slice(nv + 2 * nm, nv + 3 * nm),
+                       "tau": slice(nv + 3 * nm, nv + 3 * nm + nu)}
+        self.nw = nv + 3 * nm + nu
+        self.q_start = self._start_configuration()
+        self._symbols()
+        self.blocks = self._blocks()
+        self.ng = sum(b.m * b.count for b in self.blocks)
+        self._objective()
+
+    # ----------------------------------------------------------------------------------
+    def _actuators(self) -> None:
+        mdl = self.model.pin
+        dofs, lo, hi = [], [], []
+        for act in self.problem.torques:
+            jid = self.model.joint_id(act.joint)
+            j = mdl.joints[jid]
+            a, b = act.bounds(j.nv)
+            dofs.extend(range(j.idx_v, j.idx_v + j.nv))
+            lo.extend(a)
+            hi.extend(b)
+        self.actuated_dofs = np.array(dofs, dtype=int)
+        self.nu = len(dofs)
+        self.tau_lower, self.tau_upper = np.array(lo), np.array(hi)
+        self.tau_unit = np.maximum(np.abs(self.tau_lower), np.abs(self.tau_upper)) \
+            if self.nu else np.zeros(0)
+        self.tau_unit = np.where(self.tau_unit > 0, self.tau_unit, 1.0)
+        sel = np.zeros((self.nv, self.nu))
+        sel[self.actuated_dofs, np.arange(self.nu)] = 1.0
+        self.selection = sel
+
+    def _start_configuration(self) -> np.ndarray:
+        st = self.problem.start
+        if st.configuration is None:
+            return self.model.neutral()
+        q = np.asarray(st.configuration, dtype=float)
+        if not pin.isNormalized(self.model.pin, q, 1e-9):
+            raise OCPError("the start configuration is not on the configuration group (a "
+                           "quaternion is not of unit norm)", file=self.problem.source,
+                           field="start.configuration", value=list(q),
+                           valid="unit quaternions for spherical and free-flyer joints")
+        return q
+
+    def length_scale(self, frame: str) -> float:
+        """Scale of a frame's position rows [m]: 1 % of its reach, at least 1 mm."""
+        mdl = self.model.pin
+        data = mdl.createData()
+        q = self.model.neutral()
+        pin.framesForwardKinematics(mdl, data, q)
+        fid = self.model.frame_id(frame)
+        parent = mdl.frames[fid].parentJoint
+        root = parent
+        while root and mdl.parents[root] != 0:
+            root = mdl.parents[root]
+        origin = data.oMi[root].translation if root else np.zeros(3)
+        reach = float(np.linalg.norm(data.oMf[fid].translation - origin))
+        return max(1e-3, 0.01 * reach)
+
+    # ----------------------------------------------------------------------------------
+    def _symbols(self) -> None:
+        """Node symbols and the node unpacking shared by every stage function."""
+        self.h_sym = ca.SX.sym("h")
+        self._w = [ca.SX.sym(f"w{a}", self.nw) for a in range(3)]
+        self._r = [ca.SX.sym(f"r{a}", self.nq) for a in range(3)]
+        self._nodes = [self._unpack(w, r) for w, r in zip(self._w, self._r, strict=True)]
+
+    def _unpack(self, w, r) -> dict[str, Any]:
+        lay, dm = self.layout, self.dm
+        q = self.sym.integrate(r, w[lay["d"]])
+        out = {"q": q, "act": w[lay["act"]],
+               "tau": ca.DM(self.tau_unit) * w[lay["tau"]] if self.nu else ca.SX.zeros(0)}
+        if self.nm:
+            dl_sec = SEC_SCALE_M * w[lay["sec"]]
+            hills = [m.hill for m in self.muscles.muscles]
+            smooth = self.problem.muscle.smooth
+            force = ca.vertcat(*[sec_force(dl_sec[k], p, smooth) for k, p in enumerate(hills)])
+            l_mtc = dm.muscle_lengths(q)
+            out.update(dl_sec=dl_sec, force=force, l_mtc=l_mtc,
+                       dl_cc=l_mtc - dl_sec - ca.DM(self.l_m),
+                       vcc=ca.DM(self.v_scale) * w[lay["vcc"]])
+            out["Q"] = dm.muscle_force_map(q, force)
+        else:
+            out.update(dl_sec=ca.SX.zeros(0), force=ca.SX.zeros(0), l_mtc=ca.SX.zeros(0),
+                       dl_cc=ca.SX.zeros(0), vcc=ca.SX.zeros(0), Q=ca.SX.zeros(self.nv))
+        if self.nu:
+            out["Q"] = out["Q"] + ca.mtimes(ca.DM(self.selection), out["tau"])
+        return out
+
+    def _stage(self, name: str, span: int, expr) -> ca.Function:
+        return ca.Function(name, [*self._w[:span], *self._r[:span], self.h_sym], [expr])
+
+    def _blocks(self) -> list[Block]:
+        p, dm, h, N = self.problem, self.dm, self.h_sym, self.N
+        a, b, c = self._nodes
+        ps = h * self.tau_scale
+        rows: list[Block] = []
+
+        def add(name, span, expr, count, first, lo, hi, linear=False):
+            fn = self._stage(name, span, expr)
+            m = fn.size1_out(0)
+            lo = np.broadcast_to(np.asarray(lo, dtype=float), (m,)).copy()
+            hi = np.broadcast_to(np.asarray(hi, dtype=float), (m,)).copy()
+            row0 = sum(x.m * x.count for x in rows)
+            rows.append(Block(name, fn, first, span, count, row0, m, lo, hi, linear))
+
+        # start: p-_0 = M(q_0) v(0)
+        p_start = np.zeros(self.nv)
+        if p.start.velocity is not None:
+            mdl = self.model.pin
+            mass = pin.crba(mdl, mdl.createData(), self.q_start)
+            mass = np.triu(mass) + np.triu(mass, 1).T
+            p_start = mass @ np.asarray(p.start.velocity)
+        self.p_start = p_start
+        p0 = -dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"]
+        add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
+            p_start / (self.h * self.tau_scale))
+        r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
+        add("del", 3, r8 / ps, N - 1, 0, 0.0, 0.0)
+        if self.nm:
+            hills = [m.hill for m in self.muscles.muscles]
+            smooth = p.muscle.smooth
+            if p.muscle.rule == "trapezoid":
+                tr = ca.vertcat(*[trapezoidal_residual(a["dl_cc"][k], b["dl_cc"][k],
+                                                       a["vcc"][k], b["vcc"][k], h,
+                                                       scale_m_s=self.v_scale[k])
+                                  for k in range(self.nm)])
+            else:  # backward Euler: (dl1 - dl0) / h = v1
+                tr = ((b["dl_cc"] - a["dl_cc"]) / h - b["vcc"]) / ca.DM(self.v_scale)
+            add("trapezoid", 2, tr, N, 0, 0.0, 0.0)
+            fb = ca.vertcat(*[force_balance_residual(a["l_mtc"][k], a["dl_cc"][k], a["vcc"][k],
+                                                     a["act"][k], hp, smooth, regularize=True)
+                              for k, hp in enumerate(hills)])
+            add("force_balance", 1, fb, N + 1, 0, 0.0, 0.0)
+            if p.muscle.rate_limit:
+                # |A(n+1) - A(n)| tau / h <= 1: scaled so that the slack of a constant
+                # activation is 1 (unscaled, a slack of h/tau ~ 3e-3 makes IPOPT's barrier
+                # term dominate the objective by orders of magnitude)
+                lay = self.layout["act"]
+                rate = (self._w[1][lay] - self._w[0][lay]) * ca.DM(self.tau_s) / h
+                add("activation_rate", 2, rate, N, 0, -1.0, 1.0, linear=True)
+        if p.final_rest:
+            pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
+            add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0)
+        for k, t in enumerate(p.terms_of(FrameTarget)):
+            scale = self.length_scale(t.frame)
+            pos = self.sym.frame_position(t.frame)(a["q"])
+            expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
+            add(f"target_{k}_{t.frame}", 1, expr, 1, N, np.array(t.lower_m) / scale,
+                np.array(t.upper_m) / scale)
+        for k, t in enumerate(p.terms_of(FramePathBounds)):
+            scale = self.length_scale(t.frame)
+            pos = self.sym.frame_position(t.frame)(a["q"])
+            expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
+            add(f"path_{k}_{t.frame}", 1, expr, N, 1, np.array(t.lower_m) / scale,
+                np.array(t.upper_m) / scale)
+        for t in p.terms_of(FinalConfiguration):
+            expr, idx = self._final_configuration(t, a["q"])
+            tol = t.tolerance
+            add("final_configuration", 1, expr, 1, N, -tol * np.ones(idx), tol * np.ones(idx))
+        bounds = p.terms_of(JointBounds)
+        if bounds:
+            f, lo, hi, names = self._joint_angles(bounds[0])
+            self.bounded_joints = names
+            if names:
+                add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi)
+        else:
+            self.bounded_joints = []
+        self._angle_fn = getattr(self, "_angle_fn", None)
+        return rows
+
+    def _final_configuration(self, t: FinalConfiguration, q):
+        target = np.asarray(t.configuration, dtype=float)
+        if not pin.isNormalized(self.model.pin, target, 1e-9):
+            raise OCPError("the final configuration is not on the configuration group",
+                           file=self.problem.source, field="final.configuration",
+                           value=list(target), valid="unit quaternions")
+        diff = self.sym.difference(ca.DM(target), q)
+        if t.joints is None:
+            return diff, self.nv
+        idx = []
+        for name in t.joints:
+            sl = self.model.joint_tangent_slices()[name]
+            idx.extend(range(sl.start, sl.stop))
+        return ca.vertcat(*[diff[i] for i in idx]), len(idx)
+
+    def _joint_angles(self, jb: JointBounds):
+        """(function q -> bounded angles, lower, upper, joint names)."""
+        q = ca.SX.sym("q", self.nq)
+        mdl = self.model.pin
+        bounds: dict[str, tuple[float, float]] = {}
+        if jb.source == "model":
+            for i in range(1, mdl.njoints):
+                j = mdl.joints[i]
+                if j.nq == 1 and j.nv == 1:  # revolute (bounded) and prismatic joints
+                    lo_i = float(mdl.lowerPositionLimit[j.idx_q])
+                    hi_i = float(mdl.upperPositionLimit[j.idx_q])
+                    if math.isfinite(lo_i) and math.isfinite(hi_i) and lo_i < hi_i \
+                            and abs(lo_i) < 1e10 and abs(hi_i) < 1e10:
+                        bounds[mdl.names[i]] = (lo_i, hi_i)
+            for ball in self.model.fused:
+                rev = self.model.unfused
+                jid = rev.getJointId(ball.revolute_joints[1])
+                iq = rev.joints[jid].idx_q
+                bounds[ball.name] = (float(rev.lowerPositionLimit[iq]),
+                                     float(rev.upperPositionLimit[iq]))
+        bounds.update(jb.ranges)
+        exprs, lo, hi, names = [], [], [], []
+        for name, (lo_i, hi_i) in bounds.items():
+            jid = self.model.joint_id(name)
+            j = mdl.joints[jid]
+            if j.nq == 4 and j.nv == 3:  # spherical
+                if mdl.parents[jid] != 0:
+                    raise OCPError("angle bounds on a spherical joint need it on the base",
+                                   field=f"joint_bounds.{name}", value=name,
+                                   valid="a spherical joint whose parent is the universe")
+                rot = self.sym.joint_placement(name)(q)[0]
+                rel = ca.mtimes(mdl.jointPlacements[jid].rotation.T, rot)
+                exprs.append(ca.atan2(rel[0, 2], rel[0, 0]))  # flexion about y
+            elif j.nq == 1 and j.nv == 1:
+                exprs.append(q[j.idx_q])
+            else:
+                raise OCPError("joint bounds are supported on revolute, prismatic and base "
+                               "spherical joints", field=f"joint_bounds.{name}",
+                               value=j.shortname(), valid="revolute, prismatic, spherical")
+            lo.append(lo_i)
+            hi.append(hi_i)
+            names.append(name)
+        if not exprs:
+            return None, np.zeros(0), np.zeros(0), []
+        f = ca.Function("joint_angles", [q], [ca.vertcat(*exprs)])
+        self._angle_fn = f
+        return f, np.array(lo), np.array(hi), names
+
+    # ----------------------------------------------------------------------------------
+    def scales(self) -> Scales:
+        """Constants for the objectives' nominal scales."""
+        return Scales(self.f_im, self.pcsa, self.tau_unit)
+
+    def _objective(self) -> None:
+        """The node integrand ``sum_k w_k phi_k / (T scale_k)`` and its unscaled parts."""
+        a = self._nodes[0]
+        node = Node(a["q"], a["dl_cc"], a["vcc"], a["act"], a["force"], ca.DM(self.f_im),
+                    ca.DM(self.pcsa), a["tau"])
+        T = self.problem.horizon.duration_s
+        total = 0
+        self.objective_terms: dict[str, ca.Function] = {}
+        self.objective_scales: dict[str, float] = {}
+        scales = self.scales()
+        for name, weight in self.problem.objective.items():
+            obj = get_objective(name)
+            try:
+                phi = obj.integrand(node)
+            except (RuntimeError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                raise OCPError(f"objective {name!r} could not be built: {exc}",
+                               field="objective", value=name) from exc
+            phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
+            if phi.numel() != 1:
+                raise OCPError("an objective's integrand must be a scalar", field="objective",
+                               value=name, valid="an expression of one value")
+            scale = obj.nominal(scales)
+            self.objective_scales[name] = scale
+            self.objective_terms[name] = ca.Function(f"phi_{name}", [self._w[0], self._r[0]],
+                                                     [phi])
+            if weight > 0:
+                total = total + (weight / (T * scale)) * phi
+        self.phi = self._stage("objective", 1, ca.SX(total))
+        # trapezoidal weights of the node integrand
+        wq = np.ones(self.N + 1)
+        wq[0] = wq[-1] = 0.5
+        self.quadrature = wq
+
+    # ----------------------------------------------------------------------------------
+    def unpack_function(self) -> ca.Function:
+        """(w, r) -> (q, dl_CC, v_CC, A, tau, F_MTC, l_MTC) at one node."""
+        a = self._nodes[0]
+        return ca.Function("unpack_node", [self._w[0], self._r[0]],
+                           [a["q"], a["dl_cc"], a["vcc"], a["act"], a["tau"], a["force"],
+                            a["l_mtc"]])
+
+    def variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx) of the node-major variable vector."""
+        N, lay = self.N, self.layout
+        lbx = np.full((self.nw, N + 1), -np.inf)
+        ubx = np.full((self.nw, N + 1), np.inf)
+        lbx[lay["d"], 0] = ubx[lay["d"], 0] = 0.0
+        if self.nm:
+            lbx[lay["vcc"], 0] = ubx[lay["vcc"], 0] = 0.0
+            lbx[lay["act"], :] = self.a0[:, None]
+            ubx[lay["act"], :] = 1.0
+        if self.nu:
+            lbx[lay["tau"], :] = (self.tau_lower / self.tau_unit)[:, None]
+            ubx[lay["tau"], :] = (self.tau_upper / self.tau_unit)[:, None]
+        return lbx.ravel("F"), ubx.ravel("F")
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lbg, ubg) in row order."""
+        lo = [np.tile(b.lower, b.count) for b in self.blocks]
+        hi = [np.tile(b.upper, b.count) for b in self.blocks]
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def start_point(self, q: np.ndarray, dl_cc: np.ndarray, v_cc: np.ndarray,
+                    act: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x0, references) of a guess given node by node (rows are nodes)."""
+        N, lay = self.N, self.layout
+        x0 = np.zeros((self.nw, N + 1))
+        ref = np.array(q, dtype=float).T.copy()  # nq x (N+1)
+        ref[:, 0] = self.q_start
+        if self.nm:
+            l_mtc = np.asarray(self.dm.muscle_lengths.map(N + 1)(ca.DM(ref)))
+            x0[lay["sec"]] = (l_mtc - dl_cc.T - self.l_m[:, None]) / SEC_SCALE_M
+            x0[lay["vcc"]] = v_cc.T / self.v_scale[:, None]
+            x0[lay["vcc"], 0] = 0.0
+            x0[lay["act"]] = np.clip(act.T, self.a0[:, None], 1.0)
+        if self.nu:
+            x0[lay["tau"]] = np.clip(tau.T / self.tau_unit[:, None],
+                                     (self.tau_lower / self.tau_unit)[:, None],
+                                     (self.tau_upper / self.tau_unit)[:, None])
+        return x0.ravel("F"), ref
