@@ -57,7 +57,7 @@ __all__ = [
     "example_robot_urdf",
 ]
 
-BUNDLED = ("finger", "arm")
+BUNDLED = ("finger", "arm", "cartpole", "double_pendulum")
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
 _TOL = 1e-9
 ROBOTS_HINT = "install the optional extra: pip install 'musclefinger[robots]'"

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -198,6 +199,7 @@ class UrdfWriter:
         xyz: tuple[float, float, float] = (0.0, 0.0, 0.0),
         axis: tuple[float, float, float] | None = None,
         limits: tuple[float, float] | None = None,
+        effort: float = 100.0,
     ) -> None:
         out = [
             f'  <joint name="{name}" type="{kind}">',
@@ -210,7 +212,7 @@ class UrdfWriter:
         if limits is not None:
             out.append(
                 f'    <limit lower="{_f(limits[0])}" upper="{_f(limits[1])}"'
-                ' effort="100" velocity="100"/>'
+                f' effort="{_f(effort)}" velocity="100"/>'
             )
         out.append("  </joint>")
         self.lines += out
@@ -375,21 +377,27 @@ def generate() -> dict[str, str]:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=OUT_DIR, help="output folder")
+def run_generator(files: Callable[[], dict[str, str]], out_dir: Path, description: str,
+                  argv: list[str] | None = None) -> int:
+    """Command line of a model generator: write ``files()`` under ``--out``, or ``--check``."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--out", type=Path, default=out_dir, help="output folder")
     ap.add_argument("--check", action="store_true",
                     help="only compare with the files on disk; exit 1 if they differ")
     args = ap.parse_args(argv)
     from musclefinger.results import sync_generated
 
-    changed = sync_generated(generate(), args.out, check=args.check)
+    changed = sync_generated(files(), args.out, check=args.check)
     if args.check and changed:
         print("differs from the generator: " + ", ".join(changed), file=sys.stderr)
         return 1
     for rel in [] if args.check else changed:
         print(f"wrote {args.out / rel}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_generator(generate, OUT_DIR, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":
