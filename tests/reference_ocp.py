@@ -346,6 +346,29 @@ def control_at(sol: dict, t: float) -> np.ndarray:
         (2.0 * s * (s - 0.5)) * c
 
 
+def state_at(sol: dict, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The collocation state (q, v) at time t: the cubic Hermite interpolant of the interval.
+
+    Through x_k, x_k+1 with slopes f_k, f_k+1 (f from the closed-form dynamics); it takes
+    the value x_m at the midpoint exactly, by the collocation constraint.
+    """
+    p = PROBLEMS[sol["problem"]]
+    N, T = sol["n_intervals"], sol["T"]
+    h = T / N
+    k = min(max(int(math.floor(t / h)), 0), N - 1)
+    s = (t - k * h) / h
+
+    def xf(j):
+        x = np.concatenate([sol["q"][j], sol["v"][j]])
+        acc = forward_dynamics(p.system, x[:2], x[2:], p.tau(sol["u"][j]))
+        return x, np.concatenate([x[2:], acc])
+
+    (x0, f0), (x1, f1) = xf(k), xf(k + 1)
+    x = ((2 * s**3 - 3 * s**2 + 1) * x0 + (s**3 - 2 * s**2 + s) * h * f0
+         + (-2 * s**3 + 3 * s**2) * x1 + (s**3 - s**2) * h * f1)
+    return x[:2], x[2:]
+
+
 def reintegrate(sol: dict, pin_model, *, rtol: float = 1e-11, atol: float = 1e-11) -> dict:
     """Re-integrate the collocation controls on a Pinocchio model (``pin.aba``).
 

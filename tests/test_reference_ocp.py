@@ -120,7 +120,7 @@ def test_closed_form_matches_pinocchio(name):
         worst["Cv+g"] = max(worst["Cv+g"], _rel(cv + g, nle))
         worst["g"] = max(worst["g"], _rel(g, grav))
         worst["aba"] = max(worst["aba"], _rel(mine, acc))
-        # the Coriolis term alone: rnea at zero gravity-free difference
+        # the velocity term alone: rnea(q, v, 0) - rnea(q, 0, 0)
         np.testing.assert_allclose(cv, nle - grav, rtol=1e-11, atol=1e-12)
     assert max(worst.values()) < 1e-12, worst
 
@@ -218,3 +218,16 @@ def test_control_interpolant_passes_through_the_collocation_values(solutions):
         np.testing.assert_allclose(ref.control_at(s, s["t"][k]), s["u"][k], atol=1e-12)
         np.testing.assert_allclose(ref.control_at(s, s["t_mid"][k]), s["u_mid"][k], atol=1e-12)
     np.testing.assert_allclose(ref.control_at(s, s["T"]), s["u"][-1], atol=1e-12)
+
+
+def test_state_interpolant_hits_nodes_and_midpoints(solutions):
+    s = solutions["cartpole", 40]
+    for k in (0, 13, 39):
+        q, v = ref.state_at(s, s["t"][k])
+        np.testing.assert_allclose(q, s["q"][k], atol=1e-12)
+        np.testing.assert_allclose(v, s["v"][k], atol=1e-12)
+        q, v = ref.state_at(s, s["t_mid"][k])
+        np.testing.assert_allclose(q, s["q_mid"][k], atol=1e-8)
+        np.testing.assert_allclose(v, s["v_mid"][k], atol=1e-8)
+    q, v = ref.state_at(s, s["T"])
+    np.testing.assert_allclose(q, ref.PROBLEMS["cartpole"].qT, atol=1e-12)
