@@ -303,6 +303,7 @@ class DMOCC:
         t0 = time.perf_counter()
         self.problem = problem
         self.model = model
+        self.compiled = False
         self.tr = Transcription(problem, model, muscles, sym=sym)
         self.muscles = self.tr.muscles
         self.sym = self.tr.sym
@@ -317,17 +318,12 @@ class DMOCC:
         mode = self.problem.solver.compile
         if mode is False:
             return None
-        from ..dynamics.variational import compiled_function, has_compiler
-
-        if not has_compiler():
-            return None
+        from .compile import compile_stage_functions
 
         def compile_all(fns: list[ca.Function]) -> list[ca.Function]:
-            out = []
-            for fn in fns:
-                c = compiled_function(fn, cached_only=(mode == "auto"))
-                out.append(c if c is not None else fn)
-            return out
+            out = compile_stage_functions(fns)
+            self.compiled = out is not None
+            return out if out is not None else fns
 
         return compile_all
 

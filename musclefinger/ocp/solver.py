@@ -134,12 +134,17 @@ def _ipopt(fns: NLPFunctions, hessian: str, opts: SolverOptions, cb, log: str,
         "ipopt.file_print_level": 5,
         "ipopt.output_file": log,
         "print_time": False,
+        "calc_lam_p": False,  # no sensitivities w.r.t. the parameters (references, step)
         "ipopt.max_iter": int(opts.max_iter),
         "ipopt.tol": tol,
         "ipopt.constr_viol_tol": min(tol, 1e-9) if hessian != "gauss-newton-phase" else tol,
         "ipopt.linear_solver": "mumps",
         "ipopt.hessian_approximation": "exact",
         "ipopt.mu_strategy": "monotone",
+        # the guesses satisfy the dynamics: start the barrier low, or its log terms
+        # (bounds on activations and torques) outweigh the objective by orders of
+        # magnitude and the first iterations leave the feasible region
+        "ipopt.mu_init": 1e-3,
         "ipopt.sb": "yes",
         "iteration_callback": cb,
         "grad_f": fns.grad_f,

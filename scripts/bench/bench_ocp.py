@@ -1,70 +1,191 @@
-"""Benchmark the DMOCC grasp: wall time, IPOPT iterations and time per iteration vs nodes.
+"""Benchmark battery of the DMOCC: status, iterations, restorations and times per problem.
 
-Prints one JSON object. For each N (default 50 and 500 nodes) the problem is the grasp on
-the bundled finger at dt = 2e-4 s with a target 3 mm beyond (in flexion) the fingertip
-position of the forward-simulation guess, so every size is feasible and comparable. The
-growth of the time per iteration with N is fitted as t ~ N^k (k = 1: linear).
+Prints one JSON object (and writes it with ``--out``). Each problem of the battery is
+built, solved and verified; per problem the record holds the solver's status, IPOPT
+iterations, restoration-phase iterations, build / solve / verification wall times, the
+time in function evaluations against the rest (linear algebra), the objective and the
+verification numbers. Build times are measured cold (first build in this process, which
+compiles the stage functions unless they are cached) and warm (a second build).
 
-    python scripts/bench/bench_ocp.py            # N = 50, 500
-    python scripts/bench/bench_ocp.py --nodes 50 100 200
+The battery (``--battery full``, the default; ``--battery quick`` for a short run):
+
+* the grasp (the bundled ``grasp.toml``, T = 0.05 s) at N = 26, 51, 101, 201, 501 nodes;
+* a 5 x 5 grid of fingertip targets (2 mm boxes) across the finger's reachable workspace
+  at N = 51;
+* each registered muscle objective on the grasp at N = 51;
+* rest-to-rest on a four-muscle finger (the bundled finger plus a central-slip-like
+  extensor inserting on the medial phalanx), where it is feasible;
+* torque-driven swing-ups: the cart-pole (T = 2 s) and the double pendulum (T = 1 s),
+  rest to rest.
+
+    python scripts/bench/bench_ocp.py                       # the whole battery
+    python scripts/bench/bench_ocp.py --battery quick       # grasp N = 26, 51; swing-ups
+    python scripts/bench/bench_ocp.py --only grasp_N51 --print-level 5
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import platform
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 import musclefinger as mf
-from musclefinger.ocp import DMOCC, GraspProblem
+from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+from musclefinger.ocp.objectives import objective_names
+from musclefinger.ocp.problem import (
+    FinalConfiguration,
+    FinalRest,
+    Guess,
+    Horizon,
+    JointBounds,
+    Problem,
+    SolverOptions,
+    TorqueActuator,
+)
+
+GRASP_T_S = 0.05
 
 
-def prepare(nodes: int, dt_s: float = 2e-4, shift_m: float = 3e-3, compile=False):
-    model = mf.load_model("finger")
-    muscles = mf.load_muscles(model, "finger")
-    guess_act = (0.3, 0.3, 0.05)
-    probe = GraspProblem(nodes=nodes, dt_s=dt_s, guess_activation=guess_act, print_level=0)
-    guess = DMOCC(model, muscles, probe).initial_guess()
-    tip = guess.fingertip_m[-1]
-    box = (tip[0] - shift_m - 2e-3, tip[0] - shift_m + 2e-3,
-           tip[2] - shift_m - 2e-3, tip[2] - shift_m + 2e-3)
-    problem = GraspProblem(nodes=nodes, dt_s=dt_s, guess_activation=guess_act,
-                           target_box_m=box, print_level=0, compile=compile)
-    return model, muscles, problem, guess
+def grasp(nodes: int, **changes) -> Problem:
+    """The default grasp at ``nodes`` nodes over T = 0.05 s."""
+    return replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1), **changes)
+                   .to_problem(), name=f"grasp_N{nodes}")
 
 
-def run(nodes: int, compile=False) -> dict:
-    model, muscles, problem, guess = prepare(nodes, compile=compile)
+def target_grid(n: int = 5) -> list[tuple[float, float]]:
+    """Fingertip target centres (x, z) [m] across the reachable workspace at T = 0.05 s.
+
+    A grid in the rectangle spanned between a light flexion (the guess at 40 % activation
+    reaches about (0.087, -0.030) m) and the paper's forward experiment's end point
+    (flexors fully on: about (0.068, -0.045) m).
+    """
+    xs = np.linspace(0.068, 0.086, n)
+    zs = np.linspace(-0.046, -0.028, n)
+    return [(float(x), float(z)) for z in zs for x in xs]
+
+
+def swingup(which: str, nodes: int | None = None) -> Problem:
+    """Torque-driven rest-to-rest swing-up of the bundled cart-pole or double pendulum."""
+    if which == "cartpole":
+        nodes = nodes or 201
+        return Problem(model="cartpole", torques=(TorqueActuator("slider", -20.0, 20.0),),
+                       horizon=Horizon(nodes, 2.0 / (nodes - 1)),
+                       terms=(FinalConfiguration((0.0, math.pi)), FinalRest(),
+                              JointBounds("model")),
+                       objective={"torques": 1.0}, guess=Guess("interpolate"),
+                       name=f"cartpole_swingup_N{nodes}")
+    nodes = nodes or 101
+    return Problem(model="double_pendulum",
+                   torques=(TorqueActuator("shoulder", -20.0, 20.0),
+                            TorqueActuator("elbow", -20.0, 20.0)),
+                   horizon=Horizon(nodes, 1.0 / (nodes - 1)),
+                   terms=(FinalConfiguration((math.pi, 0.0)), FinalRest(), JointBounds("model")),
+                   objective={"torques": 1.0}, guess=Guess("interpolate"),
+                   name=f"double_pendulum_swingup_N{nodes}")
+
+
+def battery(kind: str = "full") -> list[Problem]:
+    """The problems of the battery."""
+    out = [grasp(26), grasp(51)]
+    if kind == "full":
+        out += [grasp(101), grasp(201), grasp(501)]
+        for k, (x, z) in enumerate(target_grid()):
+            p = GraspProblem(nodes=51, dt_s=GRASP_T_S / 50,
+                             target_box_m=(x - 1e-3, x + 1e-3, z - 1e-3, z + 1e-3))
+            out.append(replace(p.to_problem(), name=f"grid_{k // 5}{k % 5}"))
+        for name in objective_names():
+            if name in ("forces", "torques"):
+                continue
+            out.append(replace(GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, objective=name)
+                               .to_problem(), name=f"objective_{name}"))
+    out += [swingup("cartpole"), swingup("double_pendulum")]
+    return out
+
+
+def prepare(problem: Problem, print_level: int = 0, compile: bool | str = "auto"):
+    """Model, muscles and the problem with the benchmark's solver settings."""
+    from musclefinger.ocp.dmocc import load_problem_models
+
+    solver = replace(problem.solver, print_level=print_level, compile=compile)
+    problem = replace(problem, solver=solver)
+    model, muscles = load_problem_models(problem)
+    return model, muscles, problem
+
+
+def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") -> dict:
+    """Build (cold, then warm), solve and verify one problem; the record."""
+    model, muscles, problem = prepare(problem, print_level, compile)
+    t0 = time.perf_counter()
+    DMOCC(model, muscles, problem)
+    cold = time.perf_counter() - t0
     t0 = time.perf_counter()
     oc = DMOCC(model, muscles, problem)
+    warm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    guess = oc.initial_guess()
+    guess_time = time.perf_counter() - t0
     sol = oc.solve(guess)
-    total = time.perf_counter() - t0
+    s = sol.summary()
     it = max(sol.iterations, 1)
-    return {"nodes": nodes, "compiled_derivatives": bool(compile), "status": sol.status,
-            "success": sol.success,
-            "iterations": sol.iterations, "ipopt_wall_time_s": sol.wall_time_s,
-            "time_per_iteration_s": sol.wall_time_s / it,
-            "total_wall_time_s_incl_build_and_verify": total,
-            "del_residual_max": sol.verification["del_residual_max"]}
+    return {
+        "problem": problem.name, "nodes": problem.horizon.nodes, "dt_s": problem.horizon.dt_s,
+        "status": sol.status, "success": sol.success, "iterations": sol.iterations,
+        "restoration_iterations": sol.report.restoration_iterations,
+        "build_cold_s": cold, "build_warm_s": warm, "compiled": oc.compiled,
+        "guess_s": guess_time, "solve_s": sol.report.solve_time_s,
+        "time_per_iteration_s": sol.report.solve_time_s / it,
+        "function_evaluations_s": sol.report.function_time_s,
+        "linear_algebra_and_solver_s": max(sol.report.solve_time_s
+                                           - sol.report.function_time_s, 0.0),
+        "verify_s": sol.verify_time_s, "objective": sol.objective,
+        "initial_objective": sol.initial_objective,
+        "del_residual_max": s["del_residual_max"],
+        "final_momentum_max_rel": s["final_momentum_max_rel"],
+        "resim_gap": s.get("resim_gap_m"), "resim_fine_gap": s.get("resim_fine_gap_m"),
+        "verification_ok": s["verification_ok"],
+    }
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--nodes", type=int, nargs="+", default=[50, 500])
-    ap.add_argument("--compile", action="store_true",
-                    help="compile the stage derivatives (the first run pays the compile time)")
+    ap.add_argument("--battery", choices=("full", "quick"), default="full")
+    ap.add_argument("--only", nargs="+", default=None, help="problem names to run")
+    ap.add_argument("--print-level", type=int, default=0)
+    ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
+    ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
-    rows = [run(n, args.compile) for n in args.nodes]
-    out = {"benchmark": "dmocc_grasp", "dt_s": 2e-4, "runs": rows,
-           "targets": {"N=50 wall time": "< 1 s", "N=500 wall time": "< 10 s",
-                       "time per iteration": "linear in N"}}
-    if len(rows) >= 2:
-        n = np.array([r["nodes"] for r in rows], dtype=float)
-        t = np.array([r["time_per_iteration_s"] for r in rows])
+    comp = {"auto": "auto", "true": True, "false": False}[args.compile]
+    problems = battery(args.battery)
+    if args.only:
+        problems = [p for p in problems if p.name in args.only]
+    rows = []
+    for p in problems:
+        row = run(p, args.print_level, comp)
+        rows.append(row)
+        print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
+                                              "restoration_iterations", "solve_s")}),
+              flush=True)
+    grasp_rows = [r for r in rows if r["problem"].startswith("grasp_N")]
+    out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
+           "python": platform.python_version(), "runs": rows,
+           "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
+                       "build (warm)": "<= 0.3 s"}}
+    if len(grasp_rows) >= 2:
+        n = np.array([r["nodes"] for r in grasp_rows], dtype=float)
+        t = np.array([r["time_per_iteration_s"] for r in grasp_rows])
         out["time_per_iteration_growth_exponent"] = float(np.polyfit(np.log(n), np.log(t), 1)[0])
-    print(json.dumps(out, indent=2))
+    text = json.dumps(out, indent=2)
+    print(text)
+    if args.out is not None:
+        from musclefinger.results import atomic_write_json
+
+        atomic_write_json(args.out, out)
     return out
 
 
