@@ -205,7 +205,7 @@ def write_outputs(exp: Experiment, traj: Trajectory, out: Path, *, html: bool = 
     summary = summarize(exp, traj)
     files = ["trajectory.npz", "summary.json"]
     if plots:
-        from . import plots as pl
+        from .viz import plots as pl
 
         pl.plot_muscles(traj, out / "muscles.png",
                         title=f"{exp.name}: muscle quantities ({traj.integrator})")
@@ -218,7 +218,7 @@ def write_outputs(exp: Experiment, traj: Trajectory, out: Path, *, html: bool = 
             files.append("fingertip.png")
     if html:
         from .errors import ViewerError
-        from .viewer import write_animation_html
+        from .viz import write_animation_html
 
         try:
             write_animation_html(exp.model, exp.muscles, traj, out / "animation.html")

@@ -12,12 +12,18 @@ import math
 import os
 import tempfile
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ResultError
+from .errors import MuscleFingerError, ResultError
+
+if TYPE_CHECKING:
+    from .dynamics.trajectory import Trajectory
+    from .model import Model
+    from .muscles.path import MuscleSet
 
 __all__ = [
     "atomic_write_text",
@@ -28,6 +34,10 @@ __all__ = [
     "load_json",
     "to_jsonable",
     "sync_generated",
+    "check_target_box",
+    "model_identity",
+    "ResultScene",
+    "load_result",
 ]
 
 
@@ -132,3 +142,134 @@ def load_json(path: Path) -> dict:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ResultError(f"malformed JSON: {exc}", file=path) from exc
+
+
+# --------------------------------------------------------------------------------------
+# result folders for the viewer
+# --------------------------------------------------------------------------------------
+def check_target_box(box: Any, *, error: type[MuscleFingerError] = ResultError,
+                     **context: Any) -> tuple[float, float, float, float]:
+    """Return a target box ``(xmin, xmax, zmin, zmax)`` [m] as four floats.
+
+    Raises ``error`` (with ``context``, e.g. ``file=``) unless the box is four finite
+    numbers with ``xmin < xmax`` and ``zmin < zmax``.
+    """
+    valid = "(xmin, xmax, zmin, zmax) in metres, finite, with xmin < xmax and zmin < zmax"
+    try:
+        vals = tuple(float(v) for v in box)
+    except (TypeError, ValueError) as exc:
+        raise error("target_box must be four numbers", field="target_box", value=box,
+                    valid=valid, **context) from exc
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals) \
+            or not (vals[0] < vals[1] and vals[2] < vals[3]):
+        raise error("invalid target box", field="target_box", value=box, valid=valid,
+                    **context)
+    return vals  # type: ignore[return-value]
+
+
+def model_identity(model: Model) -> dict[str, Any]:
+    """Which model file a model was loaded from: ``name``, ``file`` and its ``sha256``.
+
+    ``file`` is the absolute path of the URDF (None for a model built in memory) and
+    ``sha256`` the hex SHA-256 of its bytes (None without a readable file), so that a
+    result can tell a custom URDF from a bundled one whose robot has the same name.
+    """
+    import hashlib
+
+    source = getattr(model, "source", None)
+    path = None if source is None else Path(source).resolve()
+    digest = None
+    if path is not None and path.is_file():
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return {"name": model.name, "file": None if path is None else str(path), "sha256": digest}
+
+
+@dataclass
+class ResultScene:
+    """What a result directory holds for the viewer."""
+
+    directory: Path
+    trajectory: Trajectory
+    model: Model
+    muscles: MuscleSet | None
+    target_box: tuple[float, float, float, float] | None
+
+
+def _model_of(name: str, directory: Path, summary: Mapping[str, Any]) -> Model:
+    """The model of a result: the recorded file (if its hash matches), else by name."""
+    from .model import bundled_models, load_model
+
+    recorded = summary.get("model_file")
+    if isinstance(recorded, str) and Path(recorded).is_file():
+        model = load_model(Path(recorded))
+        want = summary.get("model_sha256")
+        if want is None or model_identity(model)["sha256"] == want:
+            return model
+    if name in bundled_models():
+        return load_model(name)
+    p = Path(name).expanduser()
+    if not p.is_absolute() and (directory / p).exists():
+        p = directory / p
+    return load_model(p if p.exists() else name)
+
+
+def load_result(directory: str | os.PathLike, *, muscles: str | os.PathLike | bool = True,
+                ) -> ResultScene:
+    """Read a result directory (``trajectory.npz``, optionally ``summary.json``).
+
+    The model is the file ``summary.json`` records (``model_file``, checked against
+    ``model_sha256`` when given; see :func:`model_identity`), else the trajectory's model
+    name (a bundled model, or a URDF path relative to the directory).
+
+    Parameters
+    ----------
+    directory:
+        A folder written by ``musclefinger simulate`` or ``solve``.
+    muscles:
+        ``True``: the trajectory's bundled muscle set (or the file beside its URDF);
+        ``False``: none; or a muscle-set file.
+
+    Raises
+    ------
+    ResultError
+        No ``trajectory.npz``; a trajectory that does not fit its model; a malformed
+        ``target_box`` in ``summary.json``.
+    """
+    from .dynamics.trajectory import Trajectory
+    from .model import bundled_models, bundled_path
+    from .muscles import default_muscle_file, load_muscles
+
+    directory = Path(directory)
+    tfile = directory / "trajectory.npz"
+    if not tfile.is_file():
+        raise ResultError(
+            "the result directory has no trajectory.npz", file=tfile,
+            valid="a folder written by `musclefinger simulate` or `musclefinger solve` "
+            "(it holds trajectory.npz)",
+        )
+    traj = Trajectory.load(tfile)
+    sfile = directory / "summary.json"
+    summary = load_json(sfile) if sfile.is_file() else {}
+    model = _model_of(traj.model, directory, summary)
+    q = np.asarray(traj.q)
+    if q.ndim != 2 or q.shape[1] != model.nq:
+        raise ResultError(
+            "the trajectory does not fit its model", file=tfile, field="q",
+            value=f"shape {q.shape}",
+            valid=f"{model.nq} columns (nq of model {model.name!r})",
+        )
+    bundled = traj.model in bundled_models() and \
+        model_identity(model)["file"] == str(bundled_path(traj.model).resolve())
+    mset = None
+    if muscles is not False:
+        if muscles is not True:
+            mset = load_muscles(model, muscles)
+        elif bundled:
+            mset = load_muscles(model, traj.model)
+        elif default_muscle_file(model) is not None:
+            mset = load_muscles(model)
+    box = None
+    raw = summary.get("target_box")
+    if raw is not None:
+        box = check_target_box(raw, file=sfile)
+    return ResultScene(directory, traj, model, mset, box)

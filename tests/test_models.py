@@ -372,22 +372,28 @@ def test_info_bad_input_is_one_line_error(tmp_path):
     assert "Traceback" not in out.stderr and "x.urdf" in out.stderr
 
 
-def test_bundled_models_found_from_outside_the_checkout(tmp_path):
+def test_package_data_found_from_outside_the_checkout(tmp_path):
+    """The bundled models and the viewer page's script come with the installed package."""
     code = textwrap.dedent("""\
         import json, musclefinger
-        from musclefinger.model import bundled_path
+        from importlib import resources
+        from musclefinger.viz.page import page_script
         m = musclefinger.load_model("finger")
+        js = resources.files("musclefinger.viz").joinpath("page.js")
         print(json.dumps({"pkg": musclefinger.__file__, "urdf": str(m.source),
-                          "visuals": len(m.visual.geometryObjects)}))
+                          "visuals": len(m.visual.geometryObjects), "js": str(js),
+                          "script": page_script()}))
         """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)
     assert Path(res["urdf"]).is_file() and res["visuals"] == 4
+    assert Path(res["js"]).is_file() and "musclefingerPage" in res["script"]
     pkg = Path(res["pkg"]).resolve()
     if REPO not in pkg.parents:  # a real (non-editable) install: data must come from it
         assert REPO not in Path(res["urdf"]).resolve().parents
+        assert REPO not in Path(res["js"]).resolve().parents
 
 
 def test_public_names():

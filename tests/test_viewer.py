@@ -25,7 +25,8 @@ from musclefinger import errors, load_model
 from musclefinger.cli import main
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.muscles import load_muscles
-from musclefinger.viewer import (
+from musclefinger.results import load_result
+from musclefinger.viz import (
     BACKGROUND_COLOR,
     HIGH_COLOR,
     LOW_COLOR,
@@ -33,7 +34,6 @@ from musclefinger.viewer import (
     MuscleViewer,
     choose_slowdown,
     level_color,
-    load_result,
     write_animation_html,
 )
 
@@ -130,6 +130,14 @@ def test_choose_slowdown():
         assert 3.0 <= d * choose_slowdown(d) < 4.5 + 1e-9
     with pytest.raises(errors.ViewerError, match="positive"):
         choose_slowdown(0.0)
+
+
+def test_old_module_path_still_works():
+    import musclefinger.viewer as old
+
+    assert old.write_animation_html is write_animation_html
+    assert old.MuscleViewer is MuscleViewer and old.load_result is load_result
+    assert set(old.__all__) >= {"MuscleViewer", "write_animation_html", "load_result"}
 
 
 def test_level_colors():
@@ -480,3 +488,36 @@ def test_cli_view_html_only(tmp_path, capsys):
     assert "<title>musclefinger: finger</title>" in text
     assert not any(c["type"] == "set_animation" for c in page_commands(text))
     assert main(["view", str(out.parent), "--html", str(tmp_path / "x.html")]) == 2
+
+
+# --------------------------------------------------------------------------------------
+# the muscle drawing
+# --------------------------------------------------------------------------------------
+def test_path_point_indices_locate_the_points_in_the_drawn_paths(finger):
+    model, muscles = finger
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = pin.integrate(model.pin, model.neutral(), rng.uniform(-0.8, 0.8, model.nv))
+        drawn = muscles.path_polylines(q, arc_samples=5, point_indices=True)
+        plain = muscles.path_polylines(q, arc_samples=5)
+        for (poly, idx), same, pts in zip(drawn, plain, muscles.point_positions(q), strict=True):
+            assert np.array_equal(poly, same)
+            assert idx[0] == 0 and idx[-1] == len(poly) - 1 and np.all(np.diff(idx) > 0)
+            assert np.array_equal(poly[idx], pts)
+
+
+def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, monkeypatch):
+    model, muscles = finger
+
+    def broken(*args, **kwargs):
+        raise ValueError("no paths today (simulated)")
+
+    monkeypatch.setattr(muscles, "path_polylines", broken)
+    with pytest.warns(UserWarning, match="straight chords.*simulated"):
+        viewer = MuscleViewer(model, muscles)
+    with viewer:
+        text = viewer.static_html()
+    segments = {c["path"] for c in page_commands(text) if c["type"] == "set_object"
+                and re.search(r"/muscles/[^/]+/s\d+/tube$", c["path"])}
+    n_points = [len(p) for p in muscles.point_positions(model.neutral())]
+    assert len(segments) == sum(n - 1 for n in n_points)

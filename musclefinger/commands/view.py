@@ -5,7 +5,7 @@
 neutral posture with its muscles. Live, a meshcat server is started on 127.0.0.1 and runs
 until Ctrl-C (or ``--seconds``; ``--no-wait`` returns at once), and is shut down on exit;
 ``--html OUT`` only writes a self-contained page (no server). The drawing is
-:class:`musclefinger.viewer.MuscleViewer`.
+:class:`musclefinger.viz.MuscleViewer`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def _scene(args: argparse.Namespace) -> dict[str, Any]:
     from ..errors import ResultError
     from ..model import bundled_models, load_model
     from ..muscles import default_muscle_file, load_muscles
-    from ..viewer import load_result
+    from ..results import load_result
 
     target = Path(args.target).expanduser()
     muscles: Any = False if args.no_muscles else (args.muscles or True)
@@ -92,7 +92,7 @@ def _stop(signum: int, frame: Any) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from ..errors import ViewerError
-    from ..viewer import MuscleViewer
+    from ..viz import MuscleViewer
 
     if args.seconds is not None and not args.seconds >= 0:
         raise ViewerError("--seconds must be >= 0", field="--seconds", value=args.seconds,

@@ -443,12 +443,14 @@ class MuscleSet:
                 for k in range(len(self.muscles))]
 
     def path_polylines(self, q: np.ndarray, arc_samples: int = 12,
-                       frames: bool = False) -> list:
+                       frames: bool = False, point_indices: bool = False) -> list:
         """Each path as a polyline for drawing, with the arcs on wrapping cylinders [m].
 
         With ``frames=True`` each entry is ``(points, frame_names)``: the frame each vertex
         moves with (tangent and arc points move with their cylinder's frame). The tendon
         force acts on the bodies at these vertices: ``F (e_next - e_prev)`` at each one.
+        With ``point_indices=True`` each entry also ends with an int array: where the
+        muscle's path points (:meth:`point_positions`) are among the vertices.
         """
         data = self._fk(q)
         o = _NumpyOps
@@ -458,9 +460,11 @@ class MuscleSet:
             m = self.muscles[k]
             pts = [elems[0][1]]
             names = [m.points[0].frame]
+            where = [0]
             for i in range(1, len(elems)):
                 kind, geo, _ = elems[i]
                 if kind == "point":
+                    where.append(len(pts))
                     pts.append(geo)
                     names.append(m.points[i].frame)
                     continue
@@ -479,7 +483,10 @@ class MuscleSet:
                                    + a * (zp + s_ * (zq - zp)))
                 pts.append(tq)
                 names += [m.points[i].frame] * (len(pts) - len(names))
-            out.append((np.array(pts), names) if frames else np.array(pts))
+            entry = (np.array(pts), names) if frames else (np.array(pts),)
+            if point_indices:
+                entry += (np.array(where, dtype=int),)
+            out.append(entry if len(entry) > 1 else entry[0])
         return out
 
     def path_lengths(self, q: np.ndarray) -> np.ndarray:
