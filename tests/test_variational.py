@@ -229,7 +229,7 @@ def test_compiled_equals_virtual_machine(finger, finger_muscles, flexors, run, t
 def test_auto_without_compiler_uses_vm(finger, finger_muscles, flexors, run, monkeypatch):
     import musclefinger.dynamics.variational as var
 
-    monkeypatch.setattr(var, "_compiler", lambda: None)
+    monkeypatch.setattr(var, "has_compiler", lambda: False)
     tr = VariationalIntegrator(finger, finger_muscles, H, compile="auto",
                                compile_threshold=10).run(flexors, 0.01)
     assert not tr.info["compiled"]

@@ -50,7 +50,7 @@ fingertip, angular momentum, muscle forces, work and impulse increments), so not
 recomputed afterwards. With a C compiler (``compile=True``, or ``"auto"`` for long runs or
 when a compiled copy is cached) the step function is generated as C, compiled once with
 ``-O1`` into a shared library cached on disk under a hash of the source
-(:func:`compiled_function`), and the chunk maps the compiled step; without one, CasADi's
+(:mod:`musclefinger.codegen`), and the chunk maps the compiled step; without one, CasADi's
 virtual machine runs the same function (slower; the same operations in the same order, so
 the results are bit for bit the same). The chunk calls read and write the trajectory
 arrays in place (CasADi function buffers); after a fallback the chunks shrink (the rest of
@@ -61,22 +61,17 @@ compiled (2 s compilation), measured by ``scripts/bench/bench_integrators.py``.
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
-from pathlib import Path
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from ..codegen import CACHE_KEEP, COMPILE_FLAGS, cache_dir, compiled_function, has_compiler
 from ..errors import ConvergenceError, ParameterError
 from ..muscles.hill import force_balance_residual, regularization_active, trapezoidal_residual
 from ..muscles.path import MuscleSet
@@ -84,16 +79,8 @@ from .discrete import DiscreteMechanics
 from .trajectory import ActivationSchedule, Trajectory
 
 __all__ = ["VariationalIntegrator", "simulate_variational", "check_time_grid",
-           "compiled_function", "has_compiler", "cache_dir"]
-
-#: Flags of the C compilation of the step function: -O1 compiles the long straight-line
-#: code about twice as fast as -O2/-O3 and runs within 10 % of them; no FMA contraction
-#: and no -march, so the compiled function rounds exactly like CasADi's virtual machine
-#: (checked by the tests) and the cached library runs on any machine of the same kind.
-COMPILE_FLAGS = ("-O1", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
-
-#: Compiled step functions kept in the disk cache (one per model, muscle set and step).
-CACHE_KEEP = 64
+           # code generation lives in musclefinger.codegen; re-exported for older imports
+           "compiled_function", "has_compiler", "cache_dir", "COMPILE_FLAGS", "CACHE_KEEP"]
 
 #: Bracket ends of the muscle solve before any point is known [m/s].
 _BIG = 1e6
@@ -118,88 +105,6 @@ def check_time_grid(dt_s: float, t_end_s: float) -> int:
         raise ParameterError("the end time must be at least one time step", field="t_end",
                              value=t_end_s, valid=f"t_end >= dt = {dt_s:g} s")
     return int(round(t_end_s / dt_s))
-
-
-@lru_cache(maxsize=4)
-def _find_compiler(cc: str | None) -> str | None:
-    if cc and shutil.which(cc):
-        return shutil.which(cc)
-    for name in ("gcc", "cc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
-def _compiler() -> str | None:
-    """Return the C compiler: ``$CC`` if set and found, else gcc, cc or clang on the PATH."""
-    return _find_compiler(os.environ.get("CC"))
-
-
-def has_compiler() -> bool:
-    """Whether a C compiler is available for CasADi's code generation."""
-    return _compiler() is not None
-
-
-def cache_dir() -> Path | None:
-    """Folder of the compiled step functions (None: no disk cache).
-
-    ``$MUSCLEFINGER_CACHE_DIR`` if set (empty: no disk cache), else
-    ``$XDG_CACHE_HOME/musclefinger``, else ``~/.cache/musclefinger``.
-    """
-    env = os.environ.get("MUSCLEFINGER_CACHE_DIR")
-    if env is not None:
-        return Path(env) if env else None
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "musclefinger"
-
-
-def _source(fn: ca.Function) -> str:
-    cg = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
-    cg.add(fn)
-    return cg.dump()
-
-
-def compiled_function(fn: ca.Function, *, cached_only: bool = False) -> ca.Function | None:
-    """Generate ``fn`` as C, compile it and load it (``casadi.external``).
-
-    The shared library is kept in :func:`cache_dir` under a hash of the C source, the
-    flags and the CasADi version, so a second process (or integrator) with the same
-    function loads it without compiling. ``cached_only``: return None instead of
-    compiling when it is not cached. Returns None (with a warning) if compilation fails.
-    """
-    cc = _compiler()
-    src = _source(fn)
-    key = hashlib.sha256("\n".join([src, " ".join(COMPILE_FLAGS), ca.__version__, str(cc)])
-                         .encode()).hexdigest()[:24]
-    folder = cache_dir()
-    tmp_folder = None
-    if folder is not None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            folder = None
-    if folder is None:
-        tmp_folder = tempfile.mkdtemp(prefix="musclefinger-")
-        folder = Path(tmp_folder)
-    lib = folder / f"{fn.name()}_{key}.so"
-    if not lib.exists():
-        if cached_only or cc is None:
-            return None
-        with tempfile.TemporaryDirectory(dir=folder) as work:
-            c_file = Path(work) / f"{fn.name()}.c"
-            c_file.write_text(src)
-            out = Path(work) / lib.name
-            proc = subprocess.run([cc, *COMPILE_FLAGS, str(c_file), "-o", str(out), "-lm"],
-                                  capture_output=True, text=True, check=False)
-            if proc.returncode != 0 or not out.exists():
-                warnings.warn(f"compiling {fn.name()} failed ({proc.stderr.strip()[:300]}); "
-                              "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
-                return None
-            os.replace(out, lib)  # atomic: concurrent processes never load a partial file
-        if tmp_folder is None:
-            _prune(folder)
-    return ca.external(fn.name(), str(lib))
 
 
 def _lu_solver(mat):
@@ -229,16 +134,6 @@ def _lu_solver(mat):
         return ca.vertcat(*y)
 
     return solve
-
-
-def _prune(folder: Path, keep: int = CACHE_KEEP) -> None:
-    """Delete all but the ``keep`` most recently written libraries of the cache."""
-    try:
-        libs = sorted(folder.glob("vi_*.so"), key=lambda f: f.stat().st_mtime, reverse=True)
-        for old in libs[keep:]:
-            old.unlink(missing_ok=True)
-    except OSError:  # another process pruning at the same time
-        pass
 
 
 def _ldl_solver(mat):

@@ -1,0 +1,265 @@
+"""C code generation of CasADi functions, compiled once and cached on disk.
+
+Used by the variational integrator (its step function) and the optimal control (its
+derivative functions): a :class:`casadi.Function` is generated as C
+(``casadi.CodeGenerator``), compiled into a shared library with :data:`COMPILE_FLAGS` and
+loaded with ``casadi.external``. The compiled function rounds exactly like CasADi's virtual
+machine (no FMA contraction, no ``-march``), so results are bit for bit the same.
+
+The cache
+---------
+Libraries are kept in :func:`cache_dir`:
+
+* ``$MUSCLEFINGER_CACHE_DIR`` if set; set but empty: no disk cache (each process compiles
+  into a temporary folder);
+* else ``$XDG_CACHE_HOME/musclefinger``, else ``~/.cache/musclefinger``.
+
+A library is named ``<function name>_<24 hex digits>.so``, the digits a hash of the C
+source (or of a caller's ``key``), the flags, the compiler, and the CasADi and musclefinger
+versions, so a second process with the same function loads it without compiling. Files are
+moved into place atomically (concurrent processes never load a partial library). After each
+compilation the cache keeps the :data:`CACHE_KEEP` most recently written libraries of every
+kind (step functions, OCP derivatives, ...).
+
+Failures are reported, not swallowed: a failed compilation warns once per function and is
+not retried in the same process (later calls return None: CasADi's virtual machine is
+used); an unusable cache folder or a failed pruning warns once.
+
+The compiler is ``$CC`` if set and found, else the first of gcc, cc, clang on the ``PATH``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["COMPILE_FLAGS", "CACHE_KEEP", "MAX_WORKERS", "compiled_function",
+           "compile_functions", "has_compiler", "compiler", "cache_dir", "prune_cache"]
+
+#: Flags of the C compilation: -O1 compiles long straight-line code about twice as fast as
+#: -O2/-O3 and runs within 10 % of them; no FMA contraction and no -march, so the compiled
+#: function rounds exactly like CasADi's virtual machine (checked by the tests) and the
+#: cached library runs on any machine of the same kind.
+COMPILE_FLAGS = ("-O1", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
+
+#: Compiled libraries kept in the disk cache (all kinds together).
+CACHE_KEEP = 64
+
+#: Compilers run at the same time by :func:`compile_functions`.
+MAX_WORKERS = 2
+
+_SUFFIX = ".so"
+_HASH_DIGITS = 24
+#: Libraries whose compilation failed in this process (not retried).
+_FAILED: set[str] = set()
+#: Warnings already given in this process (each kind once).
+_WARNED: set[str] = set()
+
+
+def _warn_once(kind: str, message: str, stacklevel: int = 3) -> None:
+    if kind not in _WARNED:
+        _WARNED.add(kind)
+        warnings.warn(message, RuntimeWarning, stacklevel=stacklevel + 1)
+
+
+@lru_cache(maxsize=4)
+def _find_compiler(cc: str | None) -> str | None:
+    if cc and shutil.which(cc):
+        return shutil.which(cc)
+    for name in ("gcc", "cc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def compiler() -> str | None:
+    """Return the C compiler: ``$CC`` if set and found, else gcc, cc or clang on the PATH."""
+    return _find_compiler(os.environ.get("CC"))
+
+
+def has_compiler() -> bool:
+    """Whether a C compiler is available for CasADi's code generation."""
+    return compiler() is not None
+
+
+def cache_dir() -> Path | None:
+    """Folder of the compiled libraries (None: no disk cache).
+
+    ``$MUSCLEFINGER_CACHE_DIR`` if set (empty: no disk cache), else
+    ``$XDG_CACHE_HOME/musclefinger``, else ``~/.cache/musclefinger``.
+    """
+    env = os.environ.get("MUSCLEFINGER_CACHE_DIR")
+    if env is not None:
+        return Path(env) if env else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "musclefinger"
+
+
+def prune_cache(folder: Path, keep: int = CACHE_KEEP) -> int:
+    """Delete all but the ``keep`` most recently written libraries in ``folder``.
+
+    Every kind of cached library counts (any ``<name>_<hash>.so``). Returns the number
+    deleted; a failure (e.g. permissions) warns once and deletes what it can.
+    """
+    deleted = 0
+    try:
+        libs = []
+        for f in Path(folder).glob(f"*_*{_SUFFIX}"):
+            stem = f.name[: -len(_SUFFIX)]
+            digits = stem.rsplit("_", 1)[-1]
+            if len(digits) == _HASH_DIGITS and all(c in "0123456789abcdef" for c in digits):
+                try:
+                    libs.append((f.stat().st_mtime, f))
+                except FileNotFoundError:  # pruned by another process meanwhile
+                    continue
+        libs.sort(reverse=True)
+        for _, old in libs[keep:]:
+            old.unlink(missing_ok=True)
+            deleted += 1
+    except OSError as exc:
+        _warn_once(f"prune:{folder}",
+                   f"could not prune the compiled-function cache {folder}: {exc}")
+    return deleted
+
+
+def _source(fn: ca.Function) -> str:
+    cg = ca.CodeGenerator(fn.name() + ".c", {"with_header": False})
+    cg.add(fn)
+    return cg.dump()
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+@dataclass
+class _Job:
+    """One function to compile: its library path and, when it must be built, its source."""
+
+    fn: ca.Function
+    lib: Path
+    source: str | None
+    error: str | None = None
+
+
+def _folder() -> tuple[Path, bool]:
+    """The cache folder, or a new temporary one; and whether it is the persistent cache."""
+    folder = cache_dir()
+    if folder is not None:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            return folder, True
+        except OSError as exc:
+            _warn_once(f"cache_dir:{folder}",
+                       f"cannot use the compiled-function cache {folder} ({exc}); "
+                       "compiling into a temporary folder", stacklevel=4)
+    return Path(tempfile.mkdtemp(prefix="musclefinger-")), False
+
+
+def _job(fn: ca.Function, key: str | None, folder: Path, cc: str | None) -> _Job:
+    src = None if key is not None else _source(fn)
+    ident = "\n".join([f"key:{key}" if key is not None else src, " ".join(COMPILE_FLAGS),
+                       ca.__version__, _version(), str(cc)])
+    digest = hashlib.sha256(ident.encode()).hexdigest()[:_HASH_DIGITS]
+    return _Job(fn, folder / f"{fn.name()}_{digest}{_SUFFIX}", src)
+
+
+def _compile(job: _Job, cc: str) -> None:
+    """Build ``job.lib`` (atomically); on failure set ``job.error``."""
+    if job.source is None:
+        job.source = _source(job.fn)
+    with tempfile.TemporaryDirectory(dir=job.lib.parent) as work:
+        c_file = Path(work) / f"{job.fn.name()}.c"
+        c_file.write_text(job.source)
+        out = Path(work) / job.lib.name
+        try:
+            proc = subprocess.run([cc, *COMPILE_FLAGS, str(c_file), "-o", str(out), "-lm"],
+                                  capture_output=True, text=True, check=False)
+        except OSError as exc:
+            job.error = str(exc)
+            return
+        if proc.returncode != 0 or not out.exists():
+            job.error = proc.stderr.strip()[:300] or f"exit status {proc.returncode}"
+            return
+        os.replace(out, job.lib)  # atomic: concurrent processes never load a partial file
+
+
+def compile_functions(fns: Sequence[ca.Function], *, keys: Sequence[str | None] | None = None,
+                      cached_only: bool = False,
+                      workers: int = MAX_WORKERS) -> list[ca.Function | None]:
+    """Compile several functions, up to ``workers`` compilers at a time; load them.
+
+    Parameters
+    ----------
+    fns:
+        The functions (names must be valid C identifiers, as for ``casadi.CodeGenerator``).
+    keys:
+        Per function, a string that identifies it completely (e.g. the model file's hash,
+        the options and the function's role), or None: the hash of its generated C source.
+        A key saves generating the C source of a cached function; a key that does not
+        change with the function would load a stale library.
+    cached_only:
+        Return None for a function not in the cache instead of compiling it.
+    workers:
+        Compilers run in parallel (each compiler is its own process), at least 1.
+
+    Returns
+    -------
+    list
+        Per function, the loaded ``casadi.external`` or None (not cached with
+        ``cached_only``, no compiler, or compilation failed: a warning says so, once per
+        function, and later calls do not retry it).
+    """
+    fns = list(fns)
+    keys = [None] * len(fns) if keys is None else list(keys)
+    if len(keys) != len(fns):
+        from .errors import ParameterError
+
+        raise ParameterError("one key per function is needed", field="keys", value=len(keys),
+                             valid=f"{len(fns)} keys (or None)")
+    cc = compiler()
+    if cached_only and cache_dir() is None:
+        return [None] * len(fns)
+    folder, persistent = _folder()
+    jobs = [_job(fn, key, folder, cc) for fn, key in zip(fns, keys, strict=True)]
+    todo = [j for j in jobs if not j.lib.exists() and str(j.lib) not in _FAILED]
+    if todo and not cached_only and cc is not None:
+        with ThreadPoolExecutor(max_workers=max(1, min(int(workers), len(todo)))) as pool:
+            list(pool.map(lambda j: _compile(j, cc), todo))
+        for j in todo:
+            if j.error is not None:
+                _FAILED.add(str(j.lib))
+                _warn_once(f"compile:{j.lib}",
+                           f"compiling {j.fn.name()} failed ({j.error}); compilation of this "
+                           "function is switched off for this process: CasADi's virtual "
+                           "machine runs it", stacklevel=3)
+        if persistent:
+            prune_cache(folder)
+    return [ca.external(j.fn.name(), str(j.lib)) if j.lib.exists() else None for j in jobs]
+
+
+def compiled_function(fn: ca.Function, *, key: str | None = None,
+                      cached_only: bool = False) -> ca.Function | None:
+    """Generate ``fn`` as C, compile it and load it (``casadi.external``).
+
+    The shared library is kept in :func:`cache_dir` under a hash of ``key`` (or, without
+    one, of the C source), the flags and the versions, so a second process (or
+    integrator) with the same function loads it without compiling. ``cached_only``: return
+    None instead of compiling when it is not cached. Returns None (with a warning, once)
+    if compilation fails. See :func:`compile_functions`.
+    """
+    return compile_functions([fn], keys=[key], cached_only=cached_only, workers=1)[0]
