@@ -46,6 +46,7 @@ from .errors import (
     UnknownNameError,
     URDFParseError,
 )
+from .joints import JointKind, joint_axis, joint_kind
 
 __all__ = [
     "Model",
@@ -58,7 +59,6 @@ __all__ = [
 ]
 
 BUNDLED = ("finger", "arm")
-_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
 _TOL = 1e-9
 ROBOTS_HINT = "install the optional extra: pip install 'musclefinger[robots]'"
 
@@ -493,12 +493,7 @@ def _is_zero_inertia(inertia: pin.Inertia) -> bool:
 
 
 def _axis_in_joint_frame(jmodel: pin.JointModel) -> np.ndarray | None:
-    short = jmodel.shortname()
-    if short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-        return np.eye(3)["XYZ".index(short[-1])]
-    if short == "JointModelRevoluteUnaligned":
-        return np.asarray(jmodel.extract().axis, dtype=float).copy()
-    return None
+    return joint_axis(jmodel) if joint_kind(jmodel) is JointKind.REVOLUTE else None
 
 
 def _find_ball_chains(

@@ -14,6 +14,10 @@ that other modules can compose into bigger graphs without building a Function.
 Numerically the functions agree with Pinocchio to round-off (the test-suite
 checks 1e-12 relative / 1e-14 absolute against ``pinocchio`` on many robots).
 
+One job: the mirror of Pinocchio's algorithms (a long file because it follows them line by
+line); the quaternion and SO(3)/SE(3) maps it uses are in :mod:`musclefinger.lie`, the joint
+kinds in :mod:`musclefinger.joints`.
+
 Why it is hand-written
 ----------------------
 Pinocchio offers CasADi scalars through ``pinocchio.casadi``, but the PyPI
@@ -85,7 +89,6 @@ import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from fractions import Fraction
 from functools import cached_property
 from typing import Any, TypeAlias
 
@@ -94,12 +97,30 @@ import numpy as np
 import pinocchio as pin
 
 from musclefinger.errors import ModelError, ParameterError, UnknownNameError, UnsupportedJointError
+from musclefinger.joints import SUPPORTED_TYPES, JointKind, joint_axis, joint_kind
+from musclefinger.lie import (
+    BETA,
+    COSC,
+    SINC,
+    SMALL,
+    exp3_quaternion,
+    exp6_quaternion,
+    first_order_normalize,
+    log3_quaternion,
+    log6_quaternion,
+    mat3,
+    quaternion_conjugate,
+    quaternion_product,
+    quaternion_to_matrix,
+    series,
+)
 
 __all__ = [
     "SUPPORTED_JOINTS",
     "REFERENCES",
     "SymbolicModel",
     "SymbolicKinematics",
+    "JointInfo",
     "quaternion_to_matrix",
     "quaternion_product",
     "exp3_quaternion",
@@ -114,24 +135,7 @@ Motion: TypeAlias = tuple[Any, Any]
 """A spatial velocity ``(linear 3x1 [m/s], angular 3x1 [rad/s])``."""
 
 #: Pinocchio joint types (``joint.shortname()``) that the mirror supports.
-SUPPORTED_JOINTS: tuple[str, ...] = (
-    "JointModelRX",
-    "JointModelRY",
-    "JointModelRZ",
-    "JointModelRevoluteUnaligned",
-    "JointModelRUBX",
-    "JointModelRUBY",
-    "JointModelRUBZ",
-    "JointModelRevoluteUnboundedUnaligned",
-    "JointModelPX",
-    "JointModelPY",
-    "JointModelPZ",
-    "JointModelPrismaticUnaligned",
-    "JointModelSpherical",
-    "JointModelFreeFlyer",
-    "JointModelPlanar",
-    "JointModelTranslation",
-)
+SUPPORTED_JOINTS: tuple[str, ...] = SUPPORTED_TYPES
 
 #: Accepted names of the frames of reference of velocities and Jacobians.
 REFERENCES: tuple[str, ...] = ("local", "world", "local_world_aligned")
@@ -139,61 +143,8 @@ REFERENCES: tuple[str, ...] = ("local", "world", "local_world_aligned")
 _BASIS = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 # ----------------------------------------------------------------------------------------------
-# Series used by the Taylor branches. Every series is a polynomial in a squared angle x2 and is
-# used for x2 below _SMALL, where _N_TERMS terms are exact to far below machine precision (the
-# first neglected term is < 1e-19 relative). The thresholds are large enough for the closed forms
-# above them to have accurate first and second derivatives as well (no catastrophic cancellation
-# in the CasADi Jacobians/Hessians).
-# ----------------------------------------------------------------------------------------------
-_SMALL = 1e-2
-_N_TERMS = 10
-
-
-def _bernoulli(n: int) -> list[Fraction]:
-    """Bernoulli numbers ``B_0 .. B_n`` (``B_1 = -1/2`` convention)."""
-    b = [Fraction(0)] * (n + 1)
-    for m in range(n + 1):
-        b[m] = Fraction(1) if m == 0 else Fraction(0)
-        for k in range(m):
-            b[m] -= Fraction(math.comb(m + 1, k)) * b[k] / (m + 1)
-    return b
-
-
-def _trig_coeffs(offset: int) -> list[float]:
-    """Coefficients c_k = (-1)^k / (2k + offset)! (cos, sinc, (1 - cos)/x², (x - sin)/x³)."""
-    return [(-1.0) ** k / math.factorial(2 * k + offset) for k in range(_N_TERMS)]
-
-
-_COS = _trig_coeffs(0)  # cos x
-_SINC = _trig_coeffs(1)  # sin x / x
-_COSC = _trig_coeffs(2)  # (1 - cos x) / x²
-_SINCC = _trig_coeffs(3)  # (x - sin x) / x³
-_ATANC = [(-1.0) ** k / (2 * k + 1) for k in range(_N_TERMS + 2)]  # atan(y) / y
-_B = _bernoulli(2 * _N_TERMS + 2)
-# beta(x) = 1/x² - cot(x/2) / (2x) = sum_{n>=1} -(-1)^n B_2n x^(2n-2) / (2n)!  (radius 2π)
-_BETA = [float(-((-1) ** n) * _B[2 * n] / math.factorial(2 * n)) for n in range(1, _N_TERMS + 1)]
-
-
-def _series(x2: Any, coeffs: Sequence[float]) -> Any:
-    """Evaluate ``Σ coeffs[k] x2^k`` by Horner's rule."""
-    out: Any = coeffs[-1]
-    for c in reversed(coeffs[:-1]):
-        out = out * x2 + c
-    return out
-
-
-def _safe_sqrt(x2: Any, small: Any) -> Any:
-    """``sqrt(x2)`` where ``small`` is false, 1 elsewhere (keeps unused branches finite)."""
-    return ca.sqrt(ca.if_else(small, 1.0, x2))
-
-
-# ----------------------------------------------------------------------------------------------
 # Small SX helpers (work on SX and MX alike)
 # ----------------------------------------------------------------------------------------------
-def _mat3(rows: Sequence[Sequence[Any]]) -> Any:
-    return ca.vertcat(*[ca.horzcat(*row) for row in rows])
-
-
 def _compose(a: Placement, b: Placement) -> Placement:
     """Placement product ``a * b`` (Pinocchio's ``SE3 * SE3``)."""
     return ca.mtimes(a[0], b[0]), ca.mtimes(a[0], b[1]) + a[1]
@@ -234,16 +185,16 @@ def _axis_rotation(axis: np.ndarray, c: Any, s: Any) -> Any:
     """
     key = tuple(float(a) for a in axis)
     if key == _BASIS["X"]:
-        return _mat3([[1, 0, 0], [0, c, -s], [0, s, c]])
+        return mat3([[1, 0, 0], [0, c, -s], [0, s, c]])
     if key == _BASIS["Y"]:
-        return _mat3([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+        return mat3([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     if key == _BASIS["Z"]:
-        return _mat3([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        return mat3([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     ax, ay, az = key
     sx, sy, sz = s * ax, s * ay, s * az
     cx, cy, cz = (1 - c) * ax, (1 - c) * ay, (1 - c) * az
     xy, xz, yz = cx * ay, cx * az, cy * az
-    return _mat3(
+    return mat3(
         [
             [cx * ax + c, xy - sz, xz + sy],
             [xy + sz, cy * ay + c, yz - sx],
@@ -253,191 +204,20 @@ def _axis_rotation(axis: np.ndarray, c: Any, s: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------------------------
-# Quaternion and exponential maps ([x, y, z, w] storage)
-# ----------------------------------------------------------------------------------------------
-def quaternion_to_matrix(quat: Any) -> Any:
-    """Rotation matrix of a quaternion stored ``[x, y, z, w]``.
-
-    Uses Eigen's ``toRotationMatrix`` formula ``R = I + 2w[u]x + 2[u]x²``
-    (``u = [x, y, z]``), which is a rotation for unit quaternions only.
-
-    Parameters
-    ----------
-    quat:
-        4x1 CasADi expression ``[x, y, z, w]`` (dimensionless).
-
-    Returns
-    -------
-    casadi.SX
-        3x3 rotation matrix (dimensionless).
-    """
-    x, y, z, w = quat[0], quat[1], quat[2], quat[3]
-    tx, ty, tz = 2 * x, 2 * y, 2 * z
-    twx, twy, twz = tx * w, ty * w, tz * w
-    txx, txy, txz = tx * x, ty * x, tz * x
-    tyy, tyz, tzz = ty * y, tz * y, tz * z
-    return _mat3(
-        [
-            [1 - (tyy + tzz), txy - twz, txz + twy],
-            [txy + twz, 1 - (txx + tzz), tyz - twx],
-            [txz - twy, tyz + twx, 1 - (txx + tyy)],
-        ]
-    )
-
-
-def quaternion_product(a: Any, b: Any) -> Any:
-    """Hamilton product ``a ⊗ b`` of two quaternions stored ``[x, y, z, w]``.
-
-    Parameters
-    ----------
-    a, b:
-        4x1 CasADi expressions.
-
-    Returns
-    -------
-    casadi.SX
-        4x1 ``[x, y, z, w]`` of ``a * b`` (Eigen's ``Quaternion::operator*``).
-    """
-    ax, ay, az, aw = a[0], a[1], a[2], a[3]
-    bx, by, bz, bw = b[0], b[1], b[2], b[3]
-    return ca.vertcat(
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by + ay * bw + az * bx - ax * bz,
-        aw * bz + az * bw + ax * by - ay * bx,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
-def _conjugate(quat: Any) -> Any:
-    return ca.vertcat(-quat[0], -quat[1], -quat[2], quat[3])
-
-
-def _first_order_normalize(x: Any) -> Any:
-    """Pinocchio's ``firstOrderNormalize``: ``x * (3 - |x|²) / 2``."""
-    return x * ((3 - ca.dot(x, x)) / 2)
-
-
-def exp3_quaternion(omega: Any) -> Any:
-    """Exponential map so(3) -> S³: the unit quaternion of the rotation vector ``omega``.
-
-    Parameters
-    ----------
-    omega:
-        3x1 rotation vector [rad] (axis times angle).
-
-    Returns
-    -------
-    casadi.SX
-        4x1 unit quaternion ``[sin(θ/2) ω/θ, cos(θ/2)]`` with ``θ = |ω|``,
-        smooth (Taylor branch) at ``ω = 0``.
-    """
-    t2 = ca.dot(omega, omega)
-    small = t2 < _SMALL
-    t = _safe_sqrt(t2, small)
-    h2 = t2 / 4
-    w = ca.if_else(small, _series(h2, _COS), ca.cos(t / 2))
-    s = ca.if_else(small, 0.5 * _series(h2, _SINC), ca.sin(t / 2) / t)
-    return ca.vertcat(s * omega, w)
-
-
-def _log3_parts(quat: Any) -> tuple[Any, Any, Any, Any, Any, Any]:
-    """Shared part of the quaternion logarithms.
-
-    Returns ``(omega, theta2, small, vec, w, n)``: the rotation vector, its
-    squared norm, the Taylor-branch flag, the sign-corrected vector part and
-    scalar part (``w >= 0``) and the safe norm of the vector part.
-    """
-    sign = ca.if_else(quat[3] >= 0, 1.0, -1.0)
-    vec = sign * quat[0:3]
-    w = sign * quat[3]
-    n2 = ca.dot(vec, vec)
-    small = n2 < _SMALL
-    n = _safe_sqrt(n2, small)
-    # f = θ / |vec| with θ/2 = atan2(|vec|, w); for small |vec|: (2/w) atan(y)/y, y = |vec|/w.
-    f = ca.if_else(small, (2 / w) * _series(n2 / (w * w), _ATANC), 2 * ca.atan2(n, w) / n)
-    return f * vec, f * f * n2, small, vec, w, n
-
-
-def log3_quaternion(quat: Any) -> Any:
-    """Logarithm S³ -> so(3): the rotation vector of a quaternion ``[x, y, z, w]``.
-
-    Parameters
-    ----------
-    quat:
-        4x1 quaternion (unit in principle; the result only depends on its
-        direction).
-
-    Returns
-    -------
-    casadi.SX
-        3x1 rotation vector [rad] with norm in ``[0, π]`` (``q`` and ``-q`` give
-        the same result; the cut is at ``w = 0`` as in Pinocchio), smooth at the
-        identity.
-    """
-    return _log3_parts(quat)[0]
-
-
-def exp6_quaternion(linear: Any, angular: Any) -> tuple[Any, Any]:
-    """Exponential map se(3) -> SE(3) of the twist ``(linear, angular)`` over unit time.
-
-    Parameters
-    ----------
-    linear:
-        3x1 linear part [m] (velocity times 1 s).
-    angular:
-        3x1 angular part [rad].
-
-    Returns
-    -------
-    tuple
-        ``(p, quat)``: translation 3x1 [m] and unit quaternion ``[x, y, z, w]``
-        (Pinocchio's ``quaternion::exp6``).
-    """
-    t2 = ca.dot(angular, angular)
-    small = t2 < _SMALL
-    t = _safe_sqrt(t2, small)
-    sh = ca.sin(t / 2) / (t / 2)
-    b = ca.if_else(small, _series(t2, _COSC), 0.5 * sh * sh)  # (1 - cos θ) / θ²
-    c = ca.if_else(small, _series(t2, _SINCC), (t - ca.sin(t)) / (t2 * t))  # (θ - sin θ) / θ³
-    wxv = ca.cross(angular, linear)
-    p = linear + b * wxv + c * ca.cross(angular, wxv)
-    return p, exp3_quaternion(angular)
-
-
-def log6_quaternion(quat: Any, p: Any) -> tuple[Any, Any]:
-    """Logarithm SE(3) -> se(3) of the placement given by ``quat`` and ``p``.
-
-    Parameters
-    ----------
-    quat:
-        4x1 unit quaternion ``[x, y, z, w]`` of the rotation.
-    p:
-        3x1 translation [m].
-
-    Returns
-    -------
-    tuple
-        ``(linear 3x1 [m], angular 3x1 [rad])``, the twist whose exponential is
-        the placement (Pinocchio's ``log6(quat, p)``), smooth at the identity.
-    """
-    omega, t2, small, _vec, w, n = _log3_parts(quat)
-    theta = 2 * ca.atan2(n, w)  # only used where not small (then n is the true norm)
-    beta = ca.if_else(small, _series(t2, _BETA), 1 / (theta * theta) - (w / n) / (2 * theta))
-    wxp = ca.cross(omega, p)
-    return p - 0.5 * wxp + beta * ca.cross(omega, wxp), omega
-
-
-# ----------------------------------------------------------------------------------------------
 # Joints
 # ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _Joint:
-    """Numeric description of one joint of the model (everything the mirror needs)."""
+class JointInfo:
+    """Numeric description of one joint of the model (everything the mirror needs).
+
+    ``kind`` is its :class:`~musclefinger.joints.JointKind`, ``axis`` the unit axis of a
+    revolute or prismatic joint (else None), ``placement`` ``jointPlacements[index]``.
+    """
 
     index: int
     name: str
     shortname: str
-    kind: str  # revolute, revolute_unbounded, prismatic, spherical, free_flyer, planar, translation
+    kind: JointKind
     axis: np.ndarray | None
     idx_q: int
     nq: int
@@ -447,48 +227,12 @@ class _Joint:
     placement: Placement  # (DM 3x3, DM 3x1): jointPlacements[index]
 
 
-def _joint_axis(model: pin.Model, jmodel: Any, part: slice) -> np.ndarray:
-    """Return the unit axis of an unaligned joint.
-
-    ``JointModelRevoluteUnaligned`` and ``JointModelPrismaticUnaligned`` expose
-    ``axis``; Pinocchio 4.1 does not expose it for
-    ``JointModelRevoluteUnboundedUnaligned``, so it is read from the joint's
-    motion subspace ``S`` (``[linear; angular]``), which stores the axis.
-    """
-    axis = getattr(jmodel.extract(), "axis", None)
-    if axis is None:
-        jdata = jmodel.createData()
-        jmodel.calc(jdata, pin.neutral(model))
-        axis = np.asarray(jdata.S, dtype=float).reshape(6)[part]
-    return np.array(axis, dtype=float).reshape(3)
-
-
-def _parse_joint(model: pin.Model, index: int) -> _Joint:
+def _parse_joint(model: pin.Model, index: int) -> JointInfo:
     jmodel = model.joints[index]
     short = jmodel.shortname()
     name = model.names[index]
-    axis: np.ndarray | None = None
-    if short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-        kind, axis = "revolute", np.array(_BASIS[short[-1]])
-    elif short == "JointModelRevoluteUnaligned":
-        kind, axis = "revolute", _joint_axis(model, jmodel, slice(3, 6))
-    elif short in ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ"):
-        kind, axis = "revolute_unbounded", np.array(_BASIS[short[-1]])
-    elif short == "JointModelRevoluteUnboundedUnaligned":
-        kind, axis = "revolute_unbounded", _joint_axis(model, jmodel, slice(3, 6))
-    elif short in ("JointModelPX", "JointModelPY", "JointModelPZ"):
-        kind, axis = "prismatic", np.array(_BASIS[short[-1]])
-    elif short == "JointModelPrismaticUnaligned":
-        kind, axis = "prismatic", _joint_axis(model, jmodel, slice(0, 3))
-    elif short == "JointModelSpherical":
-        kind = "spherical"
-    elif short == "JointModelFreeFlyer":
-        kind = "free_flyer"
-    elif short == "JointModelPlanar":
-        kind = "planar"
-    elif short == "JointModelTranslation":
-        kind = "translation"
-    else:
+    kind = joint_kind(jmodel)
+    if kind is None:
         raise UnsupportedJointError(
             f"joint {name!r} (index {index}) has type {short}, which the CasADi mirror "
             "(musclefinger.symbolic) does not support",
@@ -498,7 +242,8 @@ def _parse_joint(model: pin.Model, index: int) -> _Joint:
             valid=", ".join(SUPPORTED_JOINTS),
         )
     m = model.jointPlacements[index]
-    return _Joint(
+    axis = joint_axis(jmodel)
+    return JointInfo(
         index=index,
         name=name,
         shortname=short,
@@ -513,7 +258,7 @@ def _parse_joint(model: pin.Model, index: int) -> _Joint:
     )
 
 
-def _joint_transform(j: _Joint, q: Any) -> Placement:
+def _joint_transform(j: JointInfo, q: Any) -> Placement:
     """Placement ``M_J(q)`` of the joint's child frame in its parent frame (``jdata.M``)."""
     zero = ca.DM.zeros(3, 1)
     if j.kind == "revolute":
@@ -528,13 +273,13 @@ def _joint_transform(j: _Joint, q: Any) -> Placement:
         return quaternion_to_matrix(q[3:7]), q[0:3]
     if j.kind == "planar":
         c, s = q[2], q[3]
-        return _mat3([[c, -s, 0], [s, c, 0], [0, 0, 1]]), ca.vertcat(q[0], q[1], 0)
+        return mat3([[c, -s, 0], [s, c, 0], [0, 0, 1]]), ca.vertcat(q[0], q[1], 0)
     if j.kind == "translation":
         return ca.DM.eye(3), q[0:3]
     raise AssertionError(j.kind)  # pragma: no cover
 
 
-def _joint_motion(j: _Joint, v: Any) -> Motion:
+def _joint_motion(j: JointInfo, v: Any) -> Motion:
     """Joint velocity ``jdata.v`` (child frame) for the joint's slice ``v`` of the velocity."""
     zero = ca.DM.zeros(3, 1)
     if j.kind in ("revolute", "revolute_unbounded"):
@@ -552,30 +297,30 @@ def _joint_motion(j: _Joint, v: Any) -> Motion:
     raise AssertionError(j.kind)  # pragma: no cover
 
 
-def _integrate_joint(j: _Joint, q: Any, v: Any) -> Any:
+def _integrate_joint(j: JointInfo, q: Any, v: Any) -> Any:
     if j.kind in ("revolute", "prismatic", "translation"):
         return q + v
     if j.kind == "revolute_unbounded":
         co, so = ca.cos(v[0]), ca.sin(v[0])
         out = ca.vertcat(co * q[0] - so * q[1], so * q[0] + co * q[1])
-        return _first_order_normalize(out)
+        return first_order_normalize(out)
     if j.kind == "spherical":
-        return _first_order_normalize(quaternion_product(q, exp3_quaternion(v)))
+        return first_order_normalize(quaternion_product(q, exp3_quaternion(v)))
     if j.kind == "free_flyer":
         quat = q[3:7]
         dp, dquat = exp6_quaternion(v[0:3], v[3:6])
         p = ca.mtimes(quaternion_to_matrix(quat), dp) + q[0:3]
         res = quaternion_product(quat, dquat)
         res = ca.if_else(ca.dot(res, quat) < 0, -res, res)
-        return ca.vertcat(p, _first_order_normalize(res))
+        return ca.vertcat(p, first_order_normalize(res))
     if j.kind == "planar":
         c, s = q[2], q[3]
         w = v[2]
         w2 = w * w
-        small = w2 < _SMALL
+        small = w2 < SMALL
         ws = ca.if_else(small, 1.0, w)
-        sinc = ca.if_else(small, _series(w2, _SINC), ca.sin(ws) / ws)  # sin ω / ω
-        cosc = ca.if_else(small, _series(w2, _COSC) * w, (1 - ca.cos(ws)) / ws)  # (1-cos ω)/ω
+        sinc = ca.if_else(small, series(w2, SINC), ca.sin(ws) / ws)  # sin ω / ω
+        cosc = ca.if_else(small, series(w2, COSC) * w, (1 - ca.cos(ws)) / ws)  # (1-cos ω)/ω
         tx = sinc * v[0] - cosc * v[1]
         ty = cosc * v[0] + sinc * v[1]
         cw, sw = ca.cos(w), ca.sin(w)
@@ -585,17 +330,17 @@ def _integrate_joint(j: _Joint, q: Any, v: Any) -> Any:
     raise AssertionError(j.kind)  # pragma: no cover
 
 
-def _difference_joint(j: _Joint, q0: Any, q1: Any) -> Any:
+def _difference_joint(j: JointInfo, q0: Any, q1: Any) -> Any:
     if j.kind in ("revolute", "prismatic", "translation"):
         return q1 - q0
     if j.kind == "revolute_unbounded":
         return ca.atan2(q0[0] * q1[1] - q0[1] * q1[0], q0[0] * q1[0] + q0[1] * q1[1])
     if j.kind == "spherical":
-        return log3_quaternion(quaternion_product(_conjugate(q0), q1))
+        return log3_quaternion(quaternion_product(quaternion_conjugate(q0), q1))
     if j.kind == "free_flyer":
         quat0 = q0[3:7]
         dp = ca.mtimes(quaternion_to_matrix(quat0).T, q1[0:3] - q0[0:3])
-        lin, ang = log6_quaternion(quaternion_product(_conjugate(quat0), q1[3:7]), dp)
+        lin, ang = log6_quaternion(quaternion_product(quaternion_conjugate(quat0), q1[3:7]), dp)
         return ca.vertcat(lin, ang)
     if j.kind == "planar":
         c0, s0 = q0[2], q0[3]
@@ -604,14 +349,14 @@ def _difference_joint(j: _Joint, q0: Any, q1: Any) -> Any:
         tx = c0 * dx + s0 * dy
         ty = -s0 * dx + c0 * dy
         t2 = theta * theta
-        small = t2 < _SMALL
+        small = t2 < SMALL
         half = ca.if_else(small, 1.0, theta) / 2
-        alpha = ca.if_else(small, 1 - t2 * _series(t2, _BETA), half / ca.tan(half))
+        alpha = ca.if_else(small, 1 - t2 * series(t2, BETA), half / ca.tan(half))
         return ca.vertcat(alpha * tx + theta / 2 * ty, alpha * ty - theta / 2 * tx, theta)
     raise AssertionError(j.kind)  # pragma: no cover
 
 
-def _interpolate_joint(j: _Joint, q0: Any, q1: Any, t: Any) -> Any:
+def _interpolate_joint(j: JointInfo, q0: Any, q1: Any, t: Any) -> Any:
     if j.kind in ("revolute", "prismatic", "translation"):
         return q0 + t * (q1 - q0)
     if j.kind == "revolute_unbounded":
@@ -862,7 +607,7 @@ class SymbolicModel:
         self.nframes: int = int(m.nframes)
         self._joint_names: list[str] = list(m.names)
         self._frame_names: list[str] = [f.name for f in m.frames]
-        self._joints: list[_Joint] = [_parse_joint(m, i) for i in range(1, self.njoints)]
+        self._joints: list[JointInfo] = [_parse_joint(m, i) for i in range(1, self.njoints)]
         self._frames: list[tuple[int, Placement]] = [
             (
                 int(fr.parentJoint),
@@ -903,6 +648,11 @@ class SymbolicModel:
     def frame_names(self) -> list[str]:
         """Frame names in index order."""
         return list(self._frame_names)
+
+    @property
+    def joints(self) -> tuple[JointInfo, ...]:
+        """Every joint of the model (universe excluded), in Pinocchio's order."""
+        return tuple(self._joints)
 
     @property
     def joint_types(self) -> dict[str, str]:

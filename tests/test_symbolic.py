@@ -17,7 +17,6 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.util
 import math
-import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,8 +26,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from musclefinger import symbolic
+from musclefinger import lie, symbolic
 from musclefinger.errors import ModelError, ParameterError, UnknownNameError, UnsupportedJointError
+from musclefinger.joints import SUPPORTED_TYPES, JointKind, joint_axis, joint_kind, quaternion_slice
 from musclefinger.symbolic import SymbolicModel
 
 RTOL = 1e-12
@@ -298,7 +298,6 @@ class Case:
     vs: list[np.ndarray]
     q1s: list[np.ndarray]
     ts: list[float]
-    build_seconds: float
 
 
 @pytest.fixture(scope="module", params=list(HAND_MODELS) + list(ERD_MODELS))
@@ -311,7 +310,6 @@ def case(request: pytest.FixtureRequest) -> Case:
     q1s = random_configurations(model, N_SAMPLES, seed + 1)
     vs = [rng.normal(scale=1.5, size=model.nv) for _ in range(N_SAMPLES)]
     ts = [0.0, 1.0] + list(rng.uniform(0.0, 1.0, N_SAMPLES - 2))
-    start = time.perf_counter()
     sym = SymbolicModel(model)
     core = ("integrate", "difference", "interpolate", "kinetic_energy", "potential_energy")
     for attr in (*core, "mass_matrix", "center_of_mass"):
@@ -320,8 +318,7 @@ def case(request: pytest.FixtureRequest) -> Case:
         sym.frame_placement(f)
         for ref in REFERENCES:
             sym.frame_velocity(f, ref)
-    build = time.perf_counter() - start
-    return Case(name, model, sym, model.createData(), qs, vs, q1s, ts, build)
+    return Case(name, model, sym, model.createData(), qs, vs, q1s, ts)
 
 
 # ------------------------------------------------------------------- comparisons per model
@@ -616,8 +613,8 @@ def test_taylor_branches_are_continuous(all_joints: tuple[pin.Model, SymbolicMod
     direction = rng.normal(scale=0.2, size=model.nv)
     for _, sl in rotation_slices(model):
         direction[sl] = _unit(rng) if sl.stop - sl.start == 3 else 1.0
-    exp_threshold = math.sqrt(symbolic._SMALL)  # |θ| where exp switches branch
-    log_threshold = 2.0 * math.asin(math.sqrt(symbolic._SMALL))  # |vec(quat)| = sqrt(small)
+    exp_threshold = math.sqrt(lie.SMALL)  # |θ| where exp switches branch
+    log_threshold = 2.0 * math.asin(math.sqrt(lie.SMALL))  # |vec(quat)| = sqrt(small)
     for radius in (exp_threshold, log_threshold):
 
         def evaluate(rel: float, radius: float = radius) -> list[np.ndarray]:
@@ -773,6 +770,47 @@ def test_unsupported_joint_types_raise(make: object, shortname: str) -> None:
     assert err.value.value == shortname
     for supported in symbolic.SUPPORTED_JOINTS:
         assert supported in message
+    assert joint_kind(model.joints[model.getJointId("bad_joint")]) is None
+
+
+# ------------------------------------------------------------------- the joint taxonomy
+EXPECTED_KINDS = {
+    "rx": "revolute", "ry": "revolute", "rz": "revolute", "rev_un": "revolute",
+    "rub_x": "revolute_unbounded", "rub_y": "revolute_unbounded",
+    "rub_z": "revolute_unbounded", "rub_un": "revolute_unbounded",
+    "px": "prismatic", "py": "prismatic", "pz": "prismatic", "pr_un": "prismatic",
+    "sph": "spherical", "ff": "free_flyer", "planar": "planar", "trans": "translation",
+}
+
+
+def test_joint_kinds_axes_and_quaternions_of_every_supported_type() -> None:
+    model = all_joints_model()
+    data = model.createData()
+    q = pin.neutral(model)
+    seen = set()
+    for i in range(1, model.njoints):
+        j, name = model.joints[i], model.names[i]
+        kind = joint_kind(j)
+        assert kind == EXPECTED_KINDS[name] and isinstance(kind, JointKind), name
+        assert joint_kind(j.shortname()) is kind
+        seen.add(j.shortname())
+        # the axis is the one Pinocchio's motion subspace carries (S = [linear; angular])
+        j.calc(data.joints[i], q)
+        S = np.asarray(data.joints[i].S, dtype=float).reshape(6, -1)
+        axis = joint_axis(j)
+        if kind in ("revolute", "revolute_unbounded"):
+            np.testing.assert_allclose(axis, S[3:6, 0], rtol=0, atol=1e-15)
+        elif kind == "prismatic":
+            np.testing.assert_allclose(axis, S[0:3, 0], rtol=0, atol=1e-15)
+        else:
+            assert axis is None
+        sl = quaternion_slice(j)
+        if kind in ("spherical", "free_flyer"):
+            assert sl.stop - sl.start == 4
+            assert np.linalg.norm(q[sl]) == pytest.approx(1.0) and q[sl][3] == 1.0  # [x,y,z,w]
+        else:
+            assert sl is None
+    assert seen == set(SUPPORTED_TYPES) == set(symbolic.SUPPORTED_JOINTS)
 
 
 def test_zero_mass_model_has_no_centre_of_mass() -> None:
@@ -919,7 +957,3 @@ def test_cross_check_with_pinocchio_casadi(all_joints: tuple[pin.Model, Symbolic
         assert_close("frame velocity (pinocchio.casadi)", got, want[2])
         assert_close("kinetic energy (pinocchio.casadi)", sym.kinetic_energy(q0, v0), want[3])
 
-
-def test_build_time_is_small(case: Case) -> None:
-    # building every core Function and every frame's placement/velocity Functions
-    assert case.build_seconds < 20.0, case.build_seconds

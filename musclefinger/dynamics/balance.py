@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..joints import JointKind, joint_kind
 from .trajectory import Trajectory
 
 __all__ = ["Balance", "balance", "balance_joint"]
@@ -110,6 +111,6 @@ def balance_joint(model) -> int | None:
     """
     mdl = model.pin
     for j in range(1, mdl.njoints):
-        if mdl.parents[j] == 0 and mdl.joints[j].shortname() == "JointModelSpherical":
+        if mdl.parents[j] == 0 and joint_kind(mdl.joints[j]) is JointKind.SPHERICAL:
             return j
     return None

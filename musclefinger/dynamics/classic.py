@@ -108,6 +108,7 @@ from ..errors import (
     UnknownNameError,
     UnsupportedJointError,
 )
+from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import HillSmoothing, activation, evaluate_node
 from .balance import balance_joint
 from .trajectory import ActivationSchedule, Trajectory
@@ -135,11 +136,6 @@ METHODS: dict[str, str] = {
 }
 _MUSCLE_EVAL = ("compiled", "reference")
 
-_ONE_DOF = frozenset({
-    "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
-    "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
-})
-_SPHERICAL = "JointModelSpherical"
 #: Tolerances that make DOP853 accept every step: its scaled error norm is ~1e-100.
 _LOOSE_TOL = 1e100
 #: Largest | |q0 quaternion| - 1 | accepted (q0 is then normalised exactly).
@@ -174,16 +170,16 @@ class ConfigurationRate:
         iq, iv, quats = [], [], []
         for i in range(1, model.njoints):
             j = model.joints[i]
-            short = j.shortname()
-            if short in _ONE_DOF:
+            kind = joint_kind(j)
+            if kind in ONE_DOF_KINDS:
                 iq.append(j.idx_q)
                 iv.append(j.idx_v)
-            elif short == _SPHERICAL:
+            elif kind is JointKind.SPHERICAL:
                 quats.append((int(j.idx_q), int(j.idx_v)))
             else:
                 raise UnsupportedJointError(
                     "the classic integrators support revolute, prismatic and spherical "
-                    "joints only", element=model.names[i], value=short,
+                    "joints only", element=model.names[i], value=j.shortname(),
                     valid="JointModelRX/RY/RZ/RevoluteUnaligned, JointModelPX/PY/PZ/"
                     "PrismaticUnaligned, JointModelSpherical",
                 )

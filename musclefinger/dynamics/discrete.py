@@ -65,6 +65,19 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..lie import (
+    BETA,
+    COS,
+    COSC,
+    SINC,
+    SINCC,
+    SMALL,
+    first_order_normalize,
+    quaternion_product,
+    quaternion_to_matrix,
+    safe_sqrt,
+    series,
+)
 from ..muscles.hill import (
     force_balance_residual,
     sec_elongation,
@@ -72,19 +85,6 @@ from ..muscles.hill import (
     trapezoidal_residual,
 )
 from ..muscles.path import MuscleSet
-from ..symbolic import (
-    _BETA,
-    _COS,
-    _COSC,
-    _SINC,
-    _SINCC,
-    _SMALL,
-    _first_order_normalize,
-    _safe_sqrt,
-    _series,
-    quaternion_product,
-    quaternion_to_matrix,
-)
 from .balance import balance_joint
 
 __all__ = ["DiscreteMechanics", "INCREMENT_JOINTS"]
@@ -103,7 +103,7 @@ def _perturb(sym, q, eta):
     """
     parts = []
     exact = None
-    for j in sym._joints:
+    for j in sym.joints:
         qj = q[j.idx_q:j.idx_q + j.nq]
         ej = eta[j.idx_v:j.idx_v + j.nv]
         if j.kind in ("revolute", "prismatic", "translation"):
@@ -132,18 +132,18 @@ def _so3_increment(u):
     its Taylor series (those of :mod:`musclefinger.symbolic`) below ``|u|^2 = 1e-2``.
     """
     t2 = ca.dot(u, u)
-    small = t2 < _SMALL
-    t = _safe_sqrt(t2, small)
-    c4 = ca.if_else(small, _series(t2 / 16, _COS), ca.cos(t / 4))  # cos(|u|/4)
-    s4r = ca.if_else(small, 0.25 * _series(t2 / 16, _SINC), ca.sin(t / 4) / t)  # sin(|u|/4)/|u|
+    small = t2 < SMALL
+    t = safe_sqrt(t2, small)
+    c4 = ca.if_else(small, series(t2 / 16, COS), ca.cos(t / 4))  # cos(|u|/4)
+    s4r = ca.if_else(small, 0.25 * series(t2 / 16, SINC), ca.sin(t / 4) / t)  # sin(|u|/4)/|u|
     qh = ca.vertcat(s4r * u, c4)  # exp3(u/2): [sin(|u|/4) u/|u|, cos(|u|/4)]
     s4 = s4r * t  # sin(|u|/4) (only used where not small)
     ch = 1 - 2 * s4 * s4  # cos(|u|/2)
     sh = 2 * s4 * c4  # sin(|u|/2)
     th = t / 2
-    a_h = ca.if_else(small, _series(t2 / 4, _COSC), (1 - ch) / (th * th))  # (1-cos x)/x^2
-    b_h = ca.if_else(small, _series(t2 / 4, _SINCC), (th - sh) / (th * th * th))  # (x-sin x)/x^3
-    beta = ca.if_else(small, _series(t2, _BETA), 1 / t2 - (ch / sh) / (2 * t))
+    a_h = ca.if_else(small, series(t2 / 4, COSC), (1 - ch) / (th * th))  # (1-cos x)/x^2
+    b_h = ca.if_else(small, series(t2 / 4, SINCC), (th - sh) / (th * th * th))  # (x-sin x)/x^3
+    beta = ca.if_else(small, series(t2, BETA), 1 / t2 - (ch / sh) / (2 * t))
     uh = _skew(u)
     uh2 = ca.mtimes(uh, uh)
     eye = ca.DM.eye(3)
@@ -278,7 +278,7 @@ class DiscreteMechanics:
         self.lagrangian_gradient = ca.Function(
             "lagrangian_gradient", [q, v], [grad[:nv], grad[nv:], ca.jacobian(grad[nv:], v)],
             ["q", "v"], ["dL_dq", "dL_dv", "M"])
-        self.increment_form = all(j.kind in INCREMENT_JOINTS for j in sym._joints)
+        self.increment_form = all(j.kind in INCREMENT_JOINTS for j in sym.joints)
         u = ca.SX.sym("u", nv)
         d1u, d2u, _, _ = self.increment_sx(q0, u, h)
         self.d12_increment = ca.Function("D12Ld_increment", [q0, u, h], [d1u, d2u],
@@ -338,19 +338,19 @@ class DiscreteMechanics:
             return self.d1(q0, q1, h), self.d2(q0, q1, h), qm, sym.mass_matrix_sx(qm)
         half = sym.integrate_sx(q0, u / 2)
         parts, blocks = [], {}
-        for j in sym._joints:
+        for j in sym.joints:
             sq = slice(j.idx_q, j.idx_q + j.nq)
             if j.kind == "spherical":
                 sv = slice(j.idx_v, j.idx_v + j.nv)
                 qh, *blk = _so3_increment(u[sv])
                 blocks[j.index] = blk
-                parts.append(_first_order_normalize(quaternion_product(q0[sq], qh)))
+                parts.append(first_order_normalize(quaternion_product(q0[sq], qh)))
             else:
                 parts.append(half[sq])
         qm = ca.vertcat(*parts) if parts else half
         a, b, mass = self.lagrangian_gradient(qm, u / h)
         d1, d2 = [], []
-        for j in sym._joints:
+        for j in sym.joints:
             sv = slice(j.idx_v, j.idx_v + j.nv)
             aj, bj = a[sv], b[sv]
             if j.index in blocks:
