@@ -18,24 +18,12 @@ from musclefinger.dynamics.classic import (
 )
 from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.errors import ParameterError, UnknownNameError, UnsupportedJointError
-from musclefinger.muscles import MuscleSet, load_muscles
+from musclefinger.muscles import MuscleSet
 
 EPS = np.finfo(float).eps
 
 
 # --------------------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def finger():
-    model = musclefinger.load_model("finger")
-    return model, load_muscles(model, "finger")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    model = musclefinger.load_model("arm")
-    return model, load_muscles(model, "arm")
-
-
 @pytest.fixture(scope="module")
 def unforced_arm():
     model = musclefinger.load_model("arm")
@@ -49,8 +37,8 @@ def _paper_schedule(muscles: MuscleSet) -> ActivationSchedule:
 
 
 @pytest.fixture(scope="module")
-def finger_rk45(finger):
-    model, muscles = finger
+def finger_rk45(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     return simulate_classic(model, muscles, _paper_schedule(muscles), method="rk45",
                             t_end_s=0.01, dt_s=1e-4)
 
@@ -104,7 +92,7 @@ def test_unsupported_joint_raises(joint):
 
 
 def test_angular_momentum_matches_centroidal_momentum(finger):
-    model, _ = finger
+    model = finger
     data = model.pin.createData()
     rng = np.random.default_rng(2)
     point = np.array([0.01, -0.02, 0.03])  # any point: checks the shift as well
@@ -120,8 +108,8 @@ def test_angular_momentum_matches_centroidal_momentum(finger):
 
 # ---------------------------------------------------------------- the right-hand side
 @pytest.mark.parametrize("smooth", [False, True])
-def test_compiled_rhs_equals_the_muscleset_api(finger, smooth):
-    model, muscles = finger
+def test_compiled_rhs_equals_the_muscleset_api(finger, finger_muscles, smooth):
+    model, muscles = finger, finger_muscles
     sched = _paper_schedule(muscles)
     fast = ClassicODE(model, muscles, sched, smooth=smooth)
     ref = ClassicODE(model, muscles, sched, smooth=smooth, muscle_eval="reference")
@@ -136,11 +124,11 @@ def test_compiled_rhs_equals_the_muscleset_api(finger, smooth):
     np.testing.assert_array_equal(fast.out_of_domain_by_muscle, ref.out_of_domain_by_muscle)
 
 
-def test_rhs_parts_are_the_paper_quantities(finger):
+def test_rhs_parts_are_the_paper_quantities(finger, finger_muscles):
     """tau = generalized_force(tensions), v_CC from evaluate(), W_dot = tau.v, and I_dot
     is the moment about the MCP centre of gravity and of the muscle forces, computed here
     independently from body centres of mass and path points."""
-    model, muscles = finger
+    model, muscles = finger, finger_muscles
     sched = _paper_schedule(muscles)
     ode = ClassicODE(model, muscles, sched)
     mdl = model.pin
@@ -182,8 +170,8 @@ def test_rhs_parts_are_the_paper_quantities(finger):
         np.testing.assert_allclose(dy[nq + nv + n + 1:], moment, rtol=1e-10, atol=1e-15)
 
 
-def test_activation_kernels_equal_the_schedule(finger):
-    model, muscles = finger
+def test_activation_kernels_equal_the_schedule(finger_muscles):
+    muscles = finger_muscles
     t = np.linspace(-0.01, 0.3, 37)
     for sched in (
         _paper_schedule(muscles),
@@ -197,8 +185,8 @@ def test_activation_kernels_equal_the_schedule(finger):
 
 
 # ------------------------------------------------------------------- the integrators
-def test_rk8_takes_fixed_steps(arm):
-    model, muscles = arm
+def test_rk8_takes_fixed_steps(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.step_response([True], muscles.hill)
     tr = simulate_classic(model, muscles, sched, method="rk8", t_end_s=0.01, dt_s=1e-4)
     assert tr.converged and tr.integrator == "rk8"
@@ -208,8 +196,8 @@ def test_rk8_takes_fixed_steps(arm):
     np.testing.assert_allclose(tr.t_s, 1e-4 * np.arange(101), rtol=0, atol=1e-17)
 
 
-def test_rk45_is_solve_ivp_with_t_eval(arm):
-    model, muscles = arm
+def test_rk45_is_solve_ivp_with_t_eval(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.step_response([True], muscles.hill)
     tr = simulate_classic(model, muscles, sched, method="rk45", t_end_s=0.02, dt_s=1e-3)
     ode = ClassicODE(model, muscles, sched)
@@ -278,11 +266,11 @@ def test_rk45_quaternion_norm_drifts(finger_rk45, unforced_arm):
         np.testing.assert_allclose(np.linalg.norm(tr.q[:, :4], axis=1), 1.0, atol=1e-15)
 
 
-def test_tight_rk45_and_fine_rk8_agree_on_the_fingertip(finger):
+def test_tight_rk45_and_fine_rk8_agree_on_the_fingertip(finger, finger_muscles):
     """Both converge to the same solution. rk8 needs dt = 1e-5 here, not 1e-4: the extensor
     at A0 makes the ODE stiff (eigenvalues down to about -3e5 1/s where its f_v nears the
     eccentric asymptote), and h = 1e-4 is outside DOP853's stability region."""
-    model, muscles = finger
+    model, muscles = finger, finger_muscles
     sched = _paper_schedule(muscles)
     tight = simulate_classic(model, muscles, sched, method="rk45", t_end_s=0.01, dt_s=1e-4,
                              rtol=1e-10, atol=1e-12)
@@ -292,8 +280,8 @@ def test_tight_rk45_and_fine_rk8_agree_on_the_fingertip(finger):
     assert d < 1e-6
 
 
-def test_trajectory_is_complete_and_starts_isometric(finger_rk45, finger):
-    model, muscles = finger
+def test_trajectory_is_complete_and_starts_isometric(finger_rk45, finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     tr = finger_rk45
     n = tr.t_s.size
     assert n == 101 and tr.t_s[-1] == pytest.approx(0.01, abs=1e-15)
@@ -318,8 +306,8 @@ def test_trajectory_is_complete_and_starts_isometric(finger_rk45, finger):
     np.testing.assert_allclose(tr.fingertip_m[-1], data.oMf[fid].translation, atol=1e-15)
 
 
-def test_out_of_domain_fv_is_counted_not_nan(finger):
-    model, muscles = finger
+def test_out_of_domain_fv_is_counted_not_nan(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     sched = _paper_schedule(muscles)
     tr = simulate_classic(model, muscles, sched, method="rk8", t_end_s=0.005, dt_s=1e-4)
     assert tr.converged
@@ -330,8 +318,8 @@ def test_out_of_domain_fv_is_counted_not_nan(finger):
     assert np.all(np.isfinite(tr.v_cc_m_s)) and np.all(np.isfinite(tr.q))
 
 
-def test_reference_muscle_evaluation_gives_the_same_trajectory(finger):
-    model, muscles = finger
+def test_reference_muscle_evaluation_gives_the_same_trajectory(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     sched = _paper_schedule(muscles)
     kw = dict(method="rk8", t_end_s=0.001, dt_s=1e-4)
     a = simulate_classic(model, muscles, sched, **kw)
@@ -340,8 +328,8 @@ def test_reference_muscle_evaluation_gives_the_same_trajectory(finger):
     np.testing.assert_allclose(a.f_mtc_n, b.f_mtc_n, rtol=1e-9, atol=1e-12)
 
 
-def test_progress_is_reported(arm):
-    model, muscles = arm
+def test_progress_is_reported(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.step_response([True], muscles.hill)
     calls = []
     simulate_classic(model, muscles, sched, method="rk8", t_end_s=0.01, dt_s=1e-4,
@@ -351,8 +339,8 @@ def test_progress_is_reported(arm):
     assert ts == sorted(ts) and calls[-1] == (pytest.approx(0.01), 0.01)
 
 
-def test_solver_failure_returns_the_partial_trajectory(arm, monkeypatch):
-    model, muscles = arm
+def test_solver_failure_returns_the_partial_trajectory(arm, arm_muscles, monkeypatch):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.step_response([True], muscles.hill)
     real = ClassicODE.__call__
 
@@ -375,8 +363,8 @@ def test_solver_failure_returns_the_partial_trajectory(arm, monkeypatch):
 
 
 @pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
-def test_nonfinite_rate_is_detected(arm):
-    model, muscles = arm
+def test_nonfinite_rate_is_detected(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     ode = ClassicODE(model, muscles, ActivationSchedule.constant(1.0, muscles.hill))
     y = ode.initial_state(model.neutral(), [0.0])
     y[model.nq] = np.inf  # an infinite angular velocity
@@ -386,8 +374,8 @@ def test_nonfinite_rate_is_detected(arm):
 
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("dt", [0.0, -1e-4, float("nan"), float("inf")])
-def test_bad_dt(arm, dt):
-    model, muscles = arm
+def test_bad_dt(arm, arm_muscles, dt):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.constant(1.0, muscles.hill)
     with pytest.raises(ParameterError) as exc:
         simulate_classic(model, muscles, sched, t_end_s=0.01, dt_s=dt)
@@ -395,16 +383,16 @@ def test_bad_dt(arm, dt):
 
 
 @pytest.mark.parametrize("t_end", [5e-5, 0.0, float("nan"), 0.00015])
-def test_bad_t_end(arm, t_end):
-    model, muscles = arm
+def test_bad_t_end(arm, arm_muscles, t_end):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.constant(1.0, muscles.hill)
     with pytest.raises(ParameterError) as exc:
         simulate_classic(model, muscles, sched, t_end_s=t_end, dt_s=1e-4)
     assert exc.value.field == "t_end_s"
 
 
-def test_unknown_method_suggests(arm):
-    model, muscles = arm
+def test_unknown_method_suggests(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.constant(1.0, muscles.hill)
     with pytest.raises(UnknownNameError) as exc:
         simulate_classic(model, muscles, sched, method="rk4", t_end_s=0.01)
@@ -416,8 +404,8 @@ def test_unknown_method_suggests(arm):
     assert tr.integrator == "rk8"
 
 
-def test_wrong_q0(arm):
-    model, muscles = arm
+def test_wrong_q0(arm, arm_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.constant(1.0, muscles.hill)
     with pytest.raises(ParameterError) as exc:
         simulate_classic(model, muscles, sched, t_end_s=0.01, q0=np.zeros(3))
@@ -428,20 +416,20 @@ def test_wrong_q0(arm):
         simulate_classic(model, muscles, sched, t_end_s=0.01, q0=[0.0, 0.0, np.nan, 1.0])
 
 
-def test_other_bad_input(arm, finger):
-    model, muscles = arm
+def test_other_bad_input(arm, arm_muscles, finger, finger_muscles):
+    model, muscles = arm, arm_muscles
     sched = ActivationSchedule.constant(1.0, muscles.hill)
     for kw in (dict(rtol=0.0), dict(atol=-1.0), dict(dl_cc0_m=[0.0, 0.0]),
                dict(progress="bar")):
         with pytest.raises(ParameterError):
             simulate_classic(model, muscles, sched, t_end_s=0.01, **kw)
-    fmodel, fmuscles = finger
+    fmodel, fmuscles = finger, finger_muscles
     with pytest.raises(ParameterError):  # schedule for 1 muscle, 3 muscles
         simulate_classic(fmodel, fmuscles, sched, t_end_s=0.01)
 
 
 @pytest.mark.parametrize("level", [0.001, 1.5, float("nan")])
-def test_activation_outside_a0_1(arm, level):
-    _, muscles = arm
+def test_activation_outside_a0_1(arm_muscles, level):
+    muscles = arm_muscles
     with pytest.raises(ParameterError):
         ActivationSchedule.constant(level, muscles.hill)

@@ -40,7 +40,7 @@ from numpy.polynomial.legendre import leggauss
 from scipy.spatial.transform import Rotation
 from scripts_loader import load_script
 
-from musclefinger import errors, load_model, results
+from musclefinger import errors, results
 from musclefinger.muscles import (
     HillParameters,
     Muscle,
@@ -73,18 +73,6 @@ N_CONFIGS = 24
 @pytest.fixture(scope="module")
 def gen():
     return load_script("make_muscles")
-
-
-@pytest.fixture(scope="module")
-def finger():
-    model = load_model("finger")
-    return model, load_muscles(model, "finger")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    model = load_model("arm")
-    return model, load_muscles(model, "arm")
 
 
 def _min_segment(mset: MuscleSet, q: np.ndarray) -> float:
@@ -136,7 +124,7 @@ def test_generated_muscle_files_identical_to_committed(gen):
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("which, seed", [("finger", 20111), ("arm", 20112)])
 def test_length_jacobian_matches_manifold_finite_differences(which, seed, request):
-    model, mset = request.getfixturevalue(which)
+    model, mset = request.getfixturevalue(which), request.getfixturevalue(f"{which}_muscles")
     sym = mset.symbolic
     worst_num = worst_sym = 0.0
     for q in _random_configs(model, mset, N_CONFIGS, seed):
@@ -155,10 +143,10 @@ def test_length_jacobian_matches_manifold_finite_differences(which, seed, reques
     assert worst_num < FD_ATOL and worst_sym < FD_ATOL
 
 
-def test_jacobian_is_not_the_ambient_quaternion_derivative(finger):
+def test_jacobian_is_not_the_ambient_quaternion_derivative(finger, finger_muscles):
     """The spherical joint's three columns are d/du along integrate(q, u) (local angular
     velocity), which differs from differentiating the quaternion entries."""
-    model, mset = finger
+    model, mset = finger, finger_muscles
     q = _random_configs(model, mset, 1, 7)[0]
     jac = mset.length_jacobian(q)
     amb = np.empty(3)
@@ -171,7 +159,7 @@ def test_jacobian_is_not_the_ambient_quaternion_derivative(finger):
 
 @pytest.mark.parametrize("which, seed", [("finger", 3101), ("arm", 3102)])
 def test_length_rates_match_time_finite_differences(which, seed, request):
-    model, mset = request.getfixturevalue(which)
+    model, mset = request.getfixturevalue(which), request.getfixturevalue(f"{which}_muscles")
     sym = mset.symbolic
     rng = np.random.default_rng(seed)
     for q in _random_configs(model, mset, N_CONFIGS, seed):
@@ -183,11 +171,11 @@ def test_length_rates_match_time_finite_differences(which, seed, request):
                                    atol=10 * FD_ATOL)
 
 
-def test_arm_against_closed_form_geometry(arm, gen):
+def test_arm_against_closed_form_geometry(arm, arm_muscles, gen):
     """The arm's one muscle runs from (0, 0, a) on the wall to (b, 0, 0) on the arm, about
     a ball joint at the origin: l = |R p - o|, dl/du = p x (R^T e) (u: body angular
     velocity), with R from the quaternion by scipy (independent of Pinocchio)."""
-    model, mset = arm
+    model, mset = arm, arm_muscles
     o = np.array(gen.ARM_ORIGIN_M)
     p = np.array(gen.ARM_INSERTION_M)
     a, b = o[2], p[0]
@@ -211,7 +199,7 @@ def test_arm_against_closed_form_geometry(arm, gen):
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("which, seed", [("finger", 1301), ("arm", 1302)])
 def test_numeric_and_symbolic_agree(which, seed, request):
-    model, mset = request.getfixturevalue(which)
+    model, mset = request.getfixturevalue(which), request.getfixturevalue(f"{which}_muscles")
     sym = mset.symbolic
     rng = np.random.default_rng(seed)
     for q in _random_configs(model, mset, N_CONFIGS, seed):
@@ -242,13 +230,13 @@ def test_numeric_and_symbolic_agree(which, seed, request):
 KETCHUM_MM = {"MFDP": {"mcp": 10.1, "pip": 9.8, "dip": 6.5}, "MFDS": {"mcp": 12.1, "pip": 8.3}}
 
 
-def test_neutral_moment_arms_equal_the_calibration(finger, gen):
+def test_neutral_moment_arms_equal_the_calibration(finger, finger_muscles, gen):
     """At the straight posture each flexor's moment arm is the tendon's distance from the
     axis in ``ARMS_M``: the published Ketchum et al. numbers (FDP 10.1 / 9.8 / 6.5 mm,
     FDS 12.1 / 8.3 mm / none at DIP); the extensor's (assumed) 8.0 / 3.5 / 2.5 mm with
     the opposite sign. Flexion is +y at every joint (the MCP's second tangent component);
     the MCP's other two components (about x and z) vanish in the straight posture."""
-    model, mset = finger
+    model, mset = finger, finger_muscles
     for name, arms in KETCHUM_MM.items():
         assert {j: 1e3 * d for j, d in gen.ARMS_M[name].items()} == pytest.approx(arms,
                                                                                   rel=1e-12)
@@ -270,8 +258,8 @@ def test_neutral_moment_arms_equal_the_calibration(finger, gen):
         assert mset.moment_arms(q)[1, sl["dip"]] == 0.0
 
 
-def test_flexors_flex_and_extensor_extends_over_the_flexion_range(finger, gen):
-    model, mset = finger
+def test_flexors_flex_and_extensor_extends_over_the_flexion_range(finger, finger_muscles, gen):
+    model, mset = finger, finger_muscles
     sl = model.joint_tangent_slices()
     def limit(joint: str) -> float:
         return float(model.pin.upperPositionLimit[model.pin.joints[model.joint_id(joint)].idx_q])
@@ -308,7 +296,7 @@ def test_work_of_generalized_force_equals_minus_integral_f_dl(which, seed, reque
     -int F dl = -[F l]_0^1 + int F'(s) l(s) ds (integration by parts). Both by 60-point
     Gauss-Legendre quadrature of analytic integrands, exact to round-off (measured 2e-14
     relative; required 1e-12)."""
-    model, mset = request.getfixturevalue(which)
+    model, mset = request.getfixturevalue(which), request.getfixturevalue(f"{which}_muscles")
     sym = mset.symbolic
     rng = np.random.default_rng(seed)
     x, wx = leggauss(60)
@@ -351,13 +339,13 @@ def test_work_of_generalized_force_equals_minus_integral_f_dl(which, seed, reque
 # --------------------------------------------------------------------------------------
 # 6. length consistency at the straight posture
 # --------------------------------------------------------------------------------------
-def test_neutral_lengths_match_the_operating_point(finger, gen):
+def test_neutral_lengths_match_the_operating_point(finger, finger_muscles, gen):
     """l_MTC(straight) = l_m + dl_SEC + dl_CC0 with dl_CC0 = DL_CC0_M (flexors +6 mm,
     extensor 0) and dl_SEC from the closed-form inverse of the exponential SEC law (15),
     dl_SEC = dl_SEC1 / ksh * ln(1 + F (e^ksh - 1) / F1), at the isometric force at A0,
     F = A0 F_im f_l(dl_CC0) + F_PEC(dl_CC0). Measured: MFDP and MFDS 51.30 mm, MED
     44.95 mm (l_m = 44.8 mm: +6.50 and +0.15 mm)."""
-    model, mset = finger
+    model, mset = finger, finger_muscles
     q0 = model.neutral()
     lengths = mset.lengths(q0)
     expected = {"MFDP": 51.300126e-3, "MFDS": 51.300126e-3, "MED": 44.947071e-3}
@@ -382,16 +370,16 @@ def test_neutral_lengths_match_the_operating_point(finger, gen):
 # --------------------------------------------------------------------------------------
 # 7. file round trip
 # --------------------------------------------------------------------------------------
-def test_save_load_round_trip_bundled(finger, gen, tmp_path):
-    model, mset = finger
+def test_save_load_round_trip_bundled(finger, finger_muscles, gen, tmp_path):
+    model, mset = finger, finger_muscles
     path = save_muscles(mset, tmp_path / "f.toml", model_name="finger.urdf", header=gen.HEADER)
     assert path.read_text() == FINGER_FILE.read_text()
     assert tuple(read_muscle_file(path)) == mset.muscles
     assert load_muscles(model, path).muscles == mset.muscles
 
 
-def test_save_load_round_trip_overrides_and_tendons(finger, tmp_path):
-    model, mset = finger
+def test_save_load_round_trip_overrides_and_tendons(finger, finger_muscles, tmp_path):
+    model, mset = finger, finger_muscles
     fdp, fds, med = mset.muscles
     muscles = [
         fdp,
@@ -410,10 +398,10 @@ def test_save_load_round_trip_overrides_and_tendons(finger, tmp_path):
     assert sorted(p.name for p in path.parent.iterdir()) == ["m.toml"]  # no temp files
 
 
-def test_save_when_the_shared_hill_table_alone_is_not_valid(finger, tmp_path):
+def test_save_when_the_shared_hill_table_alone_is_not_valid(finger_muscles, tmp_path):
     """Both muscles share l4 = 0.9 mm (below Table 1's l3 = 1.05 mm) but not l3: a
     [hill] table with only the shared l4 would be non-physical, yet the muscles are fine."""
-    model, mset = finger
+    mset = finger_muscles
     fdp, fds, _ = mset.muscles
     muscles = [dataclasses.replace(fdp, hill=HillParameters(l3_m=0.5e-3, l4_m=0.9e-3)),
                dataclasses.replace(fds, hill=HillParameters(l3_m=0.8e-3, l4_m=0.9e-3))]
@@ -421,8 +409,8 @@ def test_save_when_the_shared_hill_table_alone_is_not_valid(finger, tmp_path):
     assert read_muscle_file(path) == muscles
 
 
-def test_save_is_atomic(finger, tmp_path, monkeypatch):
-    model, mset = finger
+def test_save_is_atomic(finger_muscles, tmp_path, monkeypatch):
+    mset = finger_muscles
     calls = []
     real = results.atomic_write_text
 
@@ -447,8 +435,8 @@ def test_save_is_atomic(finger, tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.toml"]
 
 
-def test_load_default_file_beside_the_urdf(finger):
-    model, mset = finger
+def test_load_default_file_beside_the_urdf(finger, finger_muscles):
+    model, mset = finger, finger_muscles
     assert load_muscles(model).muscles == mset.muscles
     assert load_muscles(model, FINGER_FILE).muscles == mset.muscles
 
@@ -484,7 +472,7 @@ def _assert_names(exc: errors.MuscleFingerError, *parts: str) -> None:
     ("tau_s = 0", "hill.tau_s", "0.0"),
 ])
 def test_non_physical_shared_hill_parameter(finger, tmp_path, line, field, value):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, "f_im_n = 2.4\n", ("" if "f_im_n" in line else "f_im_n = 2.4\n")
                     + line + "\n")
     with pytest.raises(errors.MuscleFileError) as ei:
@@ -494,7 +482,7 @@ def test_non_physical_shared_hill_parameter(finger, tmp_path, line, field, value
 
 
 def test_non_physical_per_muscle_hill_parameter(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, 'role = "extensor"\n', 'role = "extensor"\nhill = { l4_m = 0.001 }\n')
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -502,7 +490,7 @@ def test_non_physical_per_muscle_hill_parameter(finger, tmp_path):
 
 
 def test_point_on_a_body_the_model_lacks(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, '{ frame = "proximal", position_m = [0.01, 0.0, -0.0101] }',
                     '{ frame = "proximl", position_m = [0.01, 0.0, -0.0101] }')
     with pytest.raises(errors.MusclePathError) as ei:
@@ -513,7 +501,7 @@ def test_point_on_a_body_the_model_lacks(finger, tmp_path):
 
 
 def test_coincident_consecutive_points(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, '{ frame = "distal", position_m = [0.013, 0.0, -0.0065] }',
                     '{ frame = "distal", position_m = [0.01, 0.0, -0.0065] }')
     with pytest.raises(errors.MusclePathError) as ei:
@@ -523,7 +511,7 @@ def test_coincident_consecutive_points(finger, tmp_path):
 
 def test_coincident_points_on_different_bodies(finger):
     """Points on two bodies that coincide at the neutral posture (here the MCP centre)."""
-    model, _ = finger
+    model = finger
     m = Muscle("X", (PathPoint("hand", (-0.02, 0.0, 0.0)), PathPoint("hand", (0.0, 0.0, 0.0)),
                      PathPoint("proximal", (0.0, 0.0, 0.0)), PathPoint("proximal", (0.01, 0, 0))))
     with pytest.raises(errors.MusclePathError) as ei:
@@ -532,7 +520,7 @@ def test_coincident_points_on_different_bodies(finger):
 
 
 def test_missing_points(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _write(tmp_path, 'format = "musclefinger-muscles"\n[[muscles]]\nname = "X"\n')
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -540,7 +528,7 @@ def test_missing_points(finger, tmp_path):
 
 
 def test_misspelt_points(finger, tmp_path):
-    model, _ = finger
+    model = finger
     text = FINGER_FILE.read_text()
     path = _write(tmp_path, text.replace("points = [", "pionts = [", 1))
     with pytest.raises(errors.MuscleFileError) as ei:
@@ -549,7 +537,7 @@ def test_misspelt_points(finger, tmp_path):
 
 
 def test_misspelt_hill_field(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, "f_im_n = 2.4\n", "f_im = 2.4\n")
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -566,7 +554,7 @@ def test_misspelt_hill_field(finger, tmp_path):
     ('role = "extensor"', 'role = "extensor"\nhill = { k1_n = nan }', "muscles[2] (MED).hill.k1_n"),
 ])
 def test_nan_anywhere(finger, tmp_path, old, new, field):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, old, new)
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -575,7 +563,7 @@ def test_nan_anywhere(finger, tmp_path, old, new, field):
 
 
 def test_malformed_toml(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, "version = 1\n", "version = = 1\n")
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -583,7 +571,7 @@ def test_malformed_toml(finger, tmp_path):
 
 
 def test_wrong_format_string(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, 'format = "musclefinger-muscles"', 'format = "opensim"')
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -593,7 +581,7 @@ def test_wrong_format_string(finger, tmp_path):
 def test_foreign_toml_file_is_not_a_muscle_file(finger, tmp_path):
     """Another TOML file (here a pyproject) says it is not a muscle file, rather than
     complaining about its first unknown table."""
-    model, _ = finger
+    model = finger
     path = _write(tmp_path, '[build-system]\nrequires = ["setuptools"]\n', "pyproject.toml")
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -601,7 +589,7 @@ def test_foreign_toml_file_is_not_a_muscle_file(finger, tmp_path):
 
 
 def test_fewer_than_two_points(finger, tmp_path):
-    model, _ = finger
+    model = finger
     text = ('format = "musclefinger-muscles"\n[[muscles]]\nname = "X"\n'
             'points = [{ frame = "hand", position_m = [0.0, 0.0, 0.0] }]\n')
     path = _write(tmp_path, text)
@@ -612,7 +600,7 @@ def test_fewer_than_two_points(finger, tmp_path):
 
 
 def test_duplicate_muscle_names(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, 'name = "MED"', 'name = "MFDP"')
     with pytest.raises(errors.MusclePathError) as ei:
         load_muscles(model, path)
@@ -628,7 +616,7 @@ def test_duplicate_muscle_names(finger, tmp_path):
      "muscles[0] (X).hill"),
 ])
 def test_entry_of_the_wrong_kind(finger, tmp_path, text, field):
-    model, _ = finger
+    model = finger
     path = _write(tmp_path, text)
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -642,7 +630,7 @@ def test_entry_of_the_wrong_kind(finger, tmp_path, text, field):
     ("tendon_length_m = -0.001", "muscles[0] (MFDP).tendon_length_m"),
 ])
 def test_bad_tendon_length(finger, tmp_path, new, field):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, "tendon_length_m = 0.058024196816", new)
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -650,7 +638,7 @@ def test_bad_tendon_length(finger, tmp_path, new, field):
 
 
 def test_name_not_a_string(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = _variant(tmp_path, 'name = "MFDS"', "name = 5")
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -658,7 +646,7 @@ def test_name_not_a_string(finger, tmp_path):
 
 
 def test_missing_muscle_file(finger, tmp_path):
-    model, _ = finger
+    model = finger
     path = tmp_path / "nope.toml"
     with pytest.raises(errors.MuscleFileError) as ei:
         load_muscles(model, path)
@@ -667,8 +655,8 @@ def test_missing_muscle_file(finger, tmp_path):
 
 @pytest.mark.parametrize("method", ["lengths", "path_lengths", "length_jacobian",
                                     "point_positions", "moment_arms"])
-def test_configuration_of_the_wrong_size(finger, method):
-    model, mset = finger
+def test_configuration_of_the_wrong_size(finger, finger_muscles, method):
+    model, mset = finger, finger_muscles
     with pytest.raises(errors.MusclePathError) as ei:
         getattr(mset, method)(np.zeros(model.nv))  # nv = 5 instead of nq = 6
     assert ei.value.field == "q" and ei.value.value == 5
@@ -683,8 +671,8 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
                           text=True, cwd=REPO, timeout=120)
 
 
-def test_cli_info_finger_muscles(finger, gen):
-    model, mset = finger
+def test_cli_info_finger_muscles(finger, finger_muscles, gen):
+    model, mset = finger, finger_muscles
     out = _cli("info", "finger", "--json")
     assert out.returncode == 0, out.stderr
     muscles = json.loads(out.stdout)["muscles"]

@@ -15,26 +15,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import musclefinger as mf
 from musclefinger.dynamics.balance import balance
 from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
 from musclefinger.errors import ConvergenceError, ParameterError
-from musclefinger.muscles import MuscleSet, load_muscles
+from musclefinger.muscles import MuscleSet
 
 H = 1e-4
 #: A non-planar initial velocity of the finger (MCP rotation vector rate, PIP, DIP) [rad/s].
 V0 = np.array([3.0, 1.0, -2.0, 1.0, 0.5])
-
-
-@pytest.fixture(scope="module")
-def finger():
-    return mf.load_model("finger")
-
-
-@pytest.fixture(scope="module")
-def finger_muscles(finger):
-    return load_muscles(finger, "finger")
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,6 @@ import musclefinger.results
 from musclefinger import errors, load_model
 from musclefinger.cli import main
 from musclefinger.dynamics.trajectory import Trajectory
-from musclefinger.muscles import load_muscles
 from musclefinger.results import load_result
 from musclefinger.viz import (
     BACKGROUND_COLOR,
@@ -45,12 +44,6 @@ WINDOW = (800, 600)
 # --------------------------------------------------------------------------------------
 # data
 # --------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def finger():
-    model = load_model("finger")
-    return model, load_muscles(model, "finger")
-
-
 def make_trajectory(model, muscles, n_nodes: int = 201, duration: float = DURATION_S):
     """PIP and DIP flex linearly (pin.integrate); all activations ramp 0.01 -> 1."""
     t = np.linspace(0.0, duration, n_nodes)
@@ -78,8 +71,8 @@ def make_trajectory(model, muscles, n_nodes: int = 201, duration: float = DURATI
 
 
 @pytest.fixture(scope="module")
-def result_dir(finger, tmp_path_factory):
-    model, muscles = finger
+def result_dir(finger, finger_muscles, tmp_path_factory):
+    model, muscles = finger, finger_muscles
     d = tmp_path_factory.mktemp("result")
     make_trajectory(model, muscles).save(d / "trajectory.npz")
     (d / "summary.json").write_text(json.dumps({"target_box": list(TARGET_BOX)}))
@@ -87,9 +80,9 @@ def result_dir(finger, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def page(finger, result_dir):
+def page(finger, finger_muscles, result_dir):
     """animation.html of the result, and what the viewer says it shows."""
-    model, muscles = finger
+    model, muscles = finger, finger_muscles
     traj = Trajectory.load(result_dir / "trajectory.npz")
     with MuscleViewer(model, muscles) as viewer:
         viewer.animate(traj, target_box=TARGET_BOX)
@@ -189,8 +182,8 @@ def test_static_page_is_self_contained_and_animated(page):
                for c in cmds)
 
 
-def test_write_animation_html_is_atomic(finger, tmp_path, monkeypatch):
-    model, muscles = finger
+def test_write_animation_html_is_atomic(finger, finger_muscles, tmp_path, monkeypatch):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=41)
     out = tmp_path / "animation.html"
     assert write_animation_html(model, muscles, traj, out) == out
@@ -208,8 +201,8 @@ def test_write_animation_html_is_atomic(finger, tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["animation.html"]  # no temporary left
 
 
-def test_frame_rate_and_frame_count_limits(finger):
-    model, muscles = finger
+def test_frame_rate_and_frame_count_limits(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     long = make_trajectory(model, muscles, n_nodes=1201, duration=10.0)
     with MuscleViewer(model) as viewer:  # skeleton only
         viewer.animate(long)
@@ -298,9 +291,9 @@ def near_fraction(mask: np.ndarray, pixels: np.ndarray, radius: int = 6) -> floa
 
 
 @pytest.mark.browser
-def test_render_in_headless_chromium(finger, page, tmp_path):
+def test_render_in_headless_chromium(finger_muscles, page, tmp_path):
     browser = chromium_binary()
-    model, muscles = finger
+    muscles = finger_muscles
     path, info, traj = page
     end = info["playback_s"]  # the last frame (the page pauses there)
     img_a = screenshot(browser, path, "#t=0", tmp_path / "frame_a.png", tmp_path / "profile_a")
@@ -354,8 +347,8 @@ def test_result_directory_without_trajectory(tmp_path, capsys):
     assert "trajectory.npz" in err and "error" in err
 
 
-def test_trajectory_of_the_wrong_size(finger, tmp_path):
-    model, muscles = finger
+def test_trajectory_of_the_wrong_size(finger, finger_muscles, tmp_path):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=11)
     traj.q = traj.q[:, :5]
     traj.save(tmp_path / "trajectory.npz")
@@ -369,8 +362,8 @@ def test_trajectory_of_the_wrong_size(finger, tmp_path):
         viewer.show(np.zeros(5))
 
 
-def test_bad_target_box_and_slowdown(finger):
-    model, muscles = finger
+def test_bad_target_box_and_slowdown(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=11)
     with MuscleViewer(model, muscles) as viewer:
         with pytest.raises(errors.ViewerError, match="target box"):
@@ -444,8 +437,8 @@ def test_unknown_model_name(tmp_path, capsys):
 # --------------------------------------------------------------------------------------
 # live server and the command line
 # --------------------------------------------------------------------------------------
-def test_live_server_starts_on_localhost_and_stops(finger):
-    model, muscles = finger
+def test_live_server_starts_on_localhost_and_stops(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     viewer = MuscleViewer(model, muscles, server=True)
     pid = viewer.server_pid
     try:
@@ -493,8 +486,8 @@ def test_cli_view_html_only(tmp_path, capsys):
 # --------------------------------------------------------------------------------------
 # the muscle drawing
 # --------------------------------------------------------------------------------------
-def test_path_point_indices_locate_the_points_in_the_drawn_paths(finger):
-    model, muscles = finger
+def test_path_point_indices_locate_the_points_in_the_drawn_paths(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     rng = np.random.default_rng(5)
     for _ in range(5):
         q = pin.integrate(model.pin, model.neutral(), rng.uniform(-0.8, 0.8, model.nv))
@@ -506,8 +499,9 @@ def test_path_point_indices_locate_the_points_in_the_drawn_paths(finger):
             assert np.array_equal(poly[idx], pts)
 
 
-def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, monkeypatch):
-    model, muscles = finger
+def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, finger_muscles,
+                                                                monkeypatch):
+    model, muscles = finger, finger_muscles
 
     def broken(*args, **kwargs):
         raise ValueError("no paths today (simulated)")
