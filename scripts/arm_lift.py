@@ -78,10 +78,6 @@ warnings.filterwarnings("ignore", category=FutureWarning)  # casadi's numpy noti
 REFERENCE_LADDER_S = (1e-6, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5)
 #: Steps of the cost probe before the reference run.
 PROBE_STEPS = 20000
-#: Per-node fields of a Trajectory (sliced when the reference is thinned out).
-_NODE_FIELDS = ("t_s", "q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n",
-                "kinetic_j", "potential_j", "work_j", "fingertip_m", "p", "angular_momentum",
-                "angular_impulse", "residual")
 #: The balance numbers of summarize() (per-step maxima, totals, scales).
 _BALANCE_KEYS = ("energy_balance_max_abs", "energy_balance_max_rel", "energy_balance_total",
                  "energy_scale_j", "momentum_balance_max_abs", "momentum_balance_max_rel",
@@ -226,10 +222,9 @@ def thin_out(traj: Trajectory, t_grid: np.ndarray) -> Trajectory:
     """The nodes of ``traj`` nearest to ``t_grid`` (a coarser grid of the same run)."""
     idx = np.unique(np.clip(np.searchsorted(traj.t_s, t_grid - 0.5 * traj.dt_s), 0,
                             traj.t_s.size - 1))
-    kw = {k: getattr(traj, k)[idx] for k in _NODE_FIELDS if getattr(traj, k) is not None}
     every = int(round((t_grid[1] - t_grid[0]) / traj.dt_s)) if t_grid.size > 1 else 1
     return dataclasses.replace(
-        traj, **kw, info={**traj.info, "thinned_out_every": every},
+        traj.take(idx), info={**traj.info, "thinned_out_every": every},
         message=(traj.message + "; " if traj.message else "")
         + f"integrated at dt = {traj.dt_s:g} s, stored every {every}-th node")
 

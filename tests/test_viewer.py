@@ -515,3 +515,19 @@ def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, finger_m
                 and re.search(r"/muscles/[^/]+/s\d+/tube$", c["path"])}
     n_points = [len(p) for p in muscles.point_positions(model.neutral())]
     assert len(segments) == sum(n - 1 for n in n_points)
+
+
+def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_muscles):
+    from musclefinger import simulate_classic
+    from musclefinger.dynamics.trajectory import ActivationSchedule
+
+    again = load_model("finger")  # the same URDF loaded twice: the muscles fit
+    assert finger_muscles.fits(finger) and finger_muscles.fits(again)
+    assert not arm_muscles.fits(finger) and not finger_muscles.fits(arm)
+    with pytest.raises(errors.ViewerError, match="different model") as exc:
+        MuscleViewer(finger, arm_muscles)
+    assert exc.value.value == arm.name
+    sched = ActivationSchedule.constant(1.0, arm_muscles.hill)
+    with pytest.raises(errors.ParameterError, match="different model") as exc2:
+        simulate_classic(finger, arm_muscles, sched, t_end_s=0.01)
+    assert exc2.value.field == "muscles"

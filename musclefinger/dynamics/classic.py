@@ -438,13 +438,7 @@ class ClassicODE:
     ) -> None:
         if muscle_eval not in _MUSCLE_EVAL:
             raise UnknownNameError("muscle evaluation", str(muscle_eval), _MUSCLE_EVAL)
-        if getattr(muscles, "model", None) is not model and (
-            muscles.model.nq != model.nq or muscles.model.name != model.name
-        ):
-            raise ParameterError(
-                "the muscle set is bound to another model", field="muscles",
-                value=muscles.model.name, valid=f"muscles loaded for model {model.name!r}",
-            )
+        muscles.check_model(model)
         if schedule.n_muscles != len(muscles):
             raise ParameterError(
                 "the activation schedule has the wrong number of muscles", field="schedule",

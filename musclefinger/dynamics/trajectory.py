@@ -18,7 +18,7 @@ Balance bookkeeping at every node n (SI units):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ParameterError, ResultError
 from ..muscles.hill import HillParameters, activation
 
-__all__ = ["ActivationSchedule", "Trajectory"]
+__all__ = ["ActivationSchedule", "Trajectory", "NODE_FIELDS", "TRAJECTORY_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,16 @@ class ActivationSchedule:
         return d
 
 
+#: The per-node array fields of a :class:`Trajectory` (N + 1 rows each), written once here
+#: for the container, its resamplers (:meth:`Trajectory.take`, :meth:`Trajectory.subsample`)
+#: and the scripts.
+NODE_FIELDS: tuple[str, ...] = (
+    "t_s", "q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n", "kinetic_j",
+    "potential_j", "work_j", "fingertip_m", "p", "angular_momentum", "angular_impulse")
+#: Every array field of a :class:`Trajectory` (what ``trajectory.npz`` stores).
+TRAJECTORY_FIELDS: tuple[str, ...] = (*NODE_FIELDS, "balance_point_m", "residual")
+
+
 @dataclass
 class Trajectory:
     """A simulated motion, node by node (N + 1 nodes), SI units.
@@ -183,10 +193,30 @@ class Trajectory:
         """Number of steps N."""
         return int(self.t_s.size - 1)
 
+    # -- resampling ---------------------------------------------------------------------
+    def take(self, nodes: np.ndarray) -> Trajectory:
+        """The trajectory at the given node indices (every :data:`NODE_FIELDS` array).
+
+        ``residual`` is kept where it has one entry per node, else dropped (None);
+        ``dt_s`` and ``info`` are unchanged.
+        """
+        idx = np.asarray(nodes, dtype=np.intp)
+        kw = {k: np.asarray(getattr(self, k))[idx].copy() for k in NODE_FIELDS
+              if getattr(self, k) is not None}
+        res = self.residual
+        kw["residual"] = None if res is None or len(res) != self.t_s.size else res[idx].copy()
+        return replace(self, **kw)
+
+    def subsample(self, k: int) -> Trajectory:
+        """Every ``k``-th node (k >= 1): ``dt_s`` times k, no per-step ``residual``."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ParameterError("the subsampling factor must be a whole number >= 1",
+                                 field="k", value=k, valid="1, 2, 3, ...")
+        out = self.take(np.arange(0, self.t_s.size, int(k)))
+        return replace(out, dt_s=self.dt_s * int(k), residual=None)
+
     # -- disk ---------------------------------------------------------------------------
-    _ARRAYS = ("t_s", "q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n",
-               "kinetic_j", "potential_j", "work_j", "fingertip_m", "p", "angular_momentum",
-               "angular_impulse", "balance_point_m", "residual")
+    _ARRAYS = TRAJECTORY_FIELDS
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The array fields that are set (for ``.npz``)."""

@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ..errors import MusclePathError, closest
+from ..errors import MuscleFingerError, MusclePathError, ParameterError, closest
 from .hill import (
     HillParameters,
     MuscleNode,
@@ -386,6 +386,23 @@ class MuscleSet:
         return 1.0 if angles[0] > angles[1] else -1.0
 
     # -- basic facts --------------------------------------------------------------------
+    def fits(self, model: Model) -> bool:
+        """Whether these muscles act on ``model``: the model they were loaded for, or one
+        with the same configuration and velocity sizes and the same frames (the same URDF
+        loaded again)."""
+        own = self.model
+        return own is model or (own.nq == model.nq and own.nv == model.nv
+                                and list(own.frame_names) == list(model.frame_names))
+
+    def check_model(self, model: Model, *, error: type[MuscleFingerError] = ParameterError,
+                    ) -> None:
+        """Raise ``error`` (a :mod:`musclefinger.errors` class) unless :meth:`fits` ``model``."""
+        if not self.fits(model):
+            raise error("the muscle set was loaded for a different model", field="muscles",
+                        value=getattr(self.model, "name", None),
+                        valid=f"muscles loaded for model {model.name!r}",
+                        hint="load them with musclefinger.muscles.load_muscles(model, ...)")
+
     @property
     def names(self) -> tuple[str, ...]:
         """Muscle names in order."""

@@ -107,13 +107,8 @@ class MuscleViewer:
         if not (math.isfinite(float(bone_opacity)) and 0.0 < float(bone_opacity) <= 1.0):
             raise ViewerError("bone_opacity must be in (0, 1]", field="bone_opacity",
                               value=bone_opacity, valid="(0, 1]")
-        if muscles is not None and (muscles.model.nq != model.nq
-                                    or muscles.model.frame_names != model.frame_names):
-            raise ViewerError(
-                "the muscle set was loaded for a different model",
-                value=getattr(muscles.model, "name", None), valid=f"muscles of {model.name!r}",
-                hint="load them with musclefinger.muscles.load_muscles(model, ...)",
-            )
+        if muscles is not None:
+            muscles.check_model(model, error=ViewerError)
         self.model = model
         self.muscles = muscles
         self.color_by = color_by
