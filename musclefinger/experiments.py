@@ -29,7 +29,7 @@ from .dynamics.trajectory import ActivationSchedule, Trajectory
 from .errors import ConvergenceError, ParameterError, UnknownNameError
 from .model import Model, load_model
 from .muscles import MuscleSet, load_muscles
-from .results import atomic_write_json
+from .results import atomic_write_json, model_identity
 
 __all__ = ["Experiment", "EXPERIMENTS", "INTEGRATORS", "prepare_experiment", "simulate",
            "simulate_keeping_partial", "run_simulation", "ProgressBar"]
@@ -194,6 +194,8 @@ def summarize(exp: Experiment, traj: Trajectory) -> dict:
     }
     if traj.fingertip_m is not None:
         out["fingertip_final"] = [float(x) for x in traj.fingertip_m[-1]]
+    ident = model_identity(exp.model)
+    out.update(model_file=ident["file"], model_sha256=ident["sha256"])
     return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import math
 import os
@@ -531,3 +532,43 @@ def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_
     with pytest.raises(errors.ParameterError, match="different model") as exc2:
         simulate_classic(finger, arm_muscles, sched, t_end_s=0.01)
     assert exc2.value.field == "muscles"
+
+
+def test_result_folder_is_shown_with_the_model_file_it_was_made_from(finger, tmp_path):
+    """A custom URDF whose robot is called ``finger`` is not shown as the bundled finger."""
+    from musclefinger.results import model_identity
+
+    urdf = tmp_path / "custom.urdf"
+    urdf.write_text(textwrap.dedent(BARE_URDF).replace('robot name="bare"', 'robot name="finger"'))
+    custom = load_model(urdf)
+    assert custom.name == "finger" and custom.nq != finger.nq
+    ident = model_identity(custom)
+    assert ident["file"] == str(urdf.resolve())
+    assert ident["sha256"] == hashlib.sha256(urdf.read_bytes()).hexdigest()
+    assert model_identity(finger)["sha256"] != ident["sha256"]
+    n = 11
+    t = np.linspace(0.0, 0.01, n)
+    q = np.linspace(0.0, 0.5, n)[:, None]
+    zeros, none = np.zeros(n), np.zeros((n, 0))
+    Trajectory(model="finger", integrator="test", t_s=t, q=q, v=q * 0, activation=none,
+               dl_cc_m=none, v_cc_m_s=none, l_mtc_m=none, f_mtc_n=none, kinetic_j=zeros,
+               potential_j=zeros, work_j=zeros).save(tmp_path / "trajectory.npz")
+    summary = {"model_file": ident["file"], "model_sha256": ident["sha256"]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    res = load_result(tmp_path)
+    assert res.model.source.resolve() == urdf.resolve() and res.muscles is None
+    # the file changed since: its hash no longer matches, so the name decides (the bundled
+    # finger), which the trajectory does not fit
+    urdf.write_text(urdf.read_text() + "\n")
+    with pytest.raises(errors.ResultError, match="does not fit"):
+        load_result(tmp_path)
+
+
+def test_simulation_summary_records_the_model_file(tmp_path):
+    from musclefinger.experiments import run_simulation
+
+    summary = run_simulation("finger", "variational", dt_s=1e-4, t_end_s=0.002, out=tmp_path,
+                             compile=False, html=False, plots=False, progress=False)
+    assert summary["model_file"] == str(load_model("finger").source.resolve())
+    assert len(summary["model_sha256"]) == 64
+    assert load_result(tmp_path).model.source.resolve() == Path(summary["model_file"])
