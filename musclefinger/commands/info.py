@@ -1,0 +1,74 @@
+"""``musclefinger info``: a model's joints, dimensions, mass, frames and muscles.
+
+``musclefinger info MODEL`` prints a summary of a URDF file, a bundled model or a robot
+name (``--json``: one JSON object, :meth:`musclefinger.Model.summary` with the muscles at
+the neutral posture).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+
+__all__ = ["add_parser"]
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> Command:
+    """Add the ``info`` sub-command; returns its runner."""
+    p = sub.add_parser("info", help="summarise a model: joints, dimensions, mass, frames, muscles")
+    p.add_argument("model", help="a URDF file, a bundled name (finger, arm) or a robot name")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--muscles", metavar="FILE", default=None,
+                   help="a muscle-set file (bundled models use their own by default)")
+    p.add_argument("--no-fuse", action="store_true", help="do not fuse ball-joint triples")
+    p.add_argument("--free-flyer", action="store_true", help="add a free-flyer root joint")
+    return _run
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..model import load_model
+
+    model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer)
+    info = model.summary()
+    muscles = _muscle_summary(model, args.muscles)
+    if muscles is not None:
+        info["muscles"] = muscles
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"model {info['name']}  ({info['source']})")
+    print(f"  nq = {info['nq']}, nv = {info['nv']}, mass = {info['mass_kg']:.6g} kg")
+    for b in info["fused_ball_joints"]:
+        print(f"  ball joint {b['name']!r} fused from {', '.join(b['from'])}")
+    print("  joints:")
+    for j in info["joints"]:
+        print(f"    {j['name']:<24} {j['type']}")
+    print("  frames:")
+    for f in info["frames"]:
+        print(f"    {f['name']:<24} {f['type']:<12} on joint {f['parent_joint']}")
+    if info.get("fingertip_frame"):
+        print(f"  fingertip frame: {info['fingertip_frame']}")
+    if muscles:
+        print("  muscles (at the neutral posture; moment arms positive for flexion):")
+        for m in muscles:
+            arms = ", ".join(
+                f"{j}: " + "/".join(f"{1e3 * a + 0.0:.2f}" for a in v)
+                for j, v in m["moment_arms_m"].items()
+            )
+            print(f"    {m['name']:<8} l_MTC = {1e3 * m['length_m']:.2f} mm; "
+                  f"moment arms [mm] {arms}")
+    return 0
+
+
+def _muscle_summary(model, muscles_file: str | None) -> list[dict] | None:
+    """The muscles at the neutral posture, or None when the model has no muscle set."""
+    from ..muscles import default_muscle_file, load_muscles
+
+    source = muscles_file or default_muscle_file(model)
+    if source is None:
+        return None
+    mset = load_muscles(model, source)
+    return mset.summary(model.neutral())
