@@ -3,7 +3,7 @@
 The data flow runs one way: :mod:`.model` (URDF -> Pinocchio, ball-joint fusion) ->
 :mod:`.symbolic` (CasADi mirror) -> :mod:`.muscles` (paths, Hill [CC] model, muscle files)
 -> :mod:`.dynamics` (discrete mechanics, variational and classic integrators, balances) ->
-:mod:`.ocp` (DMOCC grasp) -> :mod:`.results` -> :mod:`.plots` / :mod:`.viewer` / :mod:`.cli`.
+:mod:`.ocp` (DMOCC grasp) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
 """
 
 from . import errors

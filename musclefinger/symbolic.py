@@ -660,34 +660,24 @@ class SymbolicModel:
         return {j.name: j.shortname for j in self._joints}
 
     def frame_id(self, frame: int | str) -> int:
-        """Index of a frame given by name or index.
-
-        Raises
-        ------
-        UnknownNameError
-            If no frame has that name or index.
-        """
-        if isinstance(frame, int | np.integer) and not isinstance(frame, bool):
-            if 0 <= int(frame) < self.nframes:
-                return int(frame)
-        elif isinstance(frame, str) and self.model.existFrame(frame):
-            return int(self.model.getFrameId(frame))
-        raise UnknownNameError("frame", str(frame), self._frame_names)
+        """Index of a frame given by name or index (UnknownNameError if there is none)."""
+        return self._index("frame", frame, self.nframes, self.model.existFrame,
+                           self.model.getFrameId, self._frame_names)
 
     def joint_id(self, joint: int | str) -> int:
-        """Index of a joint given by name or index (0 is the universe).
+        """Index of a joint given by name or index, 0 the universe (else UnknownNameError)."""
+        return self._index("joint", joint, self.njoints, self.model.existJointName,
+                           self.model.getJointId, self._joint_names)
 
-        Raises
-        ------
-        UnknownNameError
-            If no joint has that name or index.
-        """
-        if isinstance(joint, int | np.integer) and not isinstance(joint, bool):
-            if 0 <= int(joint) < self.njoints:
-                return int(joint)
-        elif isinstance(joint, str) and self.model.existJointName(joint):
-            return int(self.model.getJointId(joint))
-        raise UnknownNameError("joint", str(joint), self._joint_names)
+    @staticmethod
+    def _index(kind: str, key: int | str, count: int, exists: Any, get: Any,
+               names: Sequence[str]) -> int:
+        if isinstance(key, int | np.integer) and not isinstance(key, bool):
+            if 0 <= int(key) < count:
+                return int(key)
+        elif isinstance(key, str) and exists(key):
+            return int(get(key))
+        raise UnknownNameError(kind, str(key), names)
 
     # ------------------------------------------------------------ SX building blocks
     def _column(self, x: Any, n: int, name: str) -> Any:

@@ -7,31 +7,30 @@ mutate them (``monkeypatch`` restores what it changes).
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 
 import musclefinger
 from musclefinger.muscles import load_muscles
 
 
-@pytest.fixture(scope="session")
-def finger() -> musclefinger.Model:
-    """The bundled finger (spherical MCP, revolute PIP and DIP)."""
-    return musclefinger.load_model("finger")
+@functools.cache
+def bundled(name: str) -> tuple[musclefinger.Model, musclefinger.MuscleSet]:
+    """A bundled model and its bundled muscle set (each loaded once)."""
+    model = musclefinger.load_model(name)
+    return model, load_muscles(model, name)
 
 
-@pytest.fixture(scope="session")
-def finger_muscles(finger) -> musclefinger.MuscleSet:
-    """The finger's bundled muscles (FDP, FDS, MED)."""
-    return load_muscles(finger, "finger")
+def _session_fixture(name: str, part: int, doc: str):
+    def fixture():
+        return bundled(name)[part]
+
+    fixture.__doc__ = doc
+    return pytest.fixture(scope="session", name=name + ("_muscles" if part else ""))(fixture)
 
 
-@pytest.fixture(scope="session")
-def arm() -> musclefinger.Model:
-    """The bundled arm (spherical shoulder)."""
-    return musclefinger.load_model("arm")
-
-
-@pytest.fixture(scope="session")
-def arm_muscles(arm) -> musclefinger.MuscleSet:
-    """The arm's bundled muscles."""
-    return load_muscles(arm, "arm")
+finger = _session_fixture("finger", 0, "The bundled finger (spherical MCP, revolute PIP, DIP).")
+finger_muscles = _session_fixture("finger", 1, "The finger's bundled muscles (FDP, FDS, MED).")
+arm = _session_fixture("arm", 0, "The bundled arm (spherical shoulder).")
+arm_muscles = _session_fixture("arm", 1, "The arm's bundled muscles.")

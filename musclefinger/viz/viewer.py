@@ -50,10 +50,9 @@ class MuscleViewer:
 
     Parameters
     ----------
-    model:
-        A :class:`musclefinger.Model`.
-    muscles:
-        A :class:`~musclefinger.muscles.MuscleSet` for ``model``, or None (skeleton only).
+    model, muscles:
+        A :class:`musclefinger.Model` and a :class:`~musclefinger.muscles.MuscleSet` for
+        it, or None for the skeleton only.
     zmq_url:
         Connect to a running meshcat server instead of starting one.
     open:
