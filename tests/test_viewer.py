@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import math
 import os
@@ -24,8 +25,8 @@ import musclefinger.results
 from musclefinger import errors, load_model
 from musclefinger.cli import main
 from musclefinger.dynamics.trajectory import Trajectory
-from musclefinger.muscles import load_muscles
-from musclefinger.viewer import (
+from musclefinger.results import load_result
+from musclefinger.viz import (
     BACKGROUND_COLOR,
     HIGH_COLOR,
     LOW_COLOR,
@@ -33,7 +34,6 @@ from musclefinger.viewer import (
     MuscleViewer,
     choose_slowdown,
     level_color,
-    load_result,
     write_animation_html,
 )
 
@@ -45,12 +45,6 @@ WINDOW = (800, 600)
 # --------------------------------------------------------------------------------------
 # data
 # --------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def finger():
-    model = load_model("finger")
-    return model, load_muscles(model, "finger")
-
-
 def make_trajectory(model, muscles, n_nodes: int = 201, duration: float = DURATION_S):
     """PIP and DIP flex linearly (pin.integrate); all activations ramp 0.01 -> 1."""
     t = np.linspace(0.0, duration, n_nodes)
@@ -78,8 +72,8 @@ def make_trajectory(model, muscles, n_nodes: int = 201, duration: float = DURATI
 
 
 @pytest.fixture(scope="module")
-def result_dir(finger, tmp_path_factory):
-    model, muscles = finger
+def result_dir(finger, finger_muscles, tmp_path_factory):
+    model, muscles = finger, finger_muscles
     d = tmp_path_factory.mktemp("result")
     make_trajectory(model, muscles).save(d / "trajectory.npz")
     (d / "summary.json").write_text(json.dumps({"target_box": list(TARGET_BOX)}))
@@ -87,9 +81,9 @@ def result_dir(finger, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def page(finger, result_dir):
+def page(finger, finger_muscles, result_dir):
     """animation.html of the result, and what the viewer says it shows."""
-    model, muscles = finger
+    model, muscles = finger, finger_muscles
     traj = Trajectory.load(result_dir / "trajectory.npz")
     with MuscleViewer(model, muscles) as viewer:
         viewer.animate(traj, target_box=TARGET_BOX)
@@ -130,6 +124,14 @@ def test_choose_slowdown():
         assert 3.0 <= d * choose_slowdown(d) < 4.5 + 1e-9
     with pytest.raises(errors.ViewerError, match="positive"):
         choose_slowdown(0.0)
+
+
+def test_old_module_path_still_works():
+    import musclefinger.viewer as old
+
+    assert old.write_animation_html is write_animation_html
+    assert old.MuscleViewer is MuscleViewer and old.load_result is load_result
+    assert set(old.__all__) >= {"MuscleViewer", "write_animation_html", "load_result"}
 
 
 def test_level_colors():
@@ -181,8 +183,8 @@ def test_static_page_is_self_contained_and_animated(page):
                for c in cmds)
 
 
-def test_write_animation_html_is_atomic(finger, tmp_path, monkeypatch):
-    model, muscles = finger
+def test_write_animation_html_is_atomic(finger, finger_muscles, tmp_path, monkeypatch):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=41)
     out = tmp_path / "animation.html"
     assert write_animation_html(model, muscles, traj, out) == out
@@ -200,8 +202,8 @@ def test_write_animation_html_is_atomic(finger, tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["animation.html"]  # no temporary left
 
 
-def test_frame_rate_and_frame_count_limits(finger):
-    model, muscles = finger
+def test_frame_rate_and_frame_count_limits(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     long = make_trajectory(model, muscles, n_nodes=1201, duration=10.0)
     with MuscleViewer(model) as viewer:  # skeleton only
         viewer.animate(long)
@@ -290,9 +292,9 @@ def near_fraction(mask: np.ndarray, pixels: np.ndarray, radius: int = 6) -> floa
 
 
 @pytest.mark.browser
-def test_render_in_headless_chromium(finger, page, tmp_path):
+def test_render_in_headless_chromium(finger_muscles, page, tmp_path):
     browser = chromium_binary()
-    model, muscles = finger
+    muscles = finger_muscles
     path, info, traj = page
     end = info["playback_s"]  # the last frame (the page pauses there)
     img_a = screenshot(browser, path, "#t=0", tmp_path / "frame_a.png", tmp_path / "profile_a")
@@ -346,8 +348,8 @@ def test_result_directory_without_trajectory(tmp_path, capsys):
     assert "trajectory.npz" in err and "error" in err
 
 
-def test_trajectory_of_the_wrong_size(finger, tmp_path):
-    model, muscles = finger
+def test_trajectory_of_the_wrong_size(finger, finger_muscles, tmp_path):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=11)
     traj.q = traj.q[:, :5]
     traj.save(tmp_path / "trajectory.npz")
@@ -361,8 +363,8 @@ def test_trajectory_of_the_wrong_size(finger, tmp_path):
         viewer.show(np.zeros(5))
 
 
-def test_bad_target_box_and_slowdown(finger):
-    model, muscles = finger
+def test_bad_target_box_and_slowdown(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     traj = make_trajectory(model, muscles, n_nodes=11)
     with MuscleViewer(model, muscles) as viewer:
         with pytest.raises(errors.ViewerError, match="target box"):
@@ -436,8 +438,8 @@ def test_unknown_model_name(tmp_path, capsys):
 # --------------------------------------------------------------------------------------
 # live server and the command line
 # --------------------------------------------------------------------------------------
-def test_live_server_starts_on_localhost_and_stops(finger):
-    model, muscles = finger
+def test_live_server_starts_on_localhost_and_stops(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
     viewer = MuscleViewer(model, muscles, server=True)
     pid = viewer.server_pid
     try:
@@ -480,3 +482,93 @@ def test_cli_view_html_only(tmp_path, capsys):
     assert "<title>musclefinger: finger</title>" in text
     assert not any(c["type"] == "set_animation" for c in page_commands(text))
     assert main(["view", str(out.parent), "--html", str(tmp_path / "x.html")]) == 2
+
+
+# --------------------------------------------------------------------------------------
+# the muscle drawing
+# --------------------------------------------------------------------------------------
+def test_path_point_indices_locate_the_points_in_the_drawn_paths(finger, finger_muscles):
+    model, muscles = finger, finger_muscles
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = pin.integrate(model.pin, model.neutral(), rng.uniform(-0.8, 0.8, model.nv))
+        drawn = muscles.path_polylines(q, arc_samples=5, point_indices=True)
+        plain = muscles.path_polylines(q, arc_samples=5)
+        for (poly, idx), same, pts in zip(drawn, plain, muscles.point_positions(q), strict=True):
+            assert np.array_equal(poly, same)
+            assert idx[0] == 0 and idx[-1] == len(poly) - 1 and np.all(np.diff(idx) > 0)
+            assert np.array_equal(poly[idx], pts)
+
+
+def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, finger_muscles,
+                                                                monkeypatch):
+    model, muscles = finger, finger_muscles
+
+    def broken(*args, **kwargs):
+        raise ValueError("no paths today (simulated)")
+
+    monkeypatch.setattr(muscles, "path_polylines", broken)
+    with pytest.warns(UserWarning, match="straight chords.*simulated"):
+        viewer = MuscleViewer(model, muscles)
+    with viewer:
+        text = viewer.static_html()
+    segments = {c["path"] for c in page_commands(text) if c["type"] == "set_object"
+                and re.search(r"/muscles/[^/]+/s\d+/tube$", c["path"])}
+    n_points = [len(p) for p in muscles.point_positions(model.neutral())]
+    assert len(segments) == sum(n - 1 for n in n_points)
+
+
+def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_muscles):
+    from musclefinger import simulate_classic
+    from musclefinger.dynamics.trajectory import ActivationSchedule
+
+    again = load_model("finger")  # the same URDF loaded twice: the muscles fit
+    assert finger_muscles.fits(finger) and finger_muscles.fits(again)
+    assert not arm_muscles.fits(finger) and not finger_muscles.fits(arm)
+    with pytest.raises(errors.ViewerError, match="different model") as exc:
+        MuscleViewer(finger, arm_muscles)
+    assert exc.value.value == arm.name
+    sched = ActivationSchedule.constant(1.0, arm_muscles.hill)
+    with pytest.raises(errors.ParameterError, match="different model") as exc2:
+        simulate_classic(finger, arm_muscles, sched, t_end_s=0.01)
+    assert exc2.value.field == "muscles"
+
+
+def test_result_folder_is_shown_with_the_model_file_it_was_made_from(finger, tmp_path):
+    """A custom URDF whose robot is called ``finger`` is not shown as the bundled finger."""
+    from musclefinger.results import model_identity
+
+    urdf = tmp_path / "custom.urdf"
+    urdf.write_text(textwrap.dedent(BARE_URDF).replace('robot name="bare"', 'robot name="finger"'))
+    custom = load_model(urdf)
+    assert custom.name == "finger" and custom.nq != finger.nq
+    ident = model_identity(custom)
+    assert ident["file"] == str(urdf.resolve())
+    assert ident["sha256"] == hashlib.sha256(urdf.read_bytes()).hexdigest()
+    assert model_identity(finger)["sha256"] != ident["sha256"]
+    n = 11
+    t = np.linspace(0.0, 0.01, n)
+    q = np.linspace(0.0, 0.5, n)[:, None]
+    zeros, none = np.zeros(n), np.zeros((n, 0))
+    Trajectory(model="finger", integrator="test", t_s=t, q=q, v=q * 0, activation=none,
+               dl_cc_m=none, v_cc_m_s=none, l_mtc_m=none, f_mtc_n=none, kinetic_j=zeros,
+               potential_j=zeros, work_j=zeros).save(tmp_path / "trajectory.npz")
+    summary = {"model_file": ident["file"], "model_sha256": ident["sha256"]}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    res = load_result(tmp_path)
+    assert res.model.source.resolve() == urdf.resolve() and res.muscles is None
+    # the file changed since: its hash no longer matches, so the name decides (the bundled
+    # finger), which the trajectory does not fit
+    urdf.write_text(urdf.read_text() + "\n")
+    with pytest.raises(errors.ResultError, match="does not fit"):
+        load_result(tmp_path)
+
+
+def test_simulation_summary_records_the_model_file(tmp_path):
+    from musclefinger.experiments import run_simulation
+
+    summary = run_simulation("finger", "variational", dt_s=1e-4, t_end_s=0.002, out=tmp_path,
+                             compile=False, html=False, plots=False, progress=False)
+    assert summary["model_file"] == str(load_model("finger").source.resolve())
+    assert len(summary["model_sha256"]) == 64
+    assert load_result(tmp_path).model.source.resolve() == Path(summary["model_file"])

@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ..errors import MusclePathError, closest
+from ..errors import MuscleFingerError, MusclePathError, ParameterError, closest
 from .hill import (
     HillParameters,
     MuscleNode,
@@ -386,6 +386,23 @@ class MuscleSet:
         return 1.0 if angles[0] > angles[1] else -1.0
 
     # -- basic facts --------------------------------------------------------------------
+    def fits(self, model: Model) -> bool:
+        """Whether these muscles act on ``model``: the model they were loaded for, or one
+        with the same configuration and velocity sizes and the same frames (the same URDF
+        loaded again)."""
+        own = self.model
+        return own is model or (own.nq == model.nq and own.nv == model.nv
+                                and list(own.frame_names) == list(model.frame_names))
+
+    def check_model(self, model: Model, *, error: type[MuscleFingerError] = ParameterError,
+                    ) -> None:
+        """Raise ``error`` (a :mod:`musclefinger.errors` class) unless :meth:`fits` ``model``."""
+        if not self.fits(model):
+            raise error("the muscle set was loaded for a different model", field="muscles",
+                        value=getattr(self.model, "name", None),
+                        valid=f"muscles loaded for model {model.name!r}",
+                        hint="load them with musclefinger.muscles.load_muscles(model, ...)")
+
     @property
     def names(self) -> tuple[str, ...]:
         """Muscle names in order."""
@@ -443,12 +460,14 @@ class MuscleSet:
                 for k in range(len(self.muscles))]
 
     def path_polylines(self, q: np.ndarray, arc_samples: int = 12,
-                       frames: bool = False) -> list:
+                       frames: bool = False, point_indices: bool = False) -> list:
         """Each path as a polyline for drawing, with the arcs on wrapping cylinders [m].
 
         With ``frames=True`` each entry is ``(points, frame_names)``: the frame each vertex
         moves with (tangent and arc points move with their cylinder's frame). The tendon
         force acts on the bodies at these vertices: ``F (e_next - e_prev)`` at each one.
+        With ``point_indices=True`` each entry also ends with an int array: where the
+        muscle's path points (:meth:`point_positions`) are among the vertices.
         """
         data = self._fk(q)
         o = _NumpyOps
@@ -458,9 +477,11 @@ class MuscleSet:
             m = self.muscles[k]
             pts = [elems[0][1]]
             names = [m.points[0].frame]
+            where = [0]
             for i in range(1, len(elems)):
                 kind, geo, _ = elems[i]
                 if kind == "point":
+                    where.append(len(pts))
                     pts.append(geo)
                     names.append(m.points[i].frame)
                     continue
@@ -479,7 +500,10 @@ class MuscleSet:
                                    + a * (zp + s_ * (zq - zp)))
                 pts.append(tq)
                 names += [m.points[i].frame] * (len(pts) - len(names))
-            out.append((np.array(pts), names) if frames else np.array(pts))
+            entry = (np.array(pts), names) if frames else (np.array(pts),)
+            if point_indices:
+                entry += (np.array(where, dtype=int),)
+            out.append(entry if len(entry) > 1 else entry[0])
         return out
 
     def path_lengths(self, q: np.ndarray) -> np.ndarray:
