@@ -3,7 +3,7 @@
 The data flow runs one way: :mod:`.model` (URDF -> Pinocchio, ball-joint fusion) ->
 :mod:`.symbolic` (CasADi mirror) -> :mod:`.muscles` (paths, Hill [CC] model, muscle files)
 -> :mod:`.dynamics` (discrete mechanics, variational and classic integrators, balances) ->
-:mod:`.ocp` (DMOCC grasp) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
+:mod:`.ocp` (DMOCC problems) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
 """
 
 from . import errors
@@ -18,7 +18,29 @@ from .dynamics import (
 )
 from .model import FusedBallJoint, Model, load_model
 from .muscles import HillParameters, Muscle, MuscleSet, PathPoint, WrapCylinder, load_muscles
-from .ocp import DMOCC, GraspProblem, GraspSolution, run_grasp, solve_grasp
+from .ocp import (
+    DMOCC,
+    FinalConfiguration,
+    FinalRest,
+    FramePathBounds,
+    FrameTarget,
+    GraspProblem,
+    GraspSolution,
+    Guess,
+    Horizon,
+    JointBounds,
+    MuscleOptions,
+    Problem,
+    Solution,
+    SolverOptions,
+    Start,
+    TorqueActuator,
+    load_problem,
+    run_grasp,
+    run_problem,
+    solve_grasp,
+    solve_problem,
+)
 from .symbolic import SymbolicModel
 
 __version__ = "0.1.0"
@@ -28,5 +50,8 @@ __all__ = [
     "Muscle", "MuscleSet", "PathPoint", "WrapCylinder", "load_muscles", "ActivationSchedule",
     "DiscreteMechanics", "Trajectory", "VariationalIntegrator", "balance", "simulate_classic",
     "simulate_variational", "DMOCC", "GraspProblem", "GraspSolution", "run_grasp",
-    "solve_grasp", "__version__",
+    "solve_grasp", "Problem", "Horizon", "Start", "TorqueActuator", "FrameTarget",
+    "FinalConfiguration", "FinalRest", "JointBounds", "FramePathBounds", "MuscleOptions",
+    "Guess", "SolverOptions", "Solution", "load_problem", "solve_problem", "run_problem",
+    "__version__",
 ]

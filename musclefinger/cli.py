@@ -21,7 +21,7 @@ __all__ = ["main", "build_parser"]
 Command = Callable[[argparse.Namespace], int]
 
 #: Modules defining the sub-commands, each with ``add_parser(subparsers) -> runner``.
-_SUBCOMMAND_MODULES = ("info", "simulate", "solve", "view")
+_SUBCOMMAND_MODULES = ("info", "simulate", "solve", "problem", "view")
 
 
 # --------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ module and checked for many things:
   below the guess's;
 * every solution is re-checked here without the summary: the discrete Euler-Lagrange
   equations (eq. 8) and the rest start by the discrete Legendre transform, the muscle force
-  balance (13) and trapezoidal rule (22), the activation bounds [A0, 1] and rate limit
+  balance (13) and the CC rule (backward Euler by default), the activation bounds [A0, 1] and rate limit
   ``|dA| <= h / tau``, the start, the unit quaternion, the target (Pinocchio kinematics),
   the joint bounds, and the objective (trapezoidal sum of squared forces + the
   regularisation term);
@@ -21,7 +21,12 @@ module and checked for many things:
   finite differences and with CasADi's own derivatives of the NLP graph;
 * reproducibility; an unreachable target ends without success; an interrupted solve keeps
   its last iterate; bad input raises OCPError / UnknownNameError; the objectives registry;
-  the ``solve grasp`` command end to end.
+  the ``solve grasp`` command end to end;
+* torque-driven swing-ups (cart-pole, double pendulum) against an independent direct
+  collocation of the same continuous problem (``tests/reference_ocp.py``): the DMOCC
+  objective converges to the reference's under refinement of the step;
+* the iteration count of small fixed problems stays under a bound (iterations are
+  deterministic; times are not, and are measured by ``scripts/bench/bench_ocp.py``).
 """
 
 from __future__ import annotations
@@ -44,9 +49,10 @@ from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import OCPError, ParameterError, UnknownNameError
 from musclefinger.model import bundled_path
 from musclefinger.muscles import MuscleSet, PathPoint, load_muscles, read_muscle_file
-from musclefinger.ocp import dmocc as dmocc_mod
 from musclefinger.ocp import objectives as obj_mod
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+from musclefinger.ocp import solver as solver_mod
+from musclefinger.ocp.dmocc import DMOCC, PAPER_GUESS_ACTIVATION, GraspProblem
+from musclefinger.ocp.problem import FrameTarget, JointBounds
 from musclefinger.ocp.objectives import (
     Node,
     Objective,
@@ -63,18 +69,19 @@ DT = 2e-4
 GA = (0.3, 0.3, 0.05)
 #: IPOPT keeps iterates inside bounds relaxed by about its bound_relax_factor (1e-8).
 BOUND_TOL = 1e-8
-SUMMARY_KEYS = {"status", "success", "objective", "objective_name", "iterations",
-                "wall_time_s", "initial_objective", "nodes", "dt", "fingertip_final",
-                "in_target", "del_residual_max", "resim_gap_m", "spiral_rms_mm",
-                "spiral_fit_rms_mm"}
+SUMMARY_KEYS = {"status", "success", "objective", "objective_weights", "objective_terms",
+                "iterations", "restoration_iterations", "wall_time_s", "build_time_s",
+                "initial_objective", "nodes", "dt", "fingertip_final", "in_target",
+                "del_residual_max", "resim_gap_m", "spiral_rms_mm", "spiral_fit_rms_mm",
+                "verification_ok"}
 
 
 # --------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------
-def _guess(model, muscles, nodes, ga, **kw):
+def _guess(model, muscles, nodes, ga=PAPER_GUESS_ACTIVATION, **kw):
     return DMOCC(model, muscles, GraspProblem(nodes=nodes, dt_s=DT, guess_activation=ga,
-                                              print_level=0, **kw)).initial_guess()
+                                              print_level=0, **kw)).initial_guess()[0]
 
 
 def _box(tip, shift=(0.0, 0.0), half=2e-3):
@@ -116,10 +123,10 @@ def _mcp_flexion(model, q: np.ndarray) -> float:
     return math.atan2(rel[0, 2], rel[0, 0])
 
 
-def _joint_bounds(model, jb) -> dict[str, tuple[float, float]]:
-    if isinstance(jb, dict):
-        return dict(jb)
-    assert jb == "model"
+def _joint_bounds(model, problem) -> dict[str, tuple[float, float]]:
+    (jb,) = problem.terms_of(JointBounds)
+    if jb.source is None:
+        return dict(jb.ranges)
     out = {}
     for name in ("pip", "dip"):
         j = model.pin.joints[model.pin.getJointId(name)]
@@ -141,13 +148,8 @@ def _joint_angle(model, name: str, q: np.ndarray) -> float:
 # fixtures: each instance solved once
 # --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def finger():
-    return mf.load_model("finger")
-
-
-@pytest.fixture(scope="module")
-def muscles(finger):
-    return load_muscles(finger, "finger")
+def muscles(finger_muscles):
+    return finger_muscles
 
 
 @pytest.fixture(scope="module")
@@ -163,8 +165,8 @@ def default_case(finger, muscles, default_box):
 
 @pytest.fixture(scope="module")
 def paper_case(finger, muscles):
-    box = _box(_guess(finger, muscles, 21, None).fingertip_m[-1])
-    return _solve(finger, muscles, nodes=21, guess_activation=None, target_box_m=box)
+    box = _box(_guess(finger, muscles, 21).fingertip_m[-1])
+    return _solve(finger, muscles, nodes=21, target_box_m=box)
 
 
 #: A tight bound on the DIP angle that the default-like optimum exceeds.
@@ -227,7 +229,8 @@ def test_solved_and_verified(case):
     # the model error (ten times finer, published curves) is reported, finite
     assert s["resim_fine_converged"] is True and math.isfinite(s["resim_fine_gap_m"])
     assert s["joint_bounds_ok"] is True
-    assert 0 < sol.iterations < sol.problem.max_iter
+    assert 0 < sol.iterations < sol.problem.solver.max_iter
+    assert s["verification_ok"] is True
     assert math.isfinite(sol.objective) and sol.objective > 0
     assert SUMMARY_KEYS <= set(s)
     json.dumps(s)  # JSON-ready as it is
@@ -241,7 +244,8 @@ def test_objective_below_guess(request, name):
 
 def test_paper_guess_is_flexors_fully_active(paper_case, muscles):
     _, sol = paper_case
-    expect = [1.0 if m.role == "flexor" else m.hill.a0 for m in muscles.muscles]
+    assert muscles.names == ("MFDP", "MFDS", "MED")
+    expect = [1.0, 1.0, muscles.muscles[2].hill.a0]
     np.testing.assert_allclose(sol.guess.activation, np.tile(expect, (21, 1)))
     assert sol.objective < 0.5 * sol.initial_objective
 
@@ -252,8 +256,8 @@ def test_independent_recheck(case):
     oc, sol = case
     traj, p = sol.trajectory, sol.problem
     model, mus = oc.model, oc.muscles
-    dm = DiscreteMechanics(SymbolicModel(model.pin), mus, smooth=p.smooth)
-    h, n = p.dt_s, p.nodes
+    dm = DiscreteMechanics(SymbolicModel(model.pin), mus, smooth=p.muscle.smooth)
+    h, n = p.horizon.dt_s, p.horizon.nodes
     Q, L, V, A = traj.q.T, traj.dl_cc_m.T, traj.v_cc_m_s.T, traj.activation.T
     assert Q.shape == (model.nq, n) and A.shape == (len(mus), n)
     assert np.allclose(traj.t_s, h * np.arange(n))
@@ -272,15 +276,19 @@ def test_independent_recheck(case):
     # forced DEL (eq. 8) at every interior node
     r = np.asarray(dm.del_residual.map(n - 2)(Q[:, :-2], Q[:, 1:-1], Q[:, 2:], L[:, 1:-1], h))
     assert np.max(np.abs(r)) < 1e-8 * p_scale
-    # muscle force balance (13) at every node, trapezoidal rule (22) on every interval
+    # muscle force balance (13) at every node, the CC rule on every interval
     fb = np.asarray(dm.force_balance.map(n)(Q, L, V, A))
     assert np.max(np.abs(fb)) < 1e-8
-    tr = np.asarray(dm.trapezoid.map(n - 1)(L[:, :-1], L[:, 1:], V[:, :-1], V[:, 1:], h))
+    vmax = np.array([abs(m.hill.v_max_m_s) for m in mus.muscles])[:, None]
+    if p.muscle.rule == "trapezoid":
+        tr = np.asarray(dm.trapezoid.map(n - 1)(L[:, :-1], L[:, 1:], V[:, :-1], V[:, 1:], h))
+    else:  # backward Euler
+        tr = ((L[:, 1:] - L[:, :-1]) / h - V[:, 1:]) / vmax
     assert np.max(np.abs(tr)) < 1e-8
     # activations in [A0, 1] (IPOPT's bound relaxation) and at most h / tau per step
     a0 = np.array([m.hill.a0 for m in mus.muscles])[:, None]
     assert np.all(A >= a0 - BOUND_TOL) and np.all(A <= 1.0 + BOUND_TOL)
-    if p.activation_rate_limit:
+    if p.muscle.rate_limit:
         lim = h / np.array([m.hill.tau_s for m in mus.muscles])[:, None]
         assert np.all(np.abs(np.diff(A, axis=1)) <= lim + BOUND_TOL)
     # the MCP quaternion stays unit (the variables live on the group)
@@ -290,14 +298,16 @@ def test_independent_recheck(case):
     pin.framesForwardKinematics(model.pin, data, Q[:, -1])
     tip = data.oMf[fid].translation
     np.testing.assert_allclose(tip, traj.fingertip_m[-1], atol=1e-12)
-    x0, x1, z0, z1 = p.target_box_m
+    (target,) = p.terms_of(FrameTarget)
+    assert target.components == "xz"
+    (x0, z0), (x1, z1) = target.lower_m, target.upper_m
     assert x0 - BOUND_TOL <= tip[0] <= x1 + BOUND_TOL
     assert z0 - BOUND_TOL <= tip[2] <= z1 + BOUND_TOL
     # joint bounds at every node after the start
-    for name, (lo, hi) in _joint_bounds(model, p.joint_bounds).items():
+    for name, (lo, hi) in _joint_bounds(model, p).items():
         ang = np.array([_joint_angle(model, name, q) for q in traj.q[1:]])
         assert np.all(ang >= lo - BOUND_TOL) and np.all(ang <= hi + BOUND_TOL), name
-    # objective: trapezoidal integral of sum F_MTC^2, plus the reported regularisation
+    # objective: trapezoidal integral of sum F_MTC^2, plus the 1 % activation term
     f = np.asarray(dm.tension.map(n)(Q, L))
     np.testing.assert_allclose(f.T, traj.f_mtc_n, rtol=1e-12, atol=1e-14)
     w = np.ones(n)
@@ -305,10 +315,10 @@ def test_independent_recheck(case):
     j_forces = h * np.sum(w * np.sum(f**2, axis=0))
     j_act = h * np.sum(w * np.sum(A**2, axis=0))
     s = sol.summary()
-    assert s["objective_forces"] == pytest.approx(j_forces, rel=1e-10)
-    weight = s["activation_regularization_weight"]
-    assert s["activation_regularization_term"] == pytest.approx(weight * j_act, rel=1e-10)
-    assert sol.objective == pytest.approx(j_forces + weight * j_act, rel=1e-10)
+    assert s["objective_weights"] == {"forces": 1.0, "activations": 0.01}
+    assert s["objective_terms"]["forces"] == pytest.approx(j_forces, rel=1e-10)
+    assert s["objective_terms"]["activations"] == pytest.approx(j_act, rel=1e-10)
+    assert sol.objective == pytest.approx(j_forces + 0.01 * j_act, rel=1e-10)
 
 
 def test_joint_bound_is_active(bounded_case, default_case, finger):
@@ -339,13 +349,15 @@ def test_rest_to_rest_final_momentum_zero(rest_case, default_case):
     oc, sol = rest_case
     p = sol.problem
     traj = sol.trajectory
-    dm = DiscreteMechanics(SymbolicModel(oc.model.pin), oc.muscles, smooth=p.smooth)
-    pn = np.asarray(dm.momentum_right(traj.q[-2], traj.q[-1], traj.dl_cc_m[-1], p.dt_s)).ravel()
-    assert np.max(np.abs(pn)) < 1e-8 * oc.p_scale
+    dm = DiscreteMechanics(SymbolicModel(oc.model.pin), oc.muscles, smooth=p.muscle.smooth)
+    pn = np.asarray(dm.momentum_right(traj.q[-2], traj.q[-1], traj.dl_cc_m[-1],
+                                      p.horizon.dt_s)).ravel()
+    p_scale = sol.verification.momentum_scale
+    assert np.max(np.abs(pn)) < 1e-8 * p_scale
     assert sol.summary()["final_momentum_max_rel"] < 1e-8
     np.testing.assert_allclose(traj.p[-1], pn, atol=1e-18)
     # it moved in between, and a free final momentum is not zero
-    assert np.max(np.abs(traj.p)) > 0.1 * oc.p_scale
+    assert np.max(np.abs(traj.p)) > 0.1 * p_scale
     assert default_case[1].summary()["final_momentum_max_rel"] > 0.1
 
 
@@ -358,67 +370,64 @@ def nlp_parts(finger, muscles):
     problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
                            joint_bounds="model", print_level=0, compile=False)
     oc = DMOCC(finger, muscles, problem)
-    nlp, x0, lbx, ubx, lbg, ubg, derivs, j0 = oc._build(oc.initial_guess())
+    x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(20240611)
     xp = x0 + 1e-3 * rng.standard_normal(x0.size)  # off the guess and off the x-z plane
     lam_f = 0.7
-    lam_g = rng.standard_normal(nlp["g"].shape[0])
-    return oc, nlp, derivs, xp, lam_f, lam_g
+    lam_g = rng.standard_normal(oc.nlp.ng)
+    return oc, xp, par, lam_f, lam_g
 
 
-def _blocks(oc, ng):
-    """Row ranges of the constraint groups, in the order _build stacks them."""
-    N, nv, nm = oc.N, oc.nv, oc.nm
-    sizes = [("p0", nv), ("del", nv * (N - 1)), ("interval (trapezoid)", nm * N),
-             ("force balance", nm * (N + 1)), ("pN", nv), ("target", 2),
-             ("joint angles", 3 * N), ("activation rate", nm * N)]
-    assert sum(s for _, s in sizes) == ng
-    out, r = [], 0
-    for name, s in sizes:
-        out.append((name, r, r + s))
-        r += s
-    return out
+def test_every_constraint_family_present(nlp_parts):
+    oc = nlp_parts[0]
+    names = [b.name for b in oc.tr.blocks]
+    assert names == ["start_momentum", "del", "trapezoid", "force_balance", "activation_rate",
+                     "final_rest", "target_0_fingertip", "joint_bounds"]
+    assert oc.nlp.ng == sum(b.m * b.count for b in oc.tr.blocks)
 
 
 def test_jacobian_matches_finite_differences(nlp_parts):
-    oc, nlp, derivs, xp, _, _ = nlp_parts
-    x = nlp["x"]
-    jac, xs, ps = derivs["jac_g"]
-    # as solve() builds it: g and its Jacobian of the same symbols (no free variables)
-    jac_g = ca.Function("jac_g", [xs, ps], [nlp["g"], jac])
-    J = np.asarray(ca.densify(jac_g(xp, ca.DM(0, 1))[1]))
-    G = ca.Function("G", [x], [nlp["g"]])
-    np.testing.assert_array_equal(np.asarray(jac_g(xp, ca.DM(0, 1))[0]), np.asarray(G(xp)))
+    oc, xp, par, _, _ = nlp_parts
+    fns = oc.nlp
+    g_val, J = fns.jac_g(xp, par)
+    J = np.asarray(ca.densify(J))
+    G = fns.g
+    np.testing.assert_allclose(np.asarray(g_val), np.asarray(G(xp, par)), rtol=0, atol=1e-13)
     eps = 1e-6
     fd = np.empty_like(J)
     for k in range(xp.size):
         e = np.zeros(xp.size)
         e[k] = eps
-        fd[:, k] = (np.asarray(G(xp + e)) - np.asarray(G(xp - e))).ravel() / (2 * eps)
+        fd[:, k] = (np.asarray(G(xp + e, par)) - np.asarray(G(xp - e, par))).ravel() / (2 * eps)
     scale = np.max(np.abs(J))
     assert np.max(np.abs(J - fd)) < 1e-8 * scale
-    auto = np.asarray(ca.densify(ca.Function("Ja", [x], [ca.jacobian(nlp["g"], x)])(xp)))
+    x, p = fns.x, fns.p
+    auto = np.asarray(ca.densify(ca.Function("Ja", [x, p], [ca.jacobian(G(x, p), x)])(xp, par)))
     assert np.max(np.abs(J - auto)) < 1e-12 * scale
-    # and the objective gradient CasADi derives for IPOPT
-    F = ca.Function("F", [x], [nlp["f"], ca.gradient(nlp["f"], x)])
-    grad = np.asarray(F(xp)[1]).ravel()
-    fdf = np.array([(float(F(xp + e)[0]) - float(F(xp - e)[0])) / (2 * eps)
+    # no densified blocks: the Jacobian's pattern is CasADi's structural one
+    sp_auto = ca.Function("Js", [x, p], [ca.jacobian(G(x, p), x)]).sparsity_out(0)
+    assert fns.nnz_jac == sp_auto.nnz()
+    # the objective gradient handed to IPOPT
+    f_val, grad = fns.grad_f(xp, par)
+    grad = np.asarray(grad).ravel()
+    fdf = np.array([(float(fns.f(xp + e, par)) - float(fns.f(xp - e, par))) / (2 * eps)
                     for e in np.eye(xp.size) * eps])
+    assert float(f_val) == pytest.approx(float(fns.f(xp, par)), rel=1e-14)
     assert np.max(np.abs(grad - fdf)) < 1e-7 * max(1.0, np.max(np.abs(grad)))
 
 
 def test_hessian_matches_finite_differences(nlp_parts):
-    oc, nlp, derivs, xp, lam_f, lam_g = nlp_parts
-    x = nlp["x"]
-    ng = nlp["g"].shape[0]
-    hess = derivs["hess_lag"]
+    oc, xp, par, lam_f, lam_g = nlp_parts
+    fns = oc.nlp
+    x, p = fns.x, fns.p
+    ng = fns.ng
     lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
-    lag = lf * nlp["f"] + ca.dot(lg, nlp["g"])
-    grad_l = ca.Function("gL", [x, lf, lg], [ca.gradient(lag, x)])  # CasADi's reverse mode
-    auto_h = ca.Function("Ha", [x, lf, lg], [ca.hessian(lag, x)[0]])
+    lag = lf * fns.f(x, p) + ca.dot(lg, fns.g(x, p))
+    grad_l = ca.Function("gL", [x, p, lf, lg], [ca.gradient(lag, x)])  # CasADi's reverse mode
+    auto_h = ca.Function("Ha", [x, p, lf, lg], [ca.hessian(lag, x)[0]])
 
     def stage_h(lam_f_, lam_g_):
-        upper = np.asarray(ca.densify(hess(xp, ca.DM(0, 1), lam_f_, lam_g_)))
+        upper = np.asarray(ca.densify(fns.hess_lag(xp, par, lam_f_, lam_g_)))
         assert np.max(np.abs(np.tril(upper, -1))) == 0.0  # upper triangle, as IPOPT wants
         return upper + np.triu(upper, 1).T
 
@@ -428,28 +437,52 @@ def test_hessian_matches_finite_differences(nlp_parts):
     for k in range(xp.size):
         e = np.zeros(xp.size)
         e[k] = eps
-        fd[:, k] = (np.asarray(grad_l(xp + e, lam_f, lam_g))
-                    - np.asarray(grad_l(xp - e, lam_f, lam_g))).ravel() / (2 * eps)
+        fd[:, k] = (np.asarray(grad_l(xp + e, par, lam_f, lam_g))
+                    - np.asarray(grad_l(xp - e, par, lam_f, lam_g))).ravel() / (2 * eps)
     fd = 0.5 * (fd + fd.T)
-    auto = np.asarray(ca.densify(auto_h(xp, lam_f, lam_g)))
+    auto = np.asarray(ca.densify(auto_h(xp, par, lam_f, lam_g)))
     scale = np.max(np.abs(auto))
     assert np.max(np.abs(auto - fd)) < 1e-6 * scale  # the reference itself is consistent
-    # which constraint group (or the objective) is off, for the message
+    # which constraint family (or the objective) is off, for the message
     wrong = []
-    for name, r0, r1 in _blocks(oc, ng):
+    for b in oc.tr.blocks:
+        r0, r1 = b.row0, b.row0 + b.m * b.count
         lg_b = np.zeros(ng)
         lg_b[r0:r1] = lam_g[r0:r1]
-        d = np.max(np.abs(stage_h(0.0, lg_b) - np.asarray(ca.densify(auto_h(xp, 0.0, lg_b)))))
+        d = np.max(np.abs(stage_h(0.0, lg_b)
+                          - np.asarray(ca.densify(auto_h(xp, par, 0.0, lg_b)))))
         if d > 1e-8 * scale:
-            wrong.append(f"{name}: {d:.3g}")
+            wrong.append(f"{b.name}: {d:.3g}")
     d = np.max(np.abs(stage_h(lam_f, np.zeros(ng))
-                      - np.asarray(ca.densify(auto_h(xp, lam_f, np.zeros(ng))))))
+                      - np.asarray(ca.densify(auto_h(xp, par, lam_f, np.zeros(ng))))))
     if d > 1e-8 * scale:
         wrong.append(f"objective: {d:.3g}")
     err_fd, err_auto = np.max(np.abs(H - fd)), np.max(np.abs(H - auto))
     assert err_fd < 1e-6 * scale and err_auto < 1e-8 * scale, (
         f"stage Hessian off by {err_fd:.3g} (finite differences) / {err_auto:.3g} (CasADi) "
-        f"of {scale:.3g}; groups: {', '.join(wrong)}")
+        f"of {scale:.3g}; families: {', '.join(wrong)}")
+    # the objective-only (Gauss-Newton) Hessian is the lam_g = 0 part
+    go = np.asarray(ca.densify(fns.hess_objective(xp, par, lam_f, lam_g)))
+    np.testing.assert_allclose(go + np.triu(go, 1).T, stage_h(lam_f, np.zeros(ng)), rtol=0,
+                               atol=1e-12 * scale)
+
+
+def test_compiled_functions_match_the_virtual_machine(nlp_parts, finger, muscles):
+    from musclefinger.codegen import has_compiler
+
+    if not has_compiler():
+        pytest.skip("no C compiler")
+    oc, xp, par, lam_f, lam_g = nlp_parts
+    comp = DMOCC(finger, muscles, dataclasses.replace(oc.problem, solver=dataclasses.replace(
+        oc.problem.solver, compile=True)))
+    assert comp.compiled is True
+    for name, args in (("jac_g", (xp, par)), ("grad_f", (xp, par)),
+                       ("hess_lag", (xp, par, lam_f, lam_g))):
+        a = getattr(oc.nlp, name)(*args)
+        b = getattr(comp.nlp, name)(*args)
+        for u, v in zip(a if isinstance(a, (list, tuple)) else [a],
+                        b if isinstance(b, (list, tuple)) else [b], strict=True):
+            assert np.array_equal(np.asarray(ca.densify(u)), np.asarray(ca.densify(v))), name
 
 
 # --------------------------------------------------------------------------------------
@@ -466,12 +499,9 @@ def test_reproducible(tiny_case, finger, muscles, tiny_box):
 
 
 def test_previous_solution_as_guess(finger, muscles, tiny_box, tmp_path):
-    """A solution.npz as the guess returns the same optimum.
-
-    Without the activation regularisation: its weight is set from the guess (1 % of the
-    objective there), so from a different guess it is a different problem (on this
-    instance the weight grows 76-fold when the guess is the optimum)."""
-    kw = dict(nodes=6, guess_activation=GA, target_box_m=tiny_box, activation_regularization=0.0)
+    """A solution.npz as the guess returns the same optimum (the objective's weights and
+    scales do not depend on the guess)."""
+    kw = dict(nodes=6, guess_activation=GA, target_box_m=tiny_box)
     _, first = _solve(finger, muscles, **kw)
     assert first.success
     path = first.trajectory.save(tmp_path / "solution.npz")
@@ -498,14 +528,14 @@ def test_unreachable_target_is_no_success(finger, muscles):
 
 
 def test_interrupt_keeps_last_iterate(finger, muscles, tiny_box, monkeypatch):
-    class StopAfterThree(dmocc_mod._IterationCallback):
+    class StopAfterThree(solver_mod._IterationCallback):
         def eval(self, arg):
             super().eval(arg)  # records the iterate
             if self.iterations >= 3:
                 self.stop = True
             return [1 if self.stop else 0]
 
-    monkeypatch.setattr(dmocc_mod, "_IterationCallback", StopAfterThree)
+    monkeypatch.setattr(solver_mod, "_IterationCallback", StopAfterThree)
     oc, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box)
     assert sol.status == "Interrupted_By_User"
     assert sol.success is False
@@ -525,7 +555,7 @@ def test_interrupt_keeps_last_iterate(finger, muscles, tiny_box, monkeypatch):
 def test_too_few_nodes(nodes):
     with pytest.raises(OCPError, match="nodes") as exc:
         GraspProblem(nodes=nodes)
-    assert exc.value.field == "nodes" and exc.value.value == nodes
+    assert exc.value.field == "horizon.nodes" and exc.value.value == nodes
 
 
 @pytest.mark.parametrize("box", [(0.05, 0.05, -0.06, -0.05), (0.06, 0.05, -0.06, -0.05),
@@ -543,6 +573,14 @@ def test_bad_box_values():
         GraspProblem(target_box_m=(0.0, 1.0, 0.0))
     with pytest.raises(OCPError, match="dt"):
         GraspProblem(dt_s=0.0)
+    with pytest.raises(OCPError, match="compile"):
+        GraspProblem(compile="no")
+    with pytest.raises(OCPError, match="max_iter"):
+        GraspProblem(max_iter="100")
+    with pytest.raises(OCPError, match="activation_regularization"):
+        GraspProblem(activation_regularization=float("nan"))
+    with pytest.raises(OCPError, match="did you mean 'mu_strategy'"):
+        GraspProblem(ipopt_options={"mu_stratgy": "adaptive"})
 
 
 def test_unknown_objective_suggests():
@@ -627,7 +665,7 @@ def test_user_objective_by_name(extensor_objective, tiny_case, finger, muscles, 
                      objective="test_extensor_force")
     s = sol.summary()
     assert sol.success, s
-    assert s["objective_name"] == "test_extensor_force"
+    assert s["objective_weights"] == {"test_extensor_force": 1.0, "activations": 0.01}
     h = DT
     w = np.array([0.5, 1, 1, 1, 1, 0.5])
 
@@ -637,7 +675,8 @@ def test_user_objective_by_name(extensor_objective, tiny_case, finger, muscles, 
     def flexors(t):
         return h * np.sum(w * np.sum(t.f_mtc_n[:, :2] ** 2, axis=1))
 
-    assert s["objective_test_extensor_force"] == pytest.approx(med(sol.trajectory), rel=1e-10)
+    assert s["objective_terms"]["test_extensor_force"] == pytest.approx(med(sol.trajectory),
+                                                                       rel=1e-10)
     # a different optimum: less extensor force, paid for by the flexors it no longer counts
     assert med(sol.trajectory) < med(base.trajectory) * (1 - 1e-3)
     assert flexors(sol.trajectory) > flexors(base.trajectory)
@@ -646,9 +685,8 @@ def test_user_objective_by_name(extensor_objective, tiny_case, finger, muscles, 
 def test_vector_objective_rejected(finger, muscles, tiny_box):
     problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box,
                            objective=Objective("vector", lambda n: n.act), print_level=0)
-    oc = DMOCC(finger, muscles, problem)
     with pytest.raises(OCPError, match="scalar"):
-        oc._build(oc.initial_guess())
+        DMOCC(finger, muscles, problem)
 
 
 # --------------------------------------------------------------------------------------
@@ -656,7 +694,7 @@ def test_vector_objective_rejected(finger, muscles, tiny_box):
 # --------------------------------------------------------------------------------------
 def test_cli_solve_grasp(tmp_path, finger, muscles):
     # the command's guess is the paper's (flexors fully active): a box about its final tip
-    box = _box(_guess(finger, muscles, 11, None).fingertip_m[-1])
+    box = _box(_guess(finger, muscles, 11).fingertip_m[-1])
     out_dir = tmp_path / "grasp"
     out = subprocess.run(
         [sys.executable, "-m", "musclefinger.cli", "solve", "grasp", "--nodes", "11", "--dt",
@@ -668,7 +706,7 @@ def test_cli_solve_grasp(tmp_path, finger, muscles):
     assert summary["success"] is True and summary["status"] == "Solve_Succeeded"
     assert SUMMARY_KEYS <= set(summary)
     assert summary["nodes"] == 11 and summary["dt"] == DT
-    assert summary["objective_name"] == "forces"
+    assert summary["objective_weights"] == {"forces": 1.0, "activations": 0.01}
     assert summary["in_target"] is True and summary["del_residual_max"] < 1e-8
     for name in ("solution.npz", "summary.json", "fingertip.png", "muscles.png"):
         assert (out_dir / name).stat().st_size > 0, name
@@ -681,3 +719,184 @@ def test_cli_solve_grasp(tmp_path, finger, muscles):
     x0, x1, z0, z1 = box
     tip = summary["fingertip_final"]
     assert x0 - BOUND_TOL <= tip[0] <= x1 + BOUND_TOL and z0 - BOUND_TOL <= tip[2] <= z1 + BOUND_TOL
+
+
+# --------------------------------------------------------------------------------------
+# torque-driven problems against an independent direct collocation
+# --------------------------------------------------------------------------------------
+def _swingup(which: str, nodes: int):
+    from musclefinger.ocp.problem import (
+        FinalConfiguration,
+        FinalRest,
+        Guess,
+        Horizon,
+        Problem,
+        TorqueActuator,
+    )
+
+    if which == "cartpole":
+        T, torques, qT = 2.0, (TorqueActuator("slider", -20.0, 20.0),), (0.0, math.pi)
+    else:
+        T, qT = 1.0, (math.pi, 0.0)
+        torques = (TorqueActuator("shoulder", -20.0, 20.0), TorqueActuator("elbow", -20.0, 20.0))
+    return Problem(model=which, torques=torques, horizon=Horizon(nodes, T / (nodes - 1)),
+                   terms=(FinalConfiguration(qT), FinalRest(), JointBounds("model")),
+                   objective={"torques": 1.0}, guess=Guess("interpolate"),
+                   solver=mf.SolverOptions(compile=False), name=f"{which}_{nodes}")
+
+
+@pytest.fixture(scope="module")
+def swingups():
+    out = {}
+    for which, nodes in (("double_pendulum", 51), ("double_pendulum", 101),
+                         ("double_pendulum", 201), ("cartpole", 201), ("cartpole", 401)):
+        out[which, nodes] = mf.solve_problem(_swingup(which, nodes))
+    return out
+
+
+@pytest.mark.parametrize("key", [("double_pendulum", 51), ("double_pendulum", 101),
+                                 ("double_pendulum", 201), ("cartpole", 201),
+                                 ("cartpole", 401)])
+def test_swingup_solved_and_verified(swingups, key):
+    sol = swingups[key]
+    s = sol.summary()
+    assert sol.status == "Solve_Succeeded" and sol.success, s
+    assert s["del_residual_max"] < 1e-8
+    assert s["final_momentum_max_rel"] < 1e-8  # rest at the end
+    assert s["final_configuration_error"] < 1e-8
+    assert s["restoration_iterations"] == 0
+    # the torques respect their bounds; the cart-pole's hinge carries none
+    lo, hi = -20.0 - 1e-6, 20.0 + 1e-6
+    assert np.all(sol.torques >= lo) and np.all(sol.torques <= hi)
+    assert sol.torques.shape == (key[1], 1 if key[0] == "cartpole" else 2)
+    json.dumps(s)
+
+
+def test_swingup_objective_converges_to_the_collocation_reference(swingups):
+    """DMOCC is second order in h: the objective's error against the converged direct
+    collocation (Hermite-Simpson, refined to 640 intervals) falls about fourfold per halving
+    of the step, and the Richardson extrapolation of the DMOCC values agrees with the
+    reference to 1e-4."""
+    import reference_ocp as ref
+
+    for which, nodes in (("double_pendulum", (51, 101, 201)), ("cartpole", (201, 401))):
+        j_ref = ref.REFERENCE_OBJECTIVES[which]["converged"]
+        js = [swingups[which, n].objective for n in nodes]
+        errs = [abs(j - j_ref) for j in js]
+        for a, b in zip(errs, errs[1:], strict=False):
+            assert 2.5 < a / b < 6.0, (which, js, j_ref)
+        rich = js[-1] + (js[-1] - js[-2]) / 3.0
+        assert abs(rich - j_ref) < 1e-4 * j_ref, (which, js, rich, j_ref)
+        assert errs[-1] < 2e-3 * j_ref
+
+
+def test_swingup_motion_matches_the_reference(swingups):
+    """The same optimum as the collocation's: the double pendulum's shoulder overshoots pi
+    to about 3.43 rad, its elbow folds back to about -3.18 rad (reference_ocp's docstring),
+    and the configurations agree along the whole motion."""
+    import reference_ocp as ref
+
+    sol = swingups["double_pendulum", 201]
+    r = ref.solve_reference("double_pendulum", n_intervals=160)
+    q_ref = np.array([ref.state_at(r, t)[0] for t in sol.trajectory.t_s])
+    assert np.max(np.abs(sol.trajectory.q - q_ref)) < 2e-2
+    assert sol.trajectory.q[:, 0].max() == pytest.approx(r["q"][:, 0].max(), abs=5e-3)
+    assert sol.trajectory.q[:, 1].min() == pytest.approx(r["q"][:, 1].min(), abs=5e-3)
+
+
+def test_iteration_counts_stay_bounded(swingups, tiny_case):
+    """Pinned: IPOPT's iterations are deterministic for a fixed problem and build, so a
+    change that slows convergence shows here (the limits leave about 30 % headroom over
+    the counts measured when they were set: 28, 45 and 10)."""
+    assert swingups["double_pendulum", 101].iterations <= 36
+    assert swingups["cartpole", 201].iterations <= 60
+    _, sol = tiny_case
+    assert sol.iterations <= 15
+
+
+def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box):
+    """Reserve actuators at the PIP and DIP beside the muscles: the torques are weighted
+    heavily, so the optimum uses them little and still reaches the target."""
+    from musclefinger.ocp.problem import TorqueActuator
+
+    base = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box,
+                        compile=False).to_problem()
+    prob = base.replace(torques=(TorqueActuator("pip", -0.05, 0.05),
+                                 TorqueActuator("dip", -0.05, 0.05)),
+                        objective={"forces": 1.0, "activations": 0.01, "torques": 10.0})
+    sol = DMOCC(finger, muscles, prob).solve()
+    s = sol.summary()
+    assert sol.status == "Solve_Succeeded", s
+    assert s["in_target"] and s["del_residual_max"] < 1e-8
+    assert s["actuated_dofs"] == ["pip", "dip"]
+    assert np.max(np.abs(sol.torques)) <= 0.05 + 1e-6
+    assert s["objective_terms"]["torques"] >= 0.0
+
+
+# --------------------------------------------------------------------------------------
+# problems declared in Python: bad input
+# --------------------------------------------------------------------------------------
+def _bad(**kw):
+    from musclefinger.ocp.problem import Problem
+
+    return Problem(**kw)
+
+
+@pytest.mark.parametrize("kw, culprit", [
+    (dict(muscles=None), "actuators"),
+    (dict(muscles="finger", objective={}), "objective"),
+    (dict(muscles="finger", objective={"forcse": 1.0}), "forces"),
+    (dict(muscles="finger", objective={"forces": -1.0}), "objective.forces"),
+    (dict(muscles="finger", objective={"forces": 0.0}), "weight is zero"),
+    (dict(muscles="finger", model=""), "model"),
+    (dict(muscles="finger", terms=("fingertip",)), "terms"),
+    (dict(muscles="finger", horizon=(10, 1e-3)), "horizon"),
+])
+def test_bad_problem_fields(kw, culprit):
+    with pytest.raises(mf.errors.MuscleFingerError) as exc:
+        _bad(**kw)
+    assert culprit in str(exc.value)
+
+
+@pytest.mark.parametrize("make, culprit", [
+    (lambda P: P.FrameTarget("fingertip", (0.1, 0.0), (0.0, 0.1), "xz"), "lower_m/upper_m"),
+    (lambda P: P.FrameTarget("fingertip", (0.1,), (0.2,), "xw"), "components"),
+    (lambda P: P.FrameTarget.box("fingertip", {}), "box_m"),
+    (lambda P: P.FrameTarget.point("fingertip", (0.1, None, 0.0)), "point_m[1]"),
+    (lambda P: P.TorqueActuator("pip", 1.0, -1.0).bounds(1), "torques.pip"),
+    (lambda P: P.TorqueActuator("pip", float("nan"), 1.0), "torques.pip.lower"),
+    (lambda P: P.Horizon(10, -1e-3), "horizon.dt_s"),
+    (lambda P: P.Horizon("10", 1e-3), "horizon.nodes"),
+    (lambda P: P.JointBounds("model", {"pip": (1.0, 0.5)}), "joint_bounds.ranges.pip"),
+    (lambda P: P.MuscleOptions(rule="midpoint"), "muscle.rule"),
+    (lambda P: P.SolverOptions(hessian="exct"), "did you mean 'exact'"),
+    (lambda P: P.SolverOptions(print_level=13), "print_level"),
+    (lambda P: P.SolverOptions(ipopt={"tol": "small"}), "solver.ipopt.tol"),
+    (lambda P: P.Guess("forwrd"), "did you mean 'forward'"),
+    (lambda P: P.Guess(activation=(0.5, 2.0)), "guess.activation"),
+])
+def test_bad_terms_and_options(make, culprit):
+    from musclefinger.ocp import problem as P
+
+    with pytest.raises(OCPError) as exc:
+        make(P)
+    assert culprit in str(exc.value)
+
+
+@pytest.mark.parametrize("change, culprit", [
+    (lambda P, p: p.replace(torques=(P.TorqueActuator("wrist"),)), "wrist"),
+    (lambda P, p: p.replace(terms=(P.FrameTarget.point("nail", (0.1, 0.0, 0.0)),)), "nail"),
+    (lambda P, p: p.replace(terms=(P.FinalConfiguration((0.0, 1.0)),)), "final.configuration"),
+    (lambda P, p: p.replace(start=P.Start(velocity=(0.0,))), "start.velocity"),
+    (lambda P, p: p.replace(start=P.Start(configuration=(0.0, 0.0, 0.0, 2.0, 0.0, 0.0))),
+     "start.configuration"),
+    (lambda P, p: p.replace(guess=P.Guess(activation={"MFDX": 1.0})), "MFDX"),
+    (lambda P, p: p.replace(nodes=5), "nodes"),
+])
+def test_problem_checked_against_its_model(finger, muscles, change, culprit):
+    from musclefinger.ocp import problem as P
+
+    base = GraspProblem(nodes=6, dt_s=DT).to_problem()
+    with pytest.raises(OCPError) as exc:
+        DMOCC(finger, muscles, change(P, base))
+    assert culprit in str(exc.value)

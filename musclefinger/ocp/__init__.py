@@ -1,20 +1,57 @@
-"""DMOCC optimal control of grasping (:mod:`.dmocc`), objectives (:mod:`.objectives`),
-logarithmic-spiral analysis (:mod:`.spiral`) and the end-to-end job (:mod:`.grasp`)."""
+"""Optimal control (DMOCC), from problem declaration to verified results.
 
-from .dmocc import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem, GraspSolution, solve_grasp
-from .grasp import run_grasp, write_solution
+Declare (:mod:`.problem`, :mod:`.problem_file`, :mod:`.objectives`), transcribe
+(:mod:`.transcription`, :mod:`.assembly`, :mod:`.compile`), solve (:mod:`.solver`),
+verify (:mod:`.verify`); :mod:`.dmocc` ties them together and :mod:`.run` writes results.
+:mod:`.spiral` analyses fingertip paths against logarithmic spirals.
+"""
+
+from .dmocc import (
+    DEFAULT_TARGET_BOX_M,
+    DMOCC,
+    GraspProblem,
+    GraspSolution,
+    Solution,
+    load_problem_models,
+    solve_grasp,
+    solve_problem,
+)
 from .objectives import (
     Node,
     Objective,
+    Scales,
     get_objective,
     objective_names,
     register_objective,
     weighted,
 )
+from .problem import (
+    FinalConfiguration,
+    FinalRest,
+    FramePathBounds,
+    FrameTarget,
+    Guess,
+    Horizon,
+    JointBounds,
+    MuscleOptions,
+    Problem,
+    SolverOptions,
+    Start,
+    TorqueActuator,
+)
+from .problem_file import bundled_problems, dump_problem, load_problem, loads_problem
+from .run import run_grasp, run_problem, write_solution
+from .solver import SolveReport
 from .spiral import Spiral, fit_spiral, spiral_through_endpoints
+from .verify import Verification
 
 __all__ = [
-    "DEFAULT_TARGET_BOX_M", "DMOCC", "GraspProblem", "GraspSolution", "solve_grasp",
-    "run_grasp", "write_solution", "Node", "Objective", "get_objective", "objective_names",
-    "register_objective", "weighted", "Spiral", "fit_spiral", "spiral_through_endpoints",
+    "DEFAULT_TARGET_BOX_M", "DMOCC", "GraspProblem", "GraspSolution", "Solution",
+    "load_problem_models", "solve_grasp", "solve_problem", "Node", "Objective", "Scales",
+    "get_objective", "objective_names", "register_objective", "weighted",
+    "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",
+    "JointBounds", "MuscleOptions", "Problem", "SolverOptions", "Start", "TorqueActuator",
+    "bundled_problems", "dump_problem", "load_problem", "loads_problem", "run_grasp",
+    "run_problem", "write_solution", "SolveReport", "Spiral", "fit_spiral",
+    "spiral_through_endpoints", "Verification",
 ]

@@ -391,7 +391,7 @@ class DMOCC:
                                        sym=self.sym, muscle_rule=self.problem.muscle.rule)
             try:
                 traj = vi.run(sched, T, **kw)
-                return _subsample(traj, k), np.tile(tau, (tr.N + 1, 1))
+                return traj.subsample(k), np.tile(tau, (tr.N + 1, 1))
             except ConvergenceError as exc:
                 last = exc
         raise OCPError(f"the forward simulation for the initial guess failed: {last}",
@@ -608,17 +608,6 @@ def _spiral_summary(tip: np.ndarray) -> dict:
         "spiral": through.summary(),
         "spiral_fit": free.summary(),
     }
-
-
-def _subsample(fine: Trajectory, k: int) -> Trajectory:
-    sl = slice(None, None, k)
-    kw = {}
-    for name in ("q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n",
-                 "kinetic_j", "potential_j", "work_j", "fingertip_m", "p", "angular_momentum",
-                 "angular_impulse"):
-        val = getattr(fine, name)
-        kw[name] = None if val is None else val[sl].copy()
-    return replace(fine, t_s=fine.t_s[sl].copy(), dt_s=fine.dt_s * k, residual=None, **kw)
 
 
 def solve_problem(problem: Problem, *, model=None, muscles=None) -> Solution:

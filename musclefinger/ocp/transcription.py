@@ -51,6 +51,7 @@ import pinocchio as pin
 
 from ..dynamics.discrete import DiscreteMechanics
 from ..errors import OCPError
+from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
 from .objectives import Node, Scales, get_objective
 from .problem import (
@@ -334,7 +335,7 @@ class Transcription:
         if jb.source == "model":
             for i in range(1, mdl.njoints):
                 j = mdl.joints[i]
-                if j.nq == 1 and j.nv == 1:  # revolute (bounded) and prismatic joints
+                if joint_kind(j) in ONE_DOF_KINDS:  # revolute (bounded) and prismatic
                     lo_i = float(mdl.lowerPositionLimit[j.idx_q])
                     hi_i = float(mdl.upperPositionLimit[j.idx_q])
                     if math.isfinite(lo_i) and math.isfinite(hi_i) and lo_i < hi_i \
@@ -351,7 +352,8 @@ class Transcription:
         for name, (lo_i, hi_i) in bounds.items():
             jid = self.model.joint_id(name)
             j = mdl.joints[jid]
-            if j.nq == 4 and j.nv == 3:  # spherical
+            kind = joint_kind(j)
+            if kind is JointKind.SPHERICAL:
                 if mdl.parents[jid] != 0:
                     raise OCPError("angle bounds on a spherical joint need it on the base",
                                    field=f"joint_bounds.{name}", value=name,
@@ -359,7 +361,7 @@ class Transcription:
                 rot = self.sym.joint_placement(name)(q)[0]
                 rel = ca.mtimes(mdl.jointPlacements[jid].rotation.T, rot)
                 exprs.append(ca.atan2(rel[0, 2], rel[0, 0]))  # flexion about y
-            elif j.nq == 1 and j.nv == 1:
+            elif kind in ONE_DOF_KINDS:
                 exprs.append(q[j.idx_q])
             else:
                 raise OCPError("joint bounds are supported on revolute, prismatic and base "

@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError
+from ..joints import quaternion_slice
 from .problem import FinalConfiguration, FrameTarget
 from .transcription import Transcription
 
@@ -98,15 +99,10 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
     mdl = tr.model.pin
     quat_err = 0.0
     for i in range(1, mdl.njoints):
-        j = mdl.joints[i]
-        if j.nq == 4 and j.nv == 3:  # spherical
-            s = j.idx_q
-        elif j.nq == 7 and j.nv == 6:  # free flyer
-            s = j.idx_q + 3
-        else:
-            continue
-        quat_err = max(quat_err, float(np.max(np.abs(
-            np.linalg.norm(traj.q[:, s:s + 4], axis=1) - 1.0))))
+        sl = quaternion_slice(mdl.joints[i])
+        if sl is not None:
+            quat_err = max(quat_err, float(np.max(np.abs(
+                np.linalg.norm(traj.q[:, sl], axis=1) - 1.0))))
     # bounds
     bounds_violation = 0.0
     if tr.bounded_joints and tr._angle_fn is not None:

@@ -1,12 +1,15 @@
-"""Figures of the paper's kinds from trajectories (matplotlib, non-interactive backend).
+"""Figures of the paper's kinds from trajectories (matplotlib's object-oriented API).
 
 * :func:`plot_muscles`: l_MTC, F_MTC, v_CC and A of each muscle over time (Fig. 3, 7, 9);
 * :func:`plot_fingertip`: the fingertip path in the x-z plane, with the logarithmic
   spirals and the target box of an optimal control problem (Fig. 6 left, Fig. 8);
 * :func:`plot_balance`: energy and angular momentum, absolute and their per-step balance
-  errors, for one or several integrators side by side (Fig. 4, Fig. 6 right).
+  errors, for one or several integrators side by side (Fig. 4, Fig. 6 right);
+* :func:`plot_joints`: joint coordinates and actuator torques over time.
 
 Every function writes a PNG atomically and returns its path; nothing is shown on screen.
+Figures are made with :class:`matplotlib.figure.Figure` and rendered by the Agg canvas
+directly, so importing this module selects no backend and changes no global state.
 Units are SI on the axes except lengths in mm where the paper uses mm.
 """
 
@@ -16,26 +19,30 @@ import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..dynamics.balance import balance
+from ..dynamics.trajectory import Trajectory
+from ..results import atomic_write_bytes
 
-from ..dynamics.balance import balance  # noqa: E402
-from ..dynamics.trajectory import Trajectory  # noqa: E402
-from ..results import atomic_write_bytes  # noqa: E402
-
-__all__ = ["plot_muscles", "plot_fingertip", "plot_balance"]
+__all__ = ["plot_muscles", "plot_fingertip", "plot_balance", "plot_joints"]
 
 _COLORS = ("tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
 
 
 def _save(fig, path: Path) -> Path:
     buf = io.BytesIO()
+    FigureCanvasAgg(fig)
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, **kw):
+    fig = Figure(figsize=kw.pop("figsize", (8, 6)))
+    return fig, fig.subplots(nrows, ncols, **kw)
 
 
 def plot_muscles(traj: Trajectory | Mapping[str, Trajectory], path: Path,
@@ -46,7 +53,7 @@ def plot_muscles(traj: Trajectory | Mapping[str, Trajectory], path: Path,
     styles, e.g. integrators side by side.
     """
     trajs = traj if isinstance(traj, Mapping) else {traj.integrator: traj}
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig, axes = _subplots(2, 2, figsize=(10, 7), sharex=True)
     styles = ("-", "--", ":", "-.")
     for s, (label, tr) in enumerate(trajs.items()):
         for k, name in enumerate(tr.muscle_names):
@@ -74,7 +81,7 @@ def plot_fingertip(traj: Trajectory | Mapping[str, Trajectory], path: Path, *,
     """Fingertip path in the sagittal x-z plane [m], with spirals (label -> (n, 2) points)
     and the target box (x_min, x_max, z_min, z_max)."""
     trajs = traj if isinstance(traj, Mapping) else {traj.integrator: traj}
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    fig, ax = _subplots(figsize=(6.5, 5.5))
     for s, (label, tr) in enumerate(trajs.items()):
         if tr.fingertip_m is None:
             continue
@@ -87,7 +94,7 @@ def plot_fingertip(traj: Trajectory | Mapping[str, Trajectory], path: Path, *,
         ax.plot(pts[:, 0], pts[:, 1], ls=("--", ":")[k % 2], color="0.3", lw=1.3, label=label)
     if target_box is not None:
         x0, x1, z0, z1 = target_box
-        ax.add_patch(plt.Rectangle((x0, z0), x1 - x0, z1 - z0, fill=True, alpha=0.15,
+        ax.add_patch(Rectangle((x0, z0), x1 - x0, z1 - z0, fill=True, alpha=0.15,
                                    color="tab:purple", label="target"))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
@@ -103,7 +110,7 @@ def plot_balance(trajs: Mapping[str, Trajectory] | Trajectory, path: Path,
     """Energy and angular momentum (norm) and their per-step balance errors (eq. 3, 4, 23)
     for each trajectory; the errors on a logarithmic scale."""
     trajs = trajs if isinstance(trajs, Mapping) else {trajs.integrator: trajs}
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    fig, axes = _subplots(2, 2, figsize=(11, 7))
     for s, (label, tr) in enumerate(trajs.items()):
         c = _COLORS[s % len(_COLORS)]
         b = balance(tr)
@@ -124,4 +131,37 @@ def plot_balance(trajs: Mapping[str, Trajectory] | Trajectory, path: Path,
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     fig.suptitle(title or "energy and angular momentum balance")
+    return _save(fig, path)
+
+
+def plot_joints(traj: Trajectory | Mapping[str, Trajectory], path: Path, *,
+                torques: Mapping[str, np.ndarray] | None = None,
+                dof_names: Sequence[str] = (), title: str = "") -> Path:
+    """Configuration coordinates q over time [rad or m] and actuator torques [N m or N].
+
+    ``torques`` maps a label to an (N + 1, nu) array of the actuated degrees of freedom
+    ``dof_names``; without it only the coordinates are drawn.
+    """
+    trajs = traj if isinstance(traj, Mapping) else {traj.integrator: traj}
+    n_rows = 2 if torques else 1
+    fig, axes = _subplots(n_rows, 1, figsize=(9, 3.6 * n_rows), sharex=True, squeeze=False)
+    styles = ("-", "--", ":", "-.")
+    for s, (label, tr) in enumerate(trajs.items()):
+        for k in range(tr.q.shape[1]):
+            axes[0, 0].plot(tr.t_s, tr.q[:, k], color=_COLORS[k % len(_COLORS)],
+                            ls=styles[s % len(styles)], lw=1.4, label=f"q[{k}] ({label})")
+    axes[0, 0].set_ylabel("q [rad, m]")
+    for s, (label, tau) in enumerate((torques or {}).items()):
+        t = next(iter(trajs.values())).t_s
+        for k in range(tau.shape[1]):
+            name = dof_names[k] if k < len(dof_names) else str(k)
+            axes[1, 0].plot(t[:tau.shape[0]], tau[:, k], color=_COLORS[k % len(_COLORS)],
+                            ls=styles[s % len(styles)], lw=1.4, label=f"{name} ({label})")
+    if torques:
+        axes[1, 0].set_ylabel("torque [N m, N]")
+    axes[-1, 0].set_xlabel("t [s]")
+    for ax in axes[:, 0]:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_title(title or "joints")
     return _save(fig, path)
