@@ -29,6 +29,7 @@ __all__ = [
     "SolverError",
     "ConvergenceError",
     "OCPError",
+    "ProblemFileError",
     "ResultError",
     "ViewerError",
     "closest",
@@ -183,3 +184,7 @@ class ResultError(MuscleFingerError):
 
 class ViewerError(MuscleFingerError):
     """The viewer cannot show what was asked."""
+
+
+class ProblemFileError(OCPError):
+    """A problem file is missing, unreadable, malformed, or has a misspelt or invalid field."""

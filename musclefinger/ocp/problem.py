@@ -218,6 +218,12 @@ class TorqueActuator:
                 object.__setattr__(self, name, _vector(val, name, owner=f"{owner}.{self.joint}"))
             else:
                 object.__setattr__(self, name, _float(val, name, owner=f"{owner}.{self.joint}"))
+        lo, hi = self.lower, self.upper  # one number applies to every degree of freedom
+        n = max(len(v) if isinstance(v, tuple) else 1 for v in (lo, hi))
+        lo = lo if isinstance(lo, tuple) else (lo,) * n
+        hi = hi if isinstance(hi, tuple) else (hi,) * n
+        if len(lo) == len(hi):
+            _bounds_pair(lo, hi, f"{owner}.{self.joint}")
 
     def bounds(self, ndof: int) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) arrays of length ``ndof``."""
@@ -641,6 +647,9 @@ class Problem:
             if not isinstance(t, term_types):
                 raise OCPError("is not a problem term", field="terms", value=type(t).__name__,
                                valid=", ".join(c.__name__ for c in term_types))
+        # kinds in a fixed order (the transcription takes each kind apart, so their order
+        # carries no meaning); within a kind the order is kept
+        terms = tuple(sorted(terms, key=lambda t: term_types.index(type(t))))
         for typ in (FinalConfiguration, FinalRest, JointBounds):
             if sum(isinstance(t, typ) for t in terms) > 1:
                 raise OCPError(f"at most one {typ.__name__} term", field="terms",
@@ -693,18 +702,20 @@ def check_against_model(problem: Problem, model, muscles) -> None:
     src = problem.source
     joints = set(model.joint_names)
     frames = set(model.frame_names)
-    for t in problem.torques:
+    for i, t in enumerate(problem.torques):
         if t.joint not in joints:
             hint = closest(t.joint, joints)
-            raise OCPError("the model has no such joint", file=src, field="torques.joint",
+            raise OCPError("the model has no such joint", file=src, field=f"torque[{i}].joint",
                            value=t.joint, valid=", ".join(sorted(joints)),
                            hint=f"did you mean {hint!r}?" if hint else None)
     for t in problem.terms:
         frame = getattr(t, "frame", None)
         if frame is not None and frame not in frames:
             hint = closest(frame, frames)
+            kind = "target" if isinstance(t, FrameTarget) else "path"
+            index = problem.terms_of(type(t)).index(t)
             raise OCPError("the model has no such frame", file=src,
-                           field=f"{type(t).__name__}.frame", value=frame,
+                           field=f"{kind}[{index}].frame", value=frame,
                            valid="a frame of the model",
                            hint=f"did you mean {hint!r}?" if hint else None)
         if isinstance(t, JointBounds):
@@ -743,7 +754,8 @@ def check_against_model(problem: Problem, model, muscles) -> None:
             if k not in names:
                 hint = closest(k, names)
                 raise OCPError("the muscle set has no such muscle", file=src,
-                               field="guess.activation", value=k, valid=", ".join(sorted(names)),
+                               field=f"guess.activation.{k}", value=k,
+                               valid=", ".join(sorted(names)),
                                hint=f"did you mean {hint!r}?" if hint else None)
     if nm == 0:
         for k, w in problem.objective.items():
