@@ -119,6 +119,19 @@ def test_arm_lift_builds():
     assert dm.tr.N + 1 == problem.horizon.nodes
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["arm_lift", "cartpole_swingup", "double_pendulum_swingup"])
+def test_bundled_problem_solves(name):
+    """Each solves in a few seconds (the grasp, 40 s, is solved by the OCP tests)."""
+    problem, model, muscles = pf.load_checked_problem(name)
+    sol = DMOCC(model, muscles, problem).solve()
+    assert sol.status == "Solve_Succeeded" and sol.success
+    if problem.terms_of(FrameTarget):
+        assert sol.verification.in_target
+    if problem.final_rest:
+        assert sol.verification.final_momentum_max_rel < 1e-6
+
+
 def test_package_data_ships_the_problem_files():
     with open(REPO / "pyproject.toml", "rb") as fh:
         data = tomllib.load(fh)["tool"]["setuptools"]["package-data"]["musclefinger.bundled"]
@@ -513,6 +526,8 @@ def test_missing_file(tmp_path):
     with pytest.raises(ProblemFileError, match="not found") as info:
         load_problem(path)
     assert str(path) in str(info.value)
+    with pytest.raises(ProblemFileError, match="by its name, 'grasp'"):
+        load_problem(tmp_path / "grasp.toml")
 
 
 def test_directory_instead_of_a_file(tmp_path):

@@ -202,9 +202,12 @@ def load_problem(path_or_bundled_name: str | os.PathLike) -> Problem:
     """
     path = _resolve(path_or_bundled_name)
     if not path.exists():
+        stem = path.name.removesuffix(".toml")
         raise ProblemFileError("problem file not found", file=path,
                                valid="an existing .toml file, or a bundled name: "
-                               + ", ".join(bundled_problems()))
+                               + ", ".join(bundled_problems()),
+                               hint=f"the bundled one is loaded by its name, {stem!r}"
+                               if stem in bundled_problems() else None)
     if path.is_dir():
         raise ProblemFileError("is a folder, not a problem file", file=path,
                                valid="a .toml file")
