@@ -357,7 +357,7 @@ class _Reader:
         if key not in table:
             guess = closest(key, table)
             raise self.error(f"missing key {key!r}", f"{where}.{key}",
-                             valid=f"[{where}] needs {key} =",
+                             valid=f"{where} needs {key} = ...",
                              hint=f"found {guess!r}: misspelt?" if guess else None)
         return table[key]
 
