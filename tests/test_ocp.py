@@ -10,10 +10,10 @@ module and checked for many things:
   below the guess's;
 * every solution is re-checked here without the summary: the discrete Euler-Lagrange
   equations (eq. 8) and the rest start by the discrete Legendre transform, the muscle force
-  balance (13) and the CC rule (backward Euler by default), the activation bounds [A0, 1] and rate limit
-  ``|dA| <= h / tau``, the start, the unit quaternion, the target (Pinocchio kinematics),
-  the joint bounds, and the objective (trapezoidal sum of squared forces + the
-  regularisation term);
+  balance (13) and the CC rule (backward Euler by default), the activation bounds [A0, 1]
+  and rate limit ``|dA| <= h / tau``, the start, the unit quaternion, the target
+  (Pinocchio kinematics), the joint bounds, and the objective (trapezoidal sum of squared
+  forces + the regularisation term);
 * joint bounds given as a mapping are active and respected at every node; rest-to-rest
   ends with zero discrete momentum (on a finger with a second extensor: with the bundled
   three muscles it is infeasible, see the test's docstring);
@@ -48,11 +48,10 @@ from musclefinger.dynamics.discrete import DiscreteMechanics
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import OCPError, ParameterError, UnknownNameError
 from musclefinger.model import bundled_path
-from musclefinger.muscles import MuscleSet, PathPoint, load_muscles, read_muscle_file
+from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file
 from musclefinger.ocp import objectives as obj_mod
 from musclefinger.ocp import solver as solver_mod
 from musclefinger.ocp.dmocc import DMOCC, PAPER_GUESS_ACTIVATION, GraspProblem
-from musclefinger.ocp.problem import FrameTarget, JointBounds
 from musclefinger.ocp.objectives import (
     Node,
     Objective,
@@ -61,6 +60,7 @@ from musclefinger.ocp.objectives import (
     register_objective,
     weighted,
 )
+from musclefinger.ocp.problem import FrameTarget, JointBounds
 from musclefinger.symbolic import SymbolicModel
 
 REPO = Path(__file__).resolve().parents[1]

@@ -56,8 +56,8 @@ from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residu
 from .objectives import Node, Scales, get_objective
 from .problem import (
     FinalConfiguration,
-    FrameTarget,
     FramePathBounds,
+    FrameTarget,
     JointBounds,
     Problem,
     check_against_model,

@@ -131,9 +131,9 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
         final_momentum_max_abs=float(np.max(np.abs(pn))),
         final_momentum_max_rel=float(np.max(np.abs(pn)) / ps),
         force_balance_residual_max=fb_max, trapezoid_residual_max=tr_max,
-        unit_norm_error=quat_err, joint_bounds_ok=bounds_violation <= BOUND_TOL,
+        unit_norm_error=quat_err, joint_bounds_ok=bool(bounds_violation <= BOUND_TOL),
         joint_bounds_violation_max=bounds_violation,
-        in_target=tviol <= BOUND_TOL, target_violation_max_m=float(max(tviol, 0.0)),
+        in_target=bool(tviol <= BOUND_TOL), target_violation_max_m=float(max(tviol, 0.0)),
         final_configuration_error=fc_err)
     if resimulate:
         out.resim = resimulate_solution(tr, traj, tau)

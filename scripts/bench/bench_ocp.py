@@ -11,7 +11,7 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
 
 * the grasp (the bundled ``grasp.toml``, T = 0.05 s) at N = 26, 51, 101, 201, 501 nodes;
 * a 5 x 5 grid of fingertip targets (2 mm boxes) across the finger's reachable workspace
-  at N = 51;
+  at N = 51 (:func:`target_grid`);
 * each registered muscle objective on the grasp at N = 51;
 * rest-to-rest on a four-muscle finger (the bundled finger plus a central-slip-like
   extensor inserting on the medial phalanx), where it is feasible;
@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC, GraspProblem
 from musclefinger.ocp.objectives import objective_names
 from musclefinger.ocp.problem import (
@@ -45,7 +44,6 @@ from musclefinger.ocp.problem import (
     Horizon,
     JointBounds,
     Problem,
-    SolverOptions,
     TorqueActuator,
 )
 
@@ -61,13 +59,23 @@ def grasp(nodes: int, **changes) -> Problem:
 def target_grid(n: int = 5) -> list[tuple[float, float]]:
     """Fingertip target centres (x, z) [m] across the reachable workspace at T = 0.05 s.
 
-    A grid in the rectangle spanned between a light flexion (the guess at 40 % activation
-    reaches about (0.087, -0.030) m) and the paper's forward experiment's end point
-    (flexors fully on: about (0.068, -0.045) m).
+    The end points of forward simulations (the variational integrator, on the grasp's
+    nodes) at constant activations, MFDP and MFDS each at n levels in [0.2, 1] and MED at
+    A0: reachable by construction, and spread over the region the grasp can reach in its
+    horizon. The solves start from the paper's guess (flexors fully on), not from the run
+    that made the target.
     """
-    xs = np.linspace(0.068, 0.086, n)
-    zs = np.linspace(-0.046, -0.028, n)
-    return [(float(x), float(z)) for z in zs for x in xs]
+    model = mf.load_model("finger")
+    muscles = mf.load_muscles(model, "finger")
+    vi = mf.VariationalIntegrator(model, muscles, GRASP_T_S / 50, smooth=True,
+                                  muscle_rule="backward_euler", compile=False)
+    out = []
+    for a_fdp in np.linspace(0.2, 1.0, n):
+        for a_fds in np.linspace(0.2, 1.0, n):
+            sched = mf.ActivationSchedule.constant([a_fdp, a_fds, 0.01], muscles.hill)
+            tip = vi.run(sched, GRASP_T_S).fingertip_m[-1]
+            out.append((float(tip[0]), float(tip[2])))
+    return out
 
 
 def swingup(which: str, nodes: int | None = None) -> Problem:
