@@ -6,16 +6,19 @@ The data flow runs one way: :mod:`.model` (URDF -> Pinocchio, ball-joint fusion)
 :mod:`.ocp` (DMOCC grasp) -> :mod:`.results` -> :mod:`.plots` / :mod:`.viewer` / :mod:`.cli`.
 """
 
-from . import errors
+from . import checks, errors
 from .dynamics import (
     ActivationSchedule,
     DiscreteMechanics,
+    JointTorqueSchedule,
     Trajectory,
     VariationalIntegrator,
     balance,
+    generalized_force_scale,
     simulate_classic,
     simulate_variational,
 )
+from .errors import ConvergenceError
 from .model import FusedBallJoint, Model, load_model
 from .muscles import HillParameters, Muscle, MuscleSet, PathPoint, WrapCylinder, load_muscles
 from .ocp import DMOCC, GraspProblem, GraspSolution, run_grasp, solve_grasp
@@ -28,5 +31,6 @@ __all__ = [
     "Muscle", "MuscleSet", "PathPoint", "WrapCylinder", "load_muscles", "ActivationSchedule",
     "DiscreteMechanics", "Trajectory", "VariationalIntegrator", "balance", "simulate_classic",
     "simulate_variational", "DMOCC", "GraspProblem", "GraspSolution", "run_grasp",
-    "solve_grasp", "__version__",
+    "solve_grasp", "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
+    "ConvergenceError",
 ]

@@ -45,8 +45,10 @@ def _info(args: argparse.Namespace) -> int:
     muscles = _muscle_summary(model, args.muscles)
     if muscles is not None:
         info["muscles"] = muscles
-    if args.json:
-        print(json.dumps(info, indent=2))
+    if args.json:  # strict JSON: a non-finite number is written as null, never Infinity
+        from .results import to_jsonable
+
+        print(json.dumps(to_jsonable(info), indent=2, allow_nan=False))
         return 0
     print(f"model {info['name']}  ({info['source']})")
     print(f"  nq = {info['nq']}, nv = {info['nv']}, mass = {info['mass_kg']:.6g} kg")

@@ -162,15 +162,35 @@ class SolverError(MuscleFingerError, RuntimeError):
 
 
 class ConvergenceError(SolverError):
-    """Newton's method did not converge; carries step, time and residual."""
+    """An integration (or a Newton solve) did not reach its end: the one failure contract.
 
-    def __init__(self, message: str, *, step: int, time: float, residual: float, **kw: Any) -> None:
+    Raised by both integrator families (the variational integrator when a step's Newton
+    solve does not converge, the classic Runge-Kutta ones when the solver stops early:
+    step size underflow, a non-finite rate, a failed muscle evaluation).
+
+    Attributes
+    ----------
+    step:
+        The step that failed (1-based: step k goes from node k-1 to node k).
+    time:
+        The time that step was to reach [s].
+    residual:
+        The largest scaled residual of the failed step (NaN when not applicable).
+    trajectory:
+        The partial :class:`~musclefinger.Trajectory` up to the last node reached (its
+        ``converged`` is False and its ``message`` says why), or None.
+    """
+
+    trajectory: Any
+
+    def __init__(self, message: str, *, step: int, time: float, residual: float = float("nan"),
+                 trajectory: Any = None, **kw: Any) -> None:
         self.step = step
         self.time = time
         self.residual = residual
-        super().__init__(
-            f"{message} at step {step} (t = {time:.6g} s), scaled residual {residual:.3e}", **kw
-        )
+        self.trajectory = trajectory
+        res = "" if residual != residual else f", scaled residual {residual:.3e}"
+        super().__init__(f"{message} at step {step} (t = {time:.6g} s){res}", **kw)
 
 
 class OCPError(MuscleFingerError, ValueError):

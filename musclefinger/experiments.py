@@ -9,12 +9,13 @@
 :func:`run_simulation` integrates one of them with a chosen integrator and writes
 ``trajectory.npz``, ``summary.json``, the plots and ``animation.html`` into a folder. A
 run whose Newton solve fails keeps the trajectory up to the failing step on disk and says
-so in ``summary.json`` (``converged: false``) before the error is raised.
+so in ``summary.json`` (``converged: false``) before the error is raised; both integrator
+families fail the same way (:class:`~musclefinger.errors.ConvergenceError` with
+``exc.trajectory``).
 """
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -24,9 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from .checks import check_output_dir, time_grid
 from .dynamics.balance import balance
 from .dynamics.trajectory import ActivationSchedule, Trajectory
-from .errors import ConvergenceError, ParameterError, UnknownNameError
+from .errors import ConvergenceError, UnknownNameError
 from .model import Model, load_model
 from .muscles import MuscleSet, load_muscles
 from .results import atomic_write_json
@@ -108,35 +110,21 @@ class ProgressBar:
             self.stream.flush()
 
 
-def _check_whole_steps(dt: float, t_end: float) -> int:
-    """Return the number of steps; ParameterError unless t_end is a whole number of dt.
-
-    The variational integrator alone would round t_end / dt to the nearest integer and so
-    end at another time than asked, while rk45/rk8 refuse such a grid: every integrator
-    refuses it here, with the same message.
-    """
-    from .dynamics.variational import check_time_grid
-
-    n = check_time_grid(dt, t_end)
-    ratio = t_end / dt
-    if abs(ratio - n) > 1e-9 * max(ratio, 1.0):
-        lo = max(math.floor(ratio), 1) * dt
-        raise ParameterError("the end time must be a whole number of time steps",
-                             field="t_end", value=t_end,
-                             valid=f"a multiple of dt = {dt:g} s, e.g. {lo:g} or {lo + dt:g} s")
-    return n
-
-
 def simulate(exp: Experiment, integrator: str = "variational", *, dt_s: float | None = None,
              t_end_s: float | None = None, compile: bool | str = "auto",
              progress: Callable[[float, float], None] | None = None,
              **kw: Any) -> Trajectory:
-    """Integrate an experiment with ``variational``, ``rk45`` or ``rk8``."""
+    """Integrate an experiment with ``variational``, ``rk45`` or ``rk8``.
+
+    Every integrator refuses an end time that is not a whole number of steps
+    (:func:`musclefinger.checks.time_grid`) and raises
+    :class:`~musclefinger.errors.ConvergenceError` (with ``exc.trajectory``) on failure.
+    """
     if integrator not in INTEGRATORS:
         raise UnknownNameError("integrator", integrator, INTEGRATORS)
     dt = exp.dt_s if dt_s is None else dt_s
     t_end = exp.t_end_s if t_end_s is None else t_end_s
-    _check_whole_steps(dt, t_end)
+    time_grid(dt, t_end)
     if integrator == "variational":
         from .dynamics.variational import VariationalIntegrator
 
@@ -160,9 +148,9 @@ def simulate_keeping_partial(exp: Experiment, integrator: str, *, dt_s: float | 
         tr = simulate(exp, integrator, dt_s=dt_s, t_end_s=t_end_s, compile=compile,
                       progress=bar)
     except ConvergenceError as exc:
-        tr = getattr(exc, "trajectory", None)
-        if tr is None:
+        if exc.trajectory is None:
             raise
+        tr = exc.trajectory
     finally:
         if bar:
             bar.close()
@@ -235,7 +223,10 @@ def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | 
                    activation: str | None = None, compile: bool | str = "auto",
                    html: bool = True, plots: bool = True, progress: bool = True) -> dict:
     """Run an experiment end to end; returns the summary (also written to ``out``)."""
+    if out is not None:
+        check_output_dir(out)
     exp = prepare_experiment(name, activation=activation)
+    time_grid(exp.dt_s if dt_s is None else dt_s, exp.t_end_s if t_end_s is None else t_end_s)
     bar = ProgressBar(f"{name}/{integrator}") if progress else None
     try:
         traj = simulate(exp, integrator, dt_s=dt_s, t_end_s=t_end_s, compile=compile,
@@ -243,7 +234,7 @@ def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | 
     except ConvergenceError as exc:
         if bar:
             bar.close()
-        partial = getattr(exc, "trajectory", None)
+        partial = exc.trajectory
         if out is not None and partial is not None:
             write_outputs(exp, partial, Path(out), html=False, plots=plots)
         raise

@@ -106,15 +106,72 @@ def atomic_save_npz(path: Path, **arrays: Any) -> Path:
     return atomic_write_bytes(Path(path), buf.getvalue())
 
 
+#: Largest array a result file may declare [bytes] (refused before anything is allocated).
+MAX_ARRAY_BYTES = 2 ** 31
+
+
+def _npz_members(path: Path) -> None:
+    """Check every member of an ``.npz`` from its header before numpy allocates it.
+
+    A member must be a ``.npy`` array of a plain (non-object) dtype whose declared shape
+    fits in the member's uncompressed size and in :data:`MAX_ARRAY_BYTES`.
+    """
+    import zipfile
+
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        raise ResultError(f"not a readable .npz (zip) file: {exc}", file=path,
+                          valid="an .npz written by numpy.savez") from exc
+    with zf:
+        for info in zf.infolist():
+            name = info.filename
+            if not name.endswith(".npy"):
+                raise ResultError("the .npz holds a member that is not an array", file=path,
+                                  field=name, valid="only .npy members")
+            try:
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read(fh, max_header_size=10000)
+                    header = fh.tell()
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, RuntimeError) as exc:
+                raise ResultError(f"a member of the .npz is corrupt: {exc}", file=path,
+                                  field=name[:-4], valid="an .npz written by numpy.savez") from exc
+            if dtype.hasobject:
+                raise ResultError("the .npz holds an object (pickled) array; refused",
+                                  file=path, field=name[:-4], value=str(dtype),
+                                  valid="numeric or string arrays (allow_pickle=False)")
+            n = 1
+            for d in shape:
+                n *= int(d)
+            nbytes = n * dtype.itemsize
+            if nbytes > MAX_ARRAY_BYTES or nbytes > info.file_size - header:
+                raise ResultError(
+                    "a member of the .npz declares a shape larger than its data", file=path,
+                    field=name[:-4], value=f"shape {tuple(shape)} of {dtype} = {nbytes} bytes",
+                    valid=f"at most the member's {info.file_size - header} data bytes "
+                    f"(and {MAX_ARRAY_BYTES} bytes)")
+
+
 def load_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-    """Load an ``.npz`` into a dict, checking that the ``required`` arrays are present."""
+    """Load an ``.npz`` into a dict, checking that the ``required`` arrays are present.
+
+    Corrupt or truncated files, members that are not plain arrays and members whose
+    declared shape exceeds their data are a :class:`ResultError` (checked from the
+    headers before any array is allocated); pickles are never loaded.
+    """
+    import zipfile
+
     path = Path(path)
     if not path.is_file():
         raise ResultError("result file not found", file=path)
+    _npz_members(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             out = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, RuntimeError) as exc:
         raise ResultError(f"cannot read the result file: {exc}", file=path) from exc
     missing = [k for k in required if k not in out]
     if missing:
@@ -124,11 +181,20 @@ def load_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray
 
 
 def load_json(path: Path) -> dict:
-    """Load a JSON summary."""
+    """Load a JSON summary: a UTF-8 file holding one JSON object (ResultError otherwise)."""
     path = Path(path)
     if not path.is_file():
         raise ResultError("summary file not found", file=path)
+    from .checks import read_utf8
+
+    text = read_utf8(path, ResultError, "summary file", "a JSON file encoded as UTF-8")
     try:
-        return json.loads(path.read_text())
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ResultError(f"malformed JSON: {exc}", file=path) from exc
+    except RecursionError as exc:
+        raise ResultError("the JSON nests too deeply", file=path) from exc
+    if not isinstance(doc, dict):
+        raise ResultError("the summary file must hold a JSON object", file=path,
+                          value=type(doc).__name__, valid="a JSON object {...}")
+    return doc

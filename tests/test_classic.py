@@ -17,7 +17,12 @@ from musclefinger.dynamics.classic import (
     simulate_classic,
 )
 from musclefinger.dynamics.trajectory import ActivationSchedule
-from musclefinger.errors import ParameterError, UnknownNameError, UnsupportedJointError
+from musclefinger.errors import (
+    ConvergenceError,
+    ParameterError,
+    UnknownNameError,
+    UnsupportedJointError,
+)
 from musclefinger.muscles import MuscleSet, load_muscles
 
 EPS = np.finfo(float).eps
@@ -351,7 +356,9 @@ def test_progress_is_reported(arm):
     assert ts == sorted(ts) and calls[-1] == (pytest.approx(0.01), 0.01)
 
 
-def test_solver_failure_returns_the_partial_trajectory(arm, monkeypatch):
+def test_solver_failure_raises_with_the_partial_trajectory(arm, monkeypatch):
+    """The failure contract shared with the variational integrator: ConvergenceError
+    carrying the trajectory up to the last node reached."""
     model, muscles = arm
     sched = ActivationSchedule.step_response([True], muscles.hill)
     real = ClassicODE.__call__
@@ -366,7 +373,11 @@ def test_solver_failure_returns_the_partial_trajectory(arm, monkeypatch):
 
     monkeypatch.setattr(ClassicODE, "__call__", poisoned)
     for method in ("rk45", "rk8"):
-        tr = simulate_classic(model, muscles, sched, method=method, t_end_s=0.01, dt_s=1e-4)
+        with pytest.raises(ConvergenceError) as exc:
+            simulate_classic(model, muscles, sched, method=method, t_end_s=0.01, dt_s=1e-4)
+        tr = exc.value.trajectory
+        assert exc.value.step == tr.t_s.size and method in str(exc.value)
+        assert exc.value.time == pytest.approx(tr.t_s[-1] + 1e-4)
         assert not tr.converged
         assert "non-finite" in tr.message
         assert 0.0 < tr.t_s[-1] <= 0.005 + 1e-12  # the nodes before the failed step

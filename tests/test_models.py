@@ -332,7 +332,14 @@ def test_invalid_fuse_option():
 @pytest.mark.skipif(not HAS_ROBOTS, reason="needs the robots extra (example-robot-data)")
 @pytest.mark.parametrize("name", ["panda", "ur5_robot", "tiago", "double_pendulum_continuous"])
 def test_example_robots_by_name(name):
-    m = load_model(name)
+    if name == "tiago":  # its published URDF has a link with an indefinite inertia
+        with pytest.raises(errors.URDFParseError) as exc:
+            load_model(name)
+        assert "base_antenna_left_link" in str(exc.value)
+        with pytest.warns(RuntimeWarning, match="positive semi-definite"):
+            m = load_model(name, check_inertia=False)
+    else:
+        m = load_model(name)
     ref = pin.buildModelFromUrdf(str(m.source))
     # each fused ball trades three angles for a quaternion: nq grows by one, nv is kept
     assert (m.nq, m.nv) == (ref.nq + len(m.fused), ref.nv)

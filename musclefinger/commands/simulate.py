@@ -41,16 +41,17 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..checks import check_output_dir
     from ..experiments import run_simulation
 
-    out = args.out or Path("results") / f"{args.model}-{args.integrator}"
+    out = check_output_dir(args.out or Path("results") / f"{args.model}-{args.integrator}")
     comp = {"auto": "auto", "yes": True, "no": False}[args.compile]
     try:
         summary = run_simulation(args.model, args.integrator, dt_s=args.dt, t_end_s=args.t_end,
                                  out=out, activation=args.activation, compile=comp,
                                  html=not args.no_html, plots=not args.no_plots,
                                  progress=not args.quiet)
-    except ConvergenceError as exc:
+    except ConvergenceError as exc:  # both integrator families fail this way
         print(f"musclefinger simulate: error: {exc}; the trajectory up to the step before "
               f"is in {out}", file=sys.stderr)
         return 1
@@ -59,9 +60,4 @@ def _run(args: argparse.Namespace) -> int:
             "momentum_balance_max_rel", "fingertip_final")
     print(json.dumps({k: summary[k] for k in keys if k in summary}, indent=2))
     print(f"wrote {out}/: " + ", ".join(summary.get("files", [])))
-    if not summary.get("converged", True):  # rk45/rk8 stop early without raising
-        print(f"musclefinger simulate: error: {args.integrator} did not reach t_end: "
-              f"{summary.get('message') or 'stopped early'}; the trajectory up to "
-              f"t = {summary.get('t_end', float('nan')):.6g} s is in {out}", file=sys.stderr)
-        return 1
     return 0

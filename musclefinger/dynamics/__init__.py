@@ -1,13 +1,17 @@
 """Forward dynamics: discrete mechanics (:mod:`.discrete`), the variational integrator
 (:mod:`.variational`), classic Runge-Kutta comparators (:mod:`.classic`), the trajectory
-container (:mod:`.trajectory`) and balance diagnostics (:mod:`.balance`)."""
+container (:mod:`.trajectory`), joint-torque schedules (:mod:`.schedules`), the residual
+scales (:mod:`.scales`) and balance diagnostics (:mod:`.balance`)."""
 
 from .balance import Balance, balance, balance_joint
 from .classic import simulate_classic
 from .discrete import DiscreteMechanics
+from .scales import generalized_force_scale, momentum_scale
+from .schedules import JointTorqueSchedule
 from .trajectory import ActivationSchedule, Trajectory
 from .variational import VariationalIntegrator, simulate_variational
 
-__all__ = ["ActivationSchedule", "Balance", "DiscreteMechanics", "Trajectory",
-           "VariationalIntegrator", "balance", "balance_joint", "simulate_classic",
+__all__ = ["ActivationSchedule", "Balance", "DiscreteMechanics", "JointTorqueSchedule",
+           "Trajectory", "VariationalIntegrator", "balance", "balance_joint",
+           "generalized_force_scale", "momentum_scale", "simulate_classic",
            "simulate_variational"]

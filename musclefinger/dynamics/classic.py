@@ -80,8 +80,9 @@ Failures
 --------
 Bad input raises a typed error (:class:`ParameterError`, :class:`UnknownNameError`,
 ...). A failed integration (SciPy's step size underflow, a non-finite rate, a muscle
-evaluation error) does *not* raise: the trajectory up to the last grid node reached is
-returned with ``converged = False`` and the reason in ``message``.
+evaluation error) raises :class:`~musclefinger.errors.ConvergenceError`, the failure
+contract of both integrator families: ``exc.trajectory`` is the trajectory up to the last
+grid node reached (``converged = False``, the reason in ``message``).
 
 Units
 -----
@@ -101,7 +102,15 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import DOP853, RK45
 
+from ..checks import (
+    QUATERNION_NORM_TOL,
+    check_unit_quaternions,
+    finite_array,
+    positive_number,
+    time_grid,
+)
 from ..errors import (
+    ConvergenceError,
     MuscleFingerError,
     ParameterError,
     SolverError,
@@ -110,6 +119,7 @@ from ..errors import (
 )
 from ..muscles.hill import HillSmoothing, activation, evaluate_node
 from .balance import balance_joint
+from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
 from .trajectory import ActivationSchedule, Trajectory
 
 if TYPE_CHECKING:
@@ -143,7 +153,7 @@ _SPHERICAL = "JointModelSpherical"
 #: Tolerances that make DOP853 accept every step: its scaled error norm is ~1e-100.
 _LOOSE_TOL = 1e100
 #: Largest | |q0 quaternion| - 1 | accepted (q0 is then normalised exactly).
-_Q0_NORM_TOL = 1e-6
+_Q0_NORM_TOL = QUATERNION_NORM_TOL
 
 
 # --------------------------------------------------------------------------------------
@@ -439,6 +449,7 @@ class ClassicODE:
         *,
         smooth: bool | HillSmoothing = False,
         muscle_eval: str = "compiled",
+        joint_torques: JointTorqueSchedule | None = None,
     ) -> None:
         if muscle_eval not in _MUSCLE_EVAL:
             raise UnknownNameError("muscle evaluation", str(muscle_eval), _MUSCLE_EVAL)
@@ -470,17 +481,22 @@ class ClassicODE:
         kernel = _CompiledMuscles if muscle_eval == "compiled" else _ReferenceMuscles
         self.kernel = kernel(muscles, smooth)
         self.act = _activation_function(schedule)
+        torques_on_grid(joint_torques, model.nv, np.zeros(1))  # checks type and size
+        self.torque = joint_torques
         self.n_calls = 0
         self.rhs_time_s = 0.0
         self.out_of_domain_calls = 0
         self.out_of_domain_by_muscle = np.zeros(len(muscles), dtype=int)
         self.out_of_domain_first_t_s: float | None = None
 
-    def initial_state(self, q0: np.ndarray, dl_cc0_m: np.ndarray) -> np.ndarray:
-        """``y0`` at rest: ``[q0, 0, dl_CC0, 0, 0]``."""
+    def initial_state(self, q0: np.ndarray, dl_cc0_m: np.ndarray,
+                      v0: np.ndarray | None = None) -> np.ndarray:
+        """``y0 = [q0, v0, dl_CC0, 0, 0]`` (v0 = 0 by default: at rest)."""
         lay = self.layout
         y0 = np.zeros(lay.size)
         y0[lay.q] = q0
+        if v0 is not None:
+            y0[lay.v] = v0
         y0[lay.dl_cc] = dl_cc0_m
         return y0
 
@@ -496,7 +512,7 @@ class ClassicODE:
         k.dl_cc[:] = y[nq + nv:nq + nv + n]
         k.act[:] = self.act(t)
         k.eval()
-        tau = k.tau
+        tau = k.tau if self.torque is None else k.tau + self.torque(t)
         dy = np.empty(lay.size)
         self.rate(q, v, dy[:nq])
         dy[nq:nq + nv] = pin.aba(self.mdl, self.data, qn, v, tau)
@@ -527,70 +543,25 @@ class ClassicODE:
 # input checks
 # --------------------------------------------------------------------------------------
 def _positive_finite(name: str, value: Any, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name} must be a number", field=name, value=value,
-                             valid=f"a finite number > 0 {unit}") from exc
-    if not (math.isfinite(x) and x > 0.0):
-        raise ParameterError(f"{name} must be finite and positive", field=name, value=x,
-                             valid=f"a finite number > 0 {unit}")
-    return x
+    return positive_number(value, name, unit=unit)
 
 
 def _grid(t_end_s: Any, dt_s: Any) -> tuple[float, float, int]:
-    dt = _positive_finite("dt_s", dt_s, "s")
-    t_end = _positive_finite("t_end_s", t_end_s, "s")
-    if t_end < dt * (1.0 - 1e-12):
-        raise ParameterError("t_end_s must be at least one step dt_s", field="t_end_s",
-                             value=t_end, valid=f">= dt_s = {dt!r} s")
-    ratio = t_end / dt
-    n = int(round(ratio))
-    if abs(ratio - n) > 1e-9 * max(ratio, 1.0):
-        lo = max(math.floor(ratio), 1) * dt
-        raise ParameterError(
-            "t_end_s must be a whole number of steps dt_s (the grid t = 0, dt, ..., t_end)",
-            field="t_end_s", value=t_end,
-            valid=f"a multiple of dt_s = {dt!r} s, e.g. {lo!r} or {lo + dt!r}",
-        )
-    return t_end, dt, n
+    """``(t_end, dt, N)`` by the one time-grid rule (:func:`musclefinger.checks.time_grid`)."""
+    n = time_grid(dt_s, t_end_s)
+    return float(t_end_s), float(dt_s), n
 
 
 def _check_q0(model: Model, q0: Any, rate: ConfigurationRate) -> np.ndarray:
     if q0 is None:
         return model.neutral()
-    try:
-        q = np.array(q0, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError("q0 must be a vector of numbers", field="q0", value=q0,
-                             valid=f"nq = {model.nq} numbers") from exc
-    if q.size != model.nq:
-        raise ParameterError("q0 has the wrong size", field="q0", value=int(q.size),
-                             valid=f"nq = {model.nq} (model {model.name!r})")
-    if not np.all(np.isfinite(q)):
-        raise ParameterError("q0 must be finite", field="q0", value=q.tolist(),
-                             valid="finite numbers")
-    for iq, _ in rate.quaternions:
-        nrm = float(np.linalg.norm(q[iq:iq + 4]))
-        if abs(nrm - 1.0) > _Q0_NORM_TOL:
-            raise ParameterError(
-                "the quaternion of a spherical joint in q0 is not of unit norm",
-                field=f"q0[{iq}:{iq + 4}]", value=nrm, valid=f"|quat| = 1 +- {_Q0_NORM_TOL:g}",
-            )
-        q[iq:iq + 4] /= nrm
-    return q
+    q = finite_array(q0, "q0", (model.nq,), what=f"nq = {model.nq} (model {model.name!r})")
+    return check_unit_quaternions(model.pin, q, "q0", _Q0_NORM_TOL)
 
 
 def _check_dl_cc0(dl_cc0_m: Any, n: int) -> np.ndarray:
-    try:
-        d = np.array(dl_cc0_m, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError("dl_cc0_m must be a vector of numbers", field="dl_cc0_m",
-                             value=dl_cc0_m, valid=f"{n} numbers [m]") from exc
-    if d.size != n or not np.all(np.isfinite(d)):
-        raise ParameterError("dl_cc0_m must hold one finite CC elongation per muscle",
-                             field="dl_cc0_m", value=d.tolist(), valid=f"{n} finite numbers [m]")
-    return d
+    return finite_array(dl_cc0_m, "dl_cc0_m", (n,), unit="m",
+                        what=f"one CC elongation per muscle ({n})")
 
 
 def _method(method: Any) -> str:
@@ -746,14 +717,17 @@ def _nodes(ode: ClassicODE, ys: np.ndarray, t: np.ndarray) -> dict[str, Any]:
 
 def simulate_classic(
     model: Model,
-    muscles: MuscleSet,
-    schedule: ActivationSchedule,
+    muscles: MuscleSet | None = None,
+    schedule: ActivationSchedule | None = None,
     *,
     method: str = "rk45",
     t_end_s: float,
     dt_s: float = 1e-4,
     q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
     dl_cc0_m: np.ndarray | None = None,
+    gravity: Any = None,
+    joint_torques: JointTorqueSchedule | None = None,
     rtol: float = 1e-3,
     atol: float = 1e-6,
     smooth: bool | HillSmoothing = False,
@@ -765,11 +739,13 @@ def simulate_classic(
     Parameters
     ----------
     model:
-        A :class:`musclefinger.Model` (revolute, prismatic and spherical joints only).
+        A :class:`musclefinger.Model` (revolute, prismatic and spherical joints only);
+        never modified.
     muscles:
-        Its :class:`MuscleSet` (may be empty: an unforced multibody system).
+        Its :class:`MuscleSet`; None (or empty) for a multibody system without muscles.
     schedule:
-        Activation ``A(t)`` of each muscle (eq. 14 or given), in [A0, 1].
+        Activation ``A(t)`` of each muscle (eq. 14 or given), in [A0, 1]; None without
+        muscles.
     method:
         ``"rk45"`` (adaptive Dormand-Prince 5(4), MATLAB ``ode45``; alias ``"ode45"``) or
         ``"rk8"`` (fixed-step 8th-order DOP853, the analogue of Simulink's ``ode8``;
@@ -779,7 +755,15 @@ def simulate_classic(
     dt_s:
         Node spacing [s]: the output grid of both methods and the fixed step of ``rk8``.
     q0:
-        Initial configuration (nq); default ``model.neutral()``. The start is at rest.
+        Initial configuration (nq); default ``model.neutral()``; quaternions of unit norm.
+    v0:
+        Initial tangent velocity (nv) [rad/s, m/s]; default 0 (at rest).
+    gravity:
+        Gravity vector of the simulation (world frame) [m/s^2]; None: the model's. The
+        ``pinocchio.Model`` is copied, never changed.
+    joint_torques:
+        A :class:`~musclefinger.dynamics.schedules.JointTorqueSchedule` of generalised
+        forces (nv) [N m or N] added to the muscles' in the equations of motion.
     dl_cc0_m:
         Initial CC elongations [m]; default the isometric equilibrium (eq. 13 with
         ``v_CC = 0``) at ``q0`` and ``schedule(0)``.
@@ -805,11 +789,15 @@ def simulate_classic(
         ``quaternion_norm_error_final`` (at the last node), the out-of-domain counts of
         ``f_v`` (``fv_out_of_domain_rhs_calls``, ``fv_out_of_domain_by_muscle``,
         ``fv_out_of_domain_nodes``, ``fv_out_of_domain_first_t_s``), tolerances, timings.
-        On failure ``converged`` is False, ``message`` says why, and the nodes reached so
-        far are returned.
+
 
     Raises
     ------
+    ConvergenceError
+        The solver stopped before ``t_end_s`` (step size underflow, a non-finite rate, a
+        failed muscle evaluation): ``exc.trajectory`` holds the nodes reached so far
+        (``converged`` False, ``message`` says why), ``exc.step``/``exc.time`` the first
+        grid step not reached. The same contract as the variational integrator's.
     ParameterError
         Non-positive or non-finite ``dt_s``, ``t_end_s``, ``rtol``, ``atol``;
         ``t_end_s < dt_s`` or not a multiple of it; ``q0``/``dl_cc0_m`` of the wrong size,
@@ -828,16 +816,25 @@ def simulate_classic(
     if progress is not None and not callable(progress):
         raise ParameterError("progress must be callable or None", field="progress",
                              value=type(progress).__name__, valid="callable(t_done, t_end)")
-    if not isinstance(schedule, ActivationSchedule):
-        raise ParameterError("schedule must be an ActivationSchedule", field="schedule",
-                             value=type(schedule).__name__, valid="ActivationSchedule")
-    ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval)
+    if gravity is not None:
+        model = model.with_gravity(gravity)
+    if muscles is None:
+        from ..muscles.path import MuscleSet
+
+        muscles = MuscleSet(model, [])
+    activation_on_grid(schedule, len(muscles), np.zeros(1))  # checks type and size
+    if schedule is None:
+        schedule = ActivationSchedule.constant([], ())
+    ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval,
+                     joint_torques=joint_torques)
     q_init = _check_q0(model, q0, ode.rate)
+    vel0 = None if v0 is None else finite_array(v0, "v0", (model.nv,), unit="rad/s or m/s",
+                                                 what=f"nv = {model.nv}")
     if dl_cc0_m is None:
         dl0 = muscles.isometric_states(q_init, schedule(0.0), smooth)
     else:
         dl0 = _check_dl_cc0(dl_cc0_m, len(muscles))
-    y0 = ode.initial_state(q_init, dl0)
+    y0 = ode.initial_state(q_init, dl0, vel0)
     grid = dt * np.arange(n_steps + 1)
     grid[-1] = t_end
     report = _Progress(progress, t_end)
@@ -892,7 +889,7 @@ def simulate_classic(
                         f"{ode.out_of_domain_calls} evaluations (v_CC clipped)")
     else:
         message = run.failure
-    return Trajectory(
+    traj = Trajectory(
         model=model.name,
         integrator=integrator,
         t_s=t.copy(),
@@ -918,3 +915,9 @@ def simulate_classic(
         wall_time_s=time.perf_counter() - wall0,
         info=info,
     )
+    if run.failure is not None:
+        step = int(run.done)
+        raise ConvergenceError(f"{integrator} did not reach the end time: {run.failure}",
+                               step=step, time=float(grid[min(step, grid.size - 1)]),
+                               trajectory=traj, valid=f"t_end_s = {t_end!r} s reached")
+    return traj

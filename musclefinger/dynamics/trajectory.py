@@ -60,8 +60,8 @@ class ActivationSchedule:
     @classmethod
     def constant(cls, levels: Any, params: Any) -> ActivationSchedule:
         """Constant activation per muscle (``levels`` in [A0, 1])."""
-        params = tuple(params)
-        lv = np.broadcast_to(np.asarray(levels, dtype=float), (len(params),)).copy()
+        params = cls._params(params)
+        lv = cls._per_muscle(levels, params, "levels")
         cls._check(lv, params, "constant levels")
         return cls("constant", tuple(float(x) for x in lv), (), params)
 
@@ -69,20 +69,58 @@ class ActivationSchedule:
     def step_response(cls, stimulated: Any, params: Any) -> ActivationSchedule:
         """Eq. (14): stimulated muscles follow ``A = S - exp(-t/tau)`` (at least A0) from
         t = 0; the others stay at A0."""
-        params = tuple(params)
-        st = np.broadcast_to(np.asarray(stimulated, dtype=bool), (len(params),))
+        params = cls._params(params)
+        if isinstance(stimulated, str) or not all(
+                isinstance(x, (bool, np.bool_)) for x in np.atleast_1d(
+                    np.asarray(stimulated, dtype=object)).reshape(-1)):
+            raise ParameterError("stimulated must be True/False per muscle",
+                                 field="stimulated", value=stimulated,
+                                 valid=f"one bool or {len(params)} bools")
+        st = cls._per_muscle(stimulated, params, "stimulated").astype(bool)
         return cls("step", (), tuple(bool(x) for x in st), params)
 
     @classmethod
     def sampled(cls, t_s: Any, values: Any, params: Any) -> ActivationSchedule:
         """Piecewise-linear activation through node values (shape (n_nodes, n_muscles))."""
-        params = tuple(params)
-        t = np.asarray(t_s, dtype=float).reshape(-1)
-        a = np.asarray(values, dtype=float).reshape(t.size, len(params))
+        from ..checks import finite_array
+
+        params = cls._params(params)
+        t = finite_array(t_s, "t_s", (None,), unit="s")
         if t.size < 1 or np.any(np.diff(t) <= 0):
-            raise ParameterError("sample times must increase", field="t_s", value=t.size)
+            raise ParameterError("sample times must increase", field="t_s", value=t.size,
+                                 valid="at least one time, strictly increasing [s]")
+        if len(params) == 1 and np.ndim(values) == 1:
+            values = np.asarray(values)[:, None]
+        a = finite_array(values, "values", (t.size, len(params)),
+                         what="one row per sample time, one column per muscle:")
         cls._check(a, params, "samples")
         return cls("sampled", (), (), params, t.copy(), a.copy())
+
+    @staticmethod
+    def _params(params: Any) -> tuple[HillParameters, ...]:
+        try:
+            out = tuple(params)
+        except TypeError:
+            out = None
+        if out is None or not all(isinstance(p, HillParameters) for p in out):
+            raise ParameterError("params must be the muscles' HillParameters",
+                                 field="params", value=type(params).__name__,
+                                 valid="muscles.hill (a tuple of HillParameters)")
+        return out
+
+    @staticmethod
+    def _per_muscle(values: Any, params: tuple, field_name: str) -> np.ndarray:
+        """One value per muscle (a scalar is broadcast); ParameterError otherwise."""
+        try:
+            arr = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{field_name} must be numbers", field=field_name,
+                                 value=values, valid=f"one number or {len(params)}") from exc
+        if arr.ndim > 1 or (arr.ndim == 1 and arr.size != len(params)):
+            raise ParameterError(f"{field_name} must hold one value per muscle",
+                                 field=field_name, value=f"shape {arr.shape}",
+                                 valid=f"one value or {len(params)} (the muscles)")
+        return np.broadcast_to(arr, (len(params),)).copy()
 
     @property
     def n_muscles(self) -> int:

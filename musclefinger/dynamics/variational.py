@@ -77,10 +77,13 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from ..checks import check_unit_quaternions, finite_array, positive_number, time_grid
 from ..errors import ConvergenceError, ParameterError
 from ..muscles.hill import force_balance_residual, regularization_active, trapezoidal_residual
 from ..muscles.path import MuscleSet
 from .discrete import DiscreteMechanics
+from .scales import generalized_force_scale, momentum_scale
+from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
 from .trajectory import ActivationSchedule, Trajectory
 
 __all__ = ["VariationalIntegrator", "simulate_variational", "check_time_grid",
@@ -106,18 +109,11 @@ _MIN_CHUNK = 16
 
 
 def check_time_grid(dt_s: float, t_end_s: float) -> int:
-    """Return the number of steps for a time step and end time (ParameterError if bad)."""
-    for name, val in (("dt", dt_s), ("t_end", t_end_s)):
-        if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)) \
-                or not np.isfinite(val):
-            raise ParameterError(f"{name} must be a finite number", field=name, value=val)
-    if dt_s <= 0:
-        raise ParameterError("the time step must be positive", field="dt", value=dt_s,
-                             valid="dt > 0 s")
-    if t_end_s < dt_s:
-        raise ParameterError("the end time must be at least one time step", field="t_end",
-                             value=t_end_s, valid=f"t_end >= dt = {dt_s:g} s")
-    return int(round(t_end_s / dt_s))
+    """The number of steps of a run: :func:`musclefinger.checks.time_grid` (an alias).
+
+    Refuses (ParameterError) an end time that is not a whole number of steps.
+    """
+    return time_grid(dt_s, t_end_s)
 
 
 @lru_cache(maxsize=4)
@@ -288,7 +284,7 @@ class _Layout:
         out, i = {}, 0
         for name, n in (("q", self.nq), ("p", self.nv), ("dl", self.nm), ("v", self.nm),
                         ("u", self.nv), ("u_prev", self.nv), ("Q", self.nv),
-                        ("v_prev", self.nm)):
+                        ("v_prev", self.nm), ("s", 1)):
             out[name] = slice(i, i + n)
             i += n
         return out
@@ -304,7 +300,12 @@ class _Layout:
 
     @property
     def nx(self) -> int:
-        return self.nq + 4 * self.nv + 3 * self.nm
+        return self.nq + 4 * self.nv + 3 * self.nm + 1
+
+    @property
+    def na(self) -> int:
+        """Size of the per-step input: activations and joint torques at node n+1."""
+        return self.nm + self.nv
 
     @property
     def ny(self) -> int:
@@ -317,15 +318,22 @@ class VariationalIntegrator:
     Parameters
     ----------
     model:
-        A :class:`musclefinger.Model`.
+        A :class:`musclefinger.Model` (never modified).
     muscles:
-        Its :class:`MuscleSet` (may be empty).
+        Its :class:`MuscleSet`; None (or an empty set) for a run without muscles.
     dt_s:
         Time step h [s].
+    gravity:
+        Gravity vector of the simulation (world frame) [m/s^2], e.g. ``[0, 0, 0]``; None:
+        the model's. The integrator works on a copy of the ``pinocchio.Model``.
     smooth:
         Use the C2 Hill curves instead of the published ones.
     tol:
-        Acceptance threshold on the largest scaled residual of a step.
+        Acceptance threshold on the largest scaled residual of a step: the DEL residual
+        (eq. 8) is divided by the run's momentum scale
+        (:func:`~musclefinger.dynamics.scales.momentum_scale`: ``h`` times the force scale
+        of gravity, muscles and applied joint torques, or the initial momentum if larger),
+        the muscle equations by F_im and |v_max|.
     max_iter:
         Iterations of the last-resort rootfinder.
     del_iterations, muscle_iterations:
@@ -343,17 +351,35 @@ class VariationalIntegrator:
         Reuse an existing :class:`~musclefinger.SymbolicModel` / :class:`DiscreteMechanics`.
     """
 
-    def __init__(self, model, muscles: MuscleSet, dt_s: float, *, smooth: bool = False,
+    def __init__(self, model, muscles: MuscleSet | None, dt_s: float, *,
+                 gravity=None, smooth: bool = False,
                  tol: float = 1e-9, max_iter: int = 50, del_iterations: int = 3,
                  muscle_iterations: int = 5, compile: bool | str = "auto",
                  chunk: int = 2000, compile_threshold: int = 50000, sym=None,
                  mechanics: DiscreteMechanics | None = None) -> None:
-        check_time_grid(dt_s, dt_s)
-        if compile not in (True, False, "auto"):
+        positive_number(dt_s, "dt_s", unit="s")
+        positive_number(tol, "tol")
+        if compile not in (True, False, "auto") or not isinstance(compile, (bool, str)):
             raise ParameterError("compile must be True, False or 'auto'", field="compile",
                                  value=compile, valid="True, False, 'auto'")
         from ..symbolic import SymbolicModel
 
+        if gravity is not None:
+            if sym is not None or mechanics is not None:
+                raise ParameterError("gravity cannot be combined with a given sym/mechanics "
+                                     "(they carry the model's gravity)", field="gravity",
+                                     value=gravity, valid="gravity=None, or no sym/mechanics")
+            model = model.with_gravity(gravity)
+        if muscles is None:
+            muscles = MuscleSet(model, [])
+        elif not isinstance(muscles, MuscleSet):
+            raise ParameterError("muscles must be a MuscleSet or None", field="muscles",
+                                 value=type(muscles).__name__,
+                                 valid="load_muscles(model, ...), MuscleSet(model, [...]) or None")
+        elif len(muscles) and muscles.model.nq != model.nq:
+            raise ParameterError("the muscle set is bound to another model", field="muscles",
+                                 value=muscles.model.name,
+                                 valid=f"muscles loaded for model {model.name!r}")
         self.model = model
         self.muscles = muscles
         self.h = float(dt_s)
@@ -372,14 +398,10 @@ class VariationalIntegrator:
         if nv == 0:
             raise ParameterError("the model has no degrees of freedom to integrate",
                                  field="model", value=model.name, valid="nv >= 1")
-        # scales: generalised force scale (gravity at neutral plus the muscles' reach)
-        data = model.pin.createData()
-        g0 = pin.computeGeneralizedGravity(model.pin, data, model.neutral())
-        arms = np.abs(muscles.moment_arms(model.neutral())) if nm else np.zeros((0, nv))
-        f_im = np.array([m.hill.f_im_n for m in muscles.muscles]) if nm else np.zeros(0)
-        self.tau_scale_nm = float(np.max(np.abs(g0), initial=0.0)
-                                  + (f_im @ arms.max(axis=1) if nm else 0.0)) or 1.0
-        self.p_scale = self.h * self.tau_scale_nm
+        # scales: generalised force scale (gravity at neutral plus the muscles' reach); the
+        # momentum scale of a run adds its joint torques and initial momentum (run())
+        self.tau_scale_nm = generalized_force_scale(model, muscles)
+        self.p_scale = momentum_scale(self.h, self.tau_scale_nm)
         self._tip_frame = model.fingertip_frame or None
         self.layout = _Layout(nq, nv, nm, 3 if self._tip_frame else 0,
                               3 if self.dm.angular_momentum is not None else 0)
@@ -400,7 +422,7 @@ class VariationalIntegrator:
         lay = self.layout
         xs = lay.x_slices()
         X = ca.SX.sym("X", lay.nx)
-        A = ca.SX.sym("A", nm)
+        A = ca.SX.sym("A", lay.na)  # activations and joint torques at node n+1
         self._X, self._A = X, A
         q0, p0, dl0, v0 = X[xs["q"]], X[xs["p"]], X[xs["dl"]], X[xs["v"]]
         u_last, u_prev, q_f0, v_prev = X[xs["u"]], X[xs["u_prev"]], X[xs["Q"]], X[xs["v_prev"]]
@@ -408,13 +430,15 @@ class VariationalIntegrator:
 
         # the coupled residual of the step (used by the rootfinder fallback)
         x = ca.SX.sym("x", nv + 2 * nm)
-        par = ca.SX.sym("par", nq + nv + 3 * nm)
+        par = ca.SX.sym("par", nq + nv + 3 * nm + 1)
         pq, pc = par[:nq], par[nq:nq + nv]
         pdl, pv, pa = (par[nq + nv + k * nm:nq + nv + (k + 1) * nm] for k in range(3))
         self.residual = ca.Function("step_residual", [x, par], [
-            self._residual_sx(pq, pc, pdl, pv, pa, x[:nv], x[nv:nv + nm], x[nv + nm:])],
+            self._residual_sx(pq, pc, pdl, pv, pa, x[:nv], x[nv:nv + nm], x[nv + nm:],
+                              par[-1])],
             ["x", "par"], ["r"])
-        self._pars = ca.Function("step_parameters", [X, A], [ca.vertcat(q0, c, dl0, v0, A)])
+        self._pars = ca.Function("step_parameters", [X, A],
+                                 [ca.vertcat(q0, c, dl0, v0, A[:nm], X[xs["s"]])])
         guess = ca.vertcat(2 * u_last - u_prev, dl0 + 0.5 * h * (3 * v0 - v_prev),
                            2 * v0 - v_prev)
         self._guess = ca.Function("step_guess", [X], [guess])
@@ -458,18 +482,18 @@ class VariationalIntegrator:
             "abstol": 1e-13, "abstolStep": 1e-17, "max_iter": self.max_iter,
             "line_search": False, "error_on_fail": False,
         })
-        Xm, Am = ca.MX.sym("X", self.layout.nx), ca.MX.sym("A", nm)
+        Xm, Am = ca.MX.sym("X", self.layout.nx), ca.MX.sym("A", self.layout.na)
         solm = root(self._guess(Xm), self._pars(Xm, Am))
         outm = self._finish(Xm, Am, solm[:nv], solm[nv:nv + nm], solm[nv + nm:])
         return ca.Function("vi_step_robust", [Xm, Am], list(outm), ["X", "A"], ["X_next", "Y"])
 
-    def _residual_sx(self, q0, c, dl0, v0, a1, u, dl1, v1):
+    def _residual_sx(self, q0, c, dl0, v0, a1, u, dl1, v1, p_scale):
         """Scaled residual of one step: DEL (eq. 8), force balance (13), trapezoid (22)."""
         dm, h = self.dm, self.h
         d1 = dm.increment_sx(q0, u, h)[0]
         q1 = self.sym.integrate_sx(q0, u)
         l1 = dm.muscle_lengths(q1) if self.nm else ca.SX.zeros(0)
-        return ca.vertcat((c + d1) / self.p_scale, self._force_balance(l1, dl1, v1, a1),
+        return ca.vertcat((c + d1) / p_scale, self._force_balance(l1, dl1, v1, a1),
                           self._trapezoid(dl0, dl1, v0, v1))
 
     def _force_balance(self, l1, dl1, v1, a1):
@@ -551,12 +575,13 @@ class VariationalIntegrator:
         d1, d2, qm, _ = dm.increment_sx(q0, u, h)
         q1 = sym.integrate_sx(q0, u)
         l1, f1, q_f1 = dm.muscle_state_sx(q1, dl1)
+        q_f1 = q_f1 + A[self.nm:]  # the generalised force at n+1: muscles and joint torques
         p1 = d2 + 0.5 * h * q_f1
-        res = ca.vertcat((c + d1) / self.p_scale, self._force_balance(l1, dl1, v1, A),
+        res = ca.vertcat((c + d1) / X[xs["s"]], self._force_balance(l1, dl1, v1, A),
                          self._trapezoid(dl0, dl1, v0, v1))
         # the largest residual, and their sum: NaN if any is (max may drop a NaN)
         rmax, rsum = ca.mmax(ca.fabs(res)), ca.sum1(ca.fabs(res))
-        x_next = ca.vertcat(q1, p1, dl1, v1, u, X[xs["u"]], q_f1, v0)
+        x_next = ca.vertcat(q1, p1, dl1, v1, u, X[xs["u"]], q_f1, v0, X[xs["s"]])
         node = self._node_sx(q1, p1, l1, f1)
         d_work = 0.5 * ca.dot(q_f0 + q_f1, u)
         parts = [rmax, rsum, node, d_work]
@@ -624,20 +649,19 @@ class VariationalIntegrator:
 
     # ----------------------------------------------------------------------------------
     def initial_state(self, q0: np.ndarray, act0: np.ndarray, v0: np.ndarray | None = None,
-                      dl_cc0_m: np.ndarray | None = None) -> np.ndarray:
+                      dl_cc0_m: np.ndarray | None = None, tau0_nm: np.ndarray | None = None,
+                      p_scale: float | None = None) -> np.ndarray:
         """Carried state X at t = 0.
 
-        At rest (p = M v0, v0 = 0 by default), the CC states isometric at q0 and act0
-        unless given.
+        ``p(0) = M(q0) v0`` (v0 = 0 by default: at rest), the CC states isometric at q0
+        and act0 unless given, ``tau0_nm`` the joint torques at t = 0 (default 0),
+        ``p_scale`` the momentum scale of the DEL residual (default the integrator's).
         """
-        q0 = np.asarray(q0, dtype=float).reshape(-1)
-        if q0.size != self.nq or not np.all(np.isfinite(q0)):
-            raise ParameterError("initial configuration has the wrong size or is not finite",
-                                 field="q0", value=q0.size, valid=f"nq = {self.nq} finite numbers")
-        v0 = np.zeros(self.nv) if v0 is None else np.asarray(v0, dtype=float).reshape(-1)
-        if v0.size != self.nv or not np.all(np.isfinite(v0)):
-            raise ParameterError("initial velocity has the wrong size or is not finite",
-                                 field="v0", value=v0.size, valid=f"nv = {self.nv}")
+        q0 = finite_array(q0, "q0", (self.nq,), what=f"nq = {self.nq}")
+        q0 = check_unit_quaternions(self.model.pin, q0, "q0")
+        v0 = (np.zeros(self.nv) if v0 is None
+              else finite_array(v0, "v0", (self.nv,), unit="rad/s or m/s",
+                                what=f"nv = {self.nv}"))
         m = pin.crba(self.model.pin, self.model.pin.createData(), q0)
         m = np.triu(m) + np.triu(m, 1).T
         if dl_cc0_m is None:
@@ -652,17 +676,16 @@ class VariationalIntegrator:
                 self._isometric[key] = dl
             dl = dl.copy()
         else:
-            dl = np.asarray(dl_cc0_m, dtype=float).reshape(-1)
-            if dl.size != self.nm or not np.all(np.isfinite(dl)):
-                raise ParameterError("initial CC elongations have the wrong size or are not "
-                                     "finite", field="dl_cc0_m", value=dl.size,
-                                     valid=f"{self.nm} finite numbers [m]")
-        q_f = np.asarray(self.dm.generalized_force(q0, dl)).reshape(-1)
+            dl = finite_array(dl_cc0_m, "dl_cc0_m", (self.nm,), unit="m",
+                              what=f"one CC elongation per muscle ({self.nm})")
+        tau0 = np.zeros(self.nv) if tau0_nm is None else np.asarray(tau0_nm, float).reshape(-1)
+        q_f = np.asarray(self.dm.generalized_force(q0, dl)).reshape(-1) + tau0
         xs = self.layout.x_slices()
         X = np.zeros(self.layout.nx)
         X[xs["q"]], X[xs["p"]], X[xs["dl"]] = q0, m @ v0, dl
         X[xs["u"]] = X[xs["u_prev"]] = self.h * v0
         X[xs["Q"]] = q_f
+        X[xs["s"]] = self.p_scale if p_scale is None else p_scale
         return X
 
     def _redo(self, X: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -680,24 +703,51 @@ class VariationalIntegrator:
                 return xn, y
         return best
 
-    def run(self, schedule: ActivationSchedule, t_end_s: float, *, q0=None, v0=None,
-            dl_cc0_m=None, progress: Callable[[float, float], None] | None = None) -> Trajectory:
+    def run(self, schedule: ActivationSchedule | None = None, t_end_s: float | None = None, *,
+            q0=None, v0=None, dl_cc0_m=None, joint_torques: JointTorqueSchedule | None = None,
+            progress: Callable[[float, float], None] | None = None) -> Trajectory:
         """Integrate from t = 0 to t_end (N = t_end/h steps) and return the trajectory.
+
+        Parameters
+        ----------
+        schedule:
+            The muscles' :class:`ActivationSchedule`; None for a run without muscles.
+        t_end_s:
+            End time [s], a whole number of steps (:func:`musclefinger.checks.time_grid`).
+        q0, v0:
+            Initial configuration (nq; default the neutral one; quaternions of unit norm)
+            and tangent velocity (nv; default 0) [rad/s, m/s]: ``p(0) = M(q0) v0``.
+        dl_cc0_m:
+            Initial CC elongations [m]; default isometric at q0 and the activation at 0.
+        joint_torques:
+            A :class:`~musclefinger.dynamics.schedules.JointTorqueSchedule` of generalised
+            forces (nv) [N m or N], applied as the trapezoidal discrete forces
+            ``f-_n = f+_n = h/2 tau(t_n)`` beside the muscles' ``h/2 Q_n``.
+        progress:
+            Optional ``progress(t_done_s, t_end_s)``.
 
         Raises
         ------
+        ParameterError
+            Bad input (before any step).
         ConvergenceError
             A step did not converge; ``exc.trajectory`` holds the nodes before it.
         """
-        n_steps = check_time_grid(self.h, t_end_s)
-        if getattr(schedule, "n_muscles", self.nm) != self.nm:
-            raise ParameterError("the activation schedule has the wrong number of muscles",
-                                 field="schedule", value=schedule.n_muscles,
-                                 valid=f"{self.nm} (the muscle set)")
+        if t_end_s is None:
+            raise ParameterError("run() needs the end time", field="t_end_s", value=None,
+                                 valid="a whole number of steps [s]")
+        n_steps = time_grid(self.h, t_end_s)
+        if progress is not None and not callable(progress):
+            raise ParameterError("progress must be callable or None", field="progress",
+                                 value=type(progress).__name__, valid="callable(t_done, t_end)")
         t = self.h * np.arange(n_steps + 1)
-        acts = np.asarray(schedule(t), dtype=float).reshape(n_steps + 1, self.nm)
+        acts = activation_on_grid(schedule, self.nm, t)
+        taus = torques_on_grid(joint_torques, self.nv, t)
         q0 = self.model.neutral() if q0 is None else q0
-        X0 = self.initial_state(q0, acts[0], v0, dl_cc0_m)
+        X0 = self.initial_state(q0, acts[0], v0, dl_cc0_m, taus[0])
+        xs0 = self.layout.x_slices()
+        X0[xs0["s"]] = momentum_scale(self.h, self.tau_scale_nm, taus, X0[xs0["p"]])
+
         wall = time.perf_counter()
         compiled = self.uses_compiled(n_steps)
         compile_time = self.compile_time_s
@@ -714,7 +764,7 @@ class VariationalIntegrator:
         # trajectory keeps are copied out, so memory grows with the stored trajectory only
         size = min(self.chunk, n_steps)
         xbuf, ybuf = np.empty((size, lay.nx)), np.empty((size, lay.ny))
-        acts = np.ascontiguousarray(acts)
+        ins = np.ascontiguousarray(np.hstack([acts, taus]))
         X = X0.copy()
         done = 0
         next_report = 0
@@ -723,7 +773,7 @@ class VariationalIntegrator:
             k = min(span, n_steps - done)
             buf, trigger = self._chunk_fn(k, compiled).buffer()
             buf.set_arg(0, memoryview(X))
-            buf.set_arg(1, memoryview(acts[done + 1:done + 1 + k]))
+            buf.set_arg(1, memoryview(ins[done + 1:done + 1 + k]))
             buf.set_res(0, memoryview(xbuf[:k]))
             buf.set_res(1, memoryview(ybuf[:k]))
             trigger()
@@ -735,7 +785,7 @@ class VariationalIntegrator:
             done += good
             span = max(_MIN_CHUNK, span // 8) if bad.size else min(self.chunk, 2 * span)
             if bad.size:  # redo the first unsettled step with the fallbacks, then go on
-                xn, y = self._redo(X, acts[done + 1])
+                xn, y = self._redo(X, ins[done + 1])
                 if not y[0] <= self.tol:
                     raise self._failure(out, t, acts, done, float(y[0]),
                                         time.perf_counter() - wall)
@@ -748,7 +798,10 @@ class VariationalIntegrator:
         run_wall = time.perf_counter() - wall_run
         traj = self._trajectory(out, t, acts, time.perf_counter() - wall)
         traj.info.update({"compiled": bool(compiled), "compile_time_s": compile_time,
-                          "step_wall_time_s": run_wall})
+                          "step_wall_time_s": run_wall,
+                          "p_scale_nms": float(X0[lay.x_slices()["s"]][0])})
+        if joint_torques is not None:
+            traj.info["joint_torques"] = joint_torques.describe()
         return traj
 
     @staticmethod
@@ -762,11 +815,9 @@ class VariationalIntegrator:
         traj.converged = False
         traj.message = (f"Newton did not converge at step {step + 1} "
                         f"(t = {t[step + 1]:.6g} s), scaled residual {residual:.3e}")
-        err = ConvergenceError("the variational step did not converge", step=step + 1,
-                               time=float(t[step + 1]), residual=residual,
-                               valid=f"scaled residual <= {self.tol:g}")
-        err.trajectory = traj
-        return err
+        return ConvergenceError("the variational step did not converge", step=step + 1,
+                                time=float(t[step + 1]), residual=residual, trajectory=traj,
+                                valid=f"scaled residual <= {self.tol:g}")
 
     # ----------------------------------------------------------------------------------
     #: the state fields and per-step outputs a trajectory keeps
@@ -834,10 +885,14 @@ class VariationalIntegrator:
         )
 
 
-def simulate_variational(model, muscles: MuscleSet, schedule: ActivationSchedule, *,
+def simulate_variational(model, muscles: MuscleSet | None = None,
+                         schedule: ActivationSchedule | None = None, *,
                          t_end_s: float, dt_s: float = 1e-4, q0=None, v0=None, dl_cc0_m=None,
+                         gravity=None, joint_torques: JointTorqueSchedule | None = None,
                          smooth: bool = False, compile: bool | str = "auto",
                          progress=None, tol: float = 1e-9) -> Trajectory:
     """Simulate with the variational integrator (see :class:`VariationalIntegrator`)."""
-    vi = VariationalIntegrator(model, muscles, dt_s, smooth=smooth, compile=compile, tol=tol)
-    return vi.run(schedule, t_end_s, q0=q0, v0=v0, dl_cc0_m=dl_cc0_m, progress=progress)
+    vi = VariationalIntegrator(model, muscles, dt_s, gravity=gravity, smooth=smooth,
+                               compile=compile, tol=tol)
+    return vi.run(schedule, t_end_s, q0=q0, v0=v0, dl_cc0_m=dl_cc0_m,
+                  joint_torques=joint_torques, progress=progress)

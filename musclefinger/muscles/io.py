@@ -62,6 +62,38 @@ _WRAP = {"frame", "wrap_radius_m", "axis", "side", "centre_m"}
 _HILL = {f.name for f in dataclasses.fields(HillParameters)}
 
 
+#: Deepest nesting of arrays and inline tables a muscle file may have (the schema needs 4).
+MAX_NESTING = 32
+
+
+def _nesting_depth(text: str) -> int:
+    """Upper bound of the bracket/brace nesting depth of a TOML text (strings skipped)."""
+    depth = deepest = 0
+    quote = None
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if quote:
+            if c == "\\" and quote == '"':
+                i += 2
+                continue
+            if c == quote:
+                quote = None
+        elif c in "\"'":
+            quote = c
+        elif c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+            continue
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return deepest
+
+
 def _check_keys(table: dict, allowed: set[str], where: str, file: Path | None) -> None:
     for key in table:
         if key not in allowed:
@@ -112,15 +144,20 @@ def _hill(base: HillParameters, overrides: dict, where: str, file: Path | None) 
 def read_muscle_file(path: str | os.PathLike) -> list[Muscle]:
     """Read a muscle-set file into :class:`Muscle` objects (not yet bound to a model)."""
     path = Path(path)
+    from ..checks import read_utf8
+
+    text = read_utf8(path, MuscleFileError, "muscle file", "a TOML file encoded as UTF-8")
+    depth = _nesting_depth(text)
+    if depth > MAX_NESTING:
+        raise MuscleFileError("the muscle file nests arrays or tables too deeply", file=path,
+                              value=f"depth {depth}", valid=f"at most {MAX_NESTING} levels")
     try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise MuscleFileError("muscle file not found", file=path) from exc
-    except OSError as exc:
-        raise MuscleFileError(f"cannot read the muscle file: {exc.strerror}", file=path) from exc
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MuscleFileError(f"malformed TOML: {exc}", file=path) from exc
+    except RecursionError as exc:  # nesting the pre-check did not see (inside strings?)
+        raise MuscleFileError("the muscle file nests too deeply to read", file=path,
+                              valid=f"at most {MAX_NESTING} levels") from exc
     fmt = _require(doc, "format", "the file", path)
     if fmt != FORMAT:
         raise MuscleFileError("not a musclefinger muscle file", file=path, field="format",

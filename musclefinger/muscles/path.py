@@ -345,9 +345,11 @@ class MuscleSet:
             for i, el in enumerate(m.points):
                 if isinstance(el, WrapCylinder):
                     self._sigma[k][i] = self._wrap_sign(data, k, i)
-        pts = self.point_positions(model.neutral())
-        for m, xyz in zip(self.muscles, pts, strict=True):
-            seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        with np.errstate(all="ignore"):  # absurd coordinates: refused below, not warned
+            pts = self.point_positions(model.neutral())
+            segs = [np.linalg.norm(np.diff(xyz, axis=0), axis=1) for xyz in pts]
+            lengths = self.lengths(model.neutral())
+        for m, seg in zip(self.muscles, segs, strict=True):
             bad = np.flatnonzero(seg < COINCIDENT_TOL_M)
             if bad.size:
                 where = [i for i, p in enumerate(m.points) if isinstance(p, PathPoint)]
@@ -358,6 +360,14 @@ class MuscleSet:
                     element=m.name, field=f"points[{i}:{j + 1}]", value=float(seg[int(bad[0])]),
                     valid=f"consecutive points at least {COINCIDENT_TOL_M} m apart",
                 )
+        for m, lm in zip(self.muscles, lengths, strict=True):
+            if not (math.isfinite(lm) and lm > 0.0):
+                raise MusclePathError(
+                    f"muscle {m.name!r} has no positive finite musculotendon length at the "
+                    "neutral configuration (l_MTC = path length - tendon_length_m)",
+                    element=m.name, field="points / tendon_length_m", value=float(lm),
+                    valid=f"0 < l_MTC < inf (path length {float(lm) + m.tendon_length_m!r} m, "
+                    f"tendon {m.tendon_length_m!r} m)")
 
     def _wrap_sign(self, data: pin.Data, k: int, i: int) -> float:
         m = self.muscles[k]
