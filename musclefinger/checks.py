@@ -37,6 +37,7 @@ __all__ = [
     "check_unit_quaternions",
     "check_output_dir",
     "read_utf8",
+    "check_mass_matrix",
 ]
 
 #: Relative tolerance of "t_end is a whole number of steps".
@@ -212,3 +213,71 @@ def read_utf8(path: Path, error: type[MuscleFingerError], what: str, valid: str)
         raise error(f"the {what} is not UTF-8 text", file=path,
                     value=f"byte 0x{raw[exc.start]:02x} at offset {exc.start}",
                     valid=valid) from exc
+
+
+def check_mass_matrix(pin_model, q: np.ndarray, mass: np.ndarray, field: str = "q0") -> None:
+    """ParameterError if the mass matrix at ``q`` is singular (a motion that moves no mass).
+
+    Such a model (a massless body at the end of a chain, a massless root on a free flyer
+    with a joint at its origin, a zero-length joint axis) has no defined dynamics; the
+    message names the joint that moves most in the massless motion.
+    """
+    m = 0.5 * (mass + mass.T)
+    eig, vec = np.linalg.eigh(m)
+    if np.all(np.isfinite(eig)) and eig[0] > 1e-12 * max(float(eig[-1]), 1e-300):
+        return
+    k = int(np.argmax(np.abs(vec[:, 0])))
+    joint = next(pin_model.names[i] for i in range(1, pin_model.njoints)
+                 if pin_model.joints[i].idx_v <= k < pin_model.joints[i].idx_v
+                 + pin_model.joints[i].nv)
+    raise ParameterError(
+        f"the mass matrix at {field} is singular: a motion of joint {joint!r} moves no mass",
+        field="model", element=joint,
+        value=f"smallest/largest eigenvalue {eig[0]:.3g}/{eig[-1]:.3g}",
+        valid="a model whose every degree of freedom moves a body with mass and inertia")
+
+
+#: (distribution, oldest working version, first untested version): older versions are
+#: refused at import (the code relies on their behaviour), newer ones warned about.
+TESTED_VERSIONS = (("pin", (4, 1), (4, 2)), ("casadi", (3, 8), (3, 9)),
+                   ("meshcat", (0, 3, 2), (0, 4)))
+
+
+def _version_tuple(text: str) -> tuple[int, ...]:
+    out = []
+    for part in text.split(".")[:3]:
+        digits = "".join(c for c in part if c.isdigit()) if part[:1].isdigit() else ""
+        if not digits:
+            break
+        out.append(int(digits))
+    return tuple(out)
+
+
+def check_dependency_versions(version_of=None) -> list[str]:
+    """Refuse dependency versions known not to work; return warnings for untested ones.
+
+    ``version_of(name) -> str`` defaults to :func:`importlib.metadata.version`. Raises
+    :class:`~musclefinger.errors.MissingDependencyError` naming the package, the version
+    found and the range the suite runs on.
+    """
+    import importlib.metadata
+
+    from .errors import MissingDependencyError
+
+    get = version_of or importlib.metadata.version
+    notes = []
+    for name, oldest, untested in TESTED_VERSIONS:
+        try:
+            found = get(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue  # e.g. Pinocchio built from source: nothing to compare
+        ver = _version_tuple(found)
+        span = f">= {'.'.join(map(str, oldest))}, < {'.'.join(map(str, untested))}"
+        if ver and ver < oldest:
+            raise MissingDependencyError(
+                f"{name} {found} is too old for musclefinger", field=name, value=found,
+                valid=span, hint=f"pip install '{name}{span.replace(' ', '')}'")
+        if ver and ver >= untested:
+            notes.append(f"{name} {found} is newer than the versions musclefinger is tested "
+                         f"with ({span})")
+    return notes

@@ -1,4 +1,4 @@
-"""The ``musclefinger`` command line: ``info``, ``simulate``, ``solve``, ``view``.
+"""The ``musclefinger`` command line: ``info``, ``simulate``, ``solve``, ``view``, ``export``.
 
 Every sub-command is a thin layer over the public API; errors of the
 :mod:`musclefinger.errors` hierarchy are printed as one line on stderr with exit code 2
@@ -20,7 +20,7 @@ __all__ = ["main", "build_parser"]
 Command = Callable[[argparse.Namespace], int]
 
 #: Modules defining further sub-commands, each with ``add_parser(subparsers) -> runner``.
-_SUBCOMMAND_MODULES = ("simulate", "solve", "view")
+_SUBCOMMAND_MODULES = ("simulate", "solve", "view", "export")
 
 
 # --------------------------------------------------------------------------------------

@@ -83,12 +83,22 @@ EXPERIMENTS = {
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr, drawn only for runs longer than a few seconds."""
+    """Progress on stderr, shown only for runs longer than a few seconds (``--quiet``: none).
 
-    def __init__(self, label: str, delay_s: float = 2.0, stream=None) -> None:
+    On a terminal one bar redrawn in place; otherwise (a log file, a pipe) one line per
+    tenth of the run, so logs do not fill with carriage returns.
+    """
+
+    def __init__(self, label: str, delay_s: float = 2.0, stream=None,
+                 lines: bool | None = None) -> None:
         self.label, self.delay, self.stream = label, delay_s, stream or sys.stderr
         self.t0 = time.perf_counter()
         self.drawn = False
+        if lines is None:
+            isatty = getattr(self.stream, "isatty", None)
+            lines = not (isatty() if callable(isatty) else False)
+        self.lines = lines
+        self._next_tenth = 0
 
     def __call__(self, done: float, total: float) -> None:
         """Report ``done`` of ``total`` (simulated seconds)."""
@@ -96,12 +106,19 @@ class ProgressBar:
         if el < self.delay:  # also at the end: a short run draws nothing
             return
         frac = min(max(done / total if total else 1.0, 0.0), 1.0)
-        n = int(30 * frac)
         eta = el / frac - el if frac > 0 else float("nan")
-        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}% "
-                          f"{el:6.1f} s, {eta:5.1f} s left ")
+        if self.lines:
+            if frac * 10 + 1e-9 < self._next_tenth:
+                return
+            self._next_tenth = int(frac * 10 + 1e-9) + 1
+            self.stream.write(f"{self.label}: {100 * frac:5.1f}% of {total:g} s simulated, "
+                              f"{el:.1f} s elapsed, {eta:.1f} s left\n")
+        else:
+            n = int(30 * frac)
+            self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}% "
+                              f"{el:6.1f} s, {eta:5.1f} s left ")
+            self.drawn = True
         self.stream.flush()
-        self.drawn = True
 
     def close(self) -> None:
         """End the bar's line (if one was drawn)."""

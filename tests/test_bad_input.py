@@ -76,6 +76,14 @@ def urdf(ctx, **kw) -> Path:
     return path
 
 
+def massless(ctx):
+    """The template's hinge carrying a body without mass or inertia."""
+    path = ctx.tmp / "massless.urdf"
+    path.write_text(URDF.format(**{**GOOD, "mass": "0", "ixx": "0"})
+                    .replace('iyy="1e-3"', 'iyy="0"').replace('izz="1e-3"', 'izz="0"'))
+    return mf.load_model(path)
+
+
 def muscle_file(ctx, text: str | None = None, **kw) -> Path:
     path = ctx.tmp / "m.toml"
     path.write_text(text if text is not None else MUSCLES.format(**{**GOOD_M, **kw}))
@@ -345,6 +353,13 @@ CASES = [
     ("free-flyer-zero-quaternion", lambda ctx: VariationalIntegrator(
         ctx.free, None, 1e-3, compile=False, gravity=[0, 0, 0]).run(
         None, 1e-3, q0=np.zeros(ctx.free.nq)), PE, ["quaternion", "root_joint", "q0[3:7]"]),
+    ("singular-mass-free-flyer", lambda ctx: VariationalIntegrator(
+        ctx.free, None, 1e-3, compile=False, gravity=[0, 0, 0]).run(None, 1e-3), PE,
+     ["mass matrix", "singular", "moves no mass"]),
+    ("singular-mass-massless-link-vi", lambda ctx: mf.simulate_variational(
+        massless(ctx), t_end_s=1e-3, dt_s=1e-3, compile=False), PE, ["singular", "'hinge'"]),
+    ("singular-mass-massless-link-rk45", lambda ctx: mf.simulate_classic(
+        massless(ctx), t_end_s=1e-3, dt_s=1e-3), PE, ["singular", "'hinge'"]),
     # ------------------------------------------------------------------- schedules
     ("schedule-list-vi", vi_run(schedule=[1.0, 1.0, 0.01]), PE,
      ["schedule", "list", "ActivationSchedule"]),

@@ -314,8 +314,17 @@ def test_progress_bar_quiet_for_short_runs():
     bar.close()
     assert s.getvalue() == ""  # a run shorter than the delay draws nothing, not even 100 %
     s = io.StringIO()
-    bar = ProgressBar("x", delay_s=0.0, stream=s)
+    bar = ProgressBar("x", delay_s=0.0, stream=s, lines=False)  # a terminal: one bar
     bar(5, 10)
     bar(10, 10)
     bar.close()
     assert "100.0%" in s.getvalue() and s.getvalue().endswith("\n")
+    assert s.getvalue().count("\r") == 2 and s.getvalue().count("\n") == 1
+    s = io.StringIO()  # not a terminal (a log): one line per tenth of the run
+    bar = ProgressBar("x", delay_s=0.0, stream=s)
+    for k in range(101):
+        bar(k / 100, 1.0)
+    bar.close()
+    lines = s.getvalue().splitlines()
+    assert "\r" not in s.getvalue() and len(lines) == 11
+    assert lines[0].startswith("x:   0.0%") and lines[-1].startswith("x: 100.0%")

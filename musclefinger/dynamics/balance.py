@@ -3,7 +3,7 @@
 Per step n -> n+1:
 
 * energy balance ``e_n = (E[n+1] - E[n]) - (W[n+1] - W[n])`` [J]: the change of mechanical
-  energy E = T + V minus the work of the muscle forces (eq. 3);
+  energy E = T + V minus the work of the applied forces (muscles, joint torques; eq. 3);
 * angular momentum balance ``l_n = (L[n+1] - L[n]) - (I[n+1] - I[n])`` [N m s]: the change
   of angular momentum about the balance point minus the impulse of the moments of gravity
   and of the muscle forces about it (eq. 4; per step, eq. 23's ``L_check``).
@@ -42,6 +42,8 @@ class Balance:
     momentum_scale: float
     energy_total_j: float
     momentum_total: np.ndarray | None
+    #: what the momentum balance is about, for the model at hand (or why there is none)
+    momentum_quantity: str = ""
 
     @property
     def energy_max_abs(self) -> float:
@@ -78,6 +80,7 @@ class Balance:
             "momentum_balance_total": None if self.momentum_total is None
             else [float(x) for x in self.momentum_total],
             "momentum_scale": self.momentum_scale,
+            "momentum_quantity": self.momentum_quantity,
         }
 
 
@@ -95,9 +98,14 @@ def balance(traj: Trajectory) -> Balance:
         l_scale = float(max(np.max(np.linalg.norm(L, axis=1), initial=0.0),
                             np.max(np.linalg.norm(imp, axis=1), initial=0.0)))
         l_total = (L[-1] - L[0]) - (imp[-1] - imp[0])
+        what = ("angular momentum about the centre of the first spherical joint on the fixed "
+                "base, of the bodies it carries (world frame)")
     else:
         dl, l_scale, l_total = None, float("nan"), None
-    return Balance(de, dl, e_scale, l_scale, float((e[-1] - e[0]) - (w[-1] - w[0])), l_total)
+        what = ("none: the model has no spherical joint on its fixed base (whole-body "
+                "momenta: Trajectory.momenta)")
+    return Balance(de, dl, e_scale, l_scale, float((e[-1] - e[0]) - (w[-1] - w[0])), l_total,
+                   what)
 
 
 def balance_joint(model) -> int | None:

@@ -104,6 +104,7 @@ from scipy.integrate import DOP853, RK45
 
 from ..checks import (
     QUATERNION_NORM_TOL,
+    check_mass_matrix,
     check_unit_quaternions,
     finite_array,
     positive_number,
@@ -528,7 +529,9 @@ class ClassicODE:
         if n and k.in_domain.min() < 0.5:
             self._flag(t)
         self.rhs_time_s += time.perf_counter() - t_start
-        if not math.isfinite(dy @ dy):  # NaN, inf (or |dy| > 1e154, equally hopeless)
+        with np.errstate(over="ignore", invalid="ignore"):  # detected here, not warned
+            finite = math.isfinite(dy @ dy)
+        if not finite:  # NaN, inf (or |dy| > 1e154, equally hopeless)
             raise _NonFiniteRate(float(t))
         return dy
 
@@ -828,6 +831,8 @@ def simulate_classic(
     ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval,
                      joint_torques=joint_torques)
     q_init = _check_q0(model, q0, ode.rate)
+    mass = pin.crba(model.pin, model.pin.createData(), q_init)
+    check_mass_matrix(model.pin, q_init, np.triu(mass) + np.triu(mass, 1).T)
     vel0 = None if v0 is None else finite_array(v0, "v0", (model.nv,), unit="rad/s or m/s",
                                                  what=f"nv = {model.nv}")
     if dl_cc0_m is None:

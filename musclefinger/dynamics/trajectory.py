@@ -9,11 +9,17 @@ Balance bookkeeping at every node n (SI units):
 * ``energy_j[n] = T + V`` [J]; ``work_j[n]``: cumulative work of the muscle forces on
   the skeleton since t0 [J]. The energy balance of eq. (3) per step is
   ``(E[n+1] - E[n]) - (W[n+1] - W[n])``.
-* ``angular_momentum[n]``: angular momentum of the moving bodies about the balance point
-  (the centre of the spherical joint at the base), world frame [N m s];
-  ``angular_impulse[n]``: cumulative impulse of the moments of gravity and of the muscle
-  forces about that point [N m s]. The balance of eq. (4)/(23) per step is
-  ``(L[n+1] - L[n]) - (I[n+1] - I[n])``.
+* ``angular_momentum[n]``: angular momentum about the balance point (the centre of the
+  first spherical joint attached to the fixed base, e.g. the finger's MCP) of the bodies
+  that joint carries (its subtree), world frame [N m s]. It is the whole moving body's
+  only when every moving body hangs on that joint (the bundled finger and arm); it is
+  None for models without such a joint (a free-floating root, revolute-only chains).
+  ``angular_impulse[n]``: cumulative impulse of the moments of gravity and of the applied
+  forces (muscles, joint torques) about that point [N m s]. The balance of eq. (4)/(23)
+  per step is ``(L[n+1] - L[n]) - (I[n+1] - I[n])``.
+* Whole-body momenta (linear; angular about any fixed point or about the centre of mass)
+  for any model, fixed or free-floating: :meth:`Trajectory.momenta`
+  (:mod:`musclefinger.dynamics.momentum`).
 """
 
 from __future__ import annotations
@@ -177,8 +183,10 @@ class Trajectory:
     kinetic_j, potential_j, energy_j, work_j:
         T, V, E = T + V and the cumulative muscle work (N + 1) [J].
     angular_momentum, angular_impulse:
-        (N + 1, 3) [N m s] about ``balance_point_m``; None if the model has no spherical
-        joint on its fixed base.
+        (N + 1, 3) [N m s] about ``balance_point_m``: the angular momentum of the subtree
+        of the first spherical joint on the fixed base (not necessarily of the whole
+        body; see the module docstring and :meth:`momenta`) and the impulse of the moments
+        acting on it; None if the model has no spherical joint on its fixed base.
     residual:
         Per step, the largest scaled residual of the implicit solve (variational) or NaN.
     converged:
@@ -215,6 +223,22 @@ class Trajectory:
     def energy_j(self) -> np.ndarray:
         """Mechanical energy T + V at the nodes [J]."""
         return self.kinetic_j + self.potential_j
+
+    def momenta(self, model, point_m=None) -> dict[str, np.ndarray]:
+        """Whole-body momenta of the moving bodies of ``model`` at every node, world frame.
+
+        Returns ``linear_kg_m_s`` (N+1, 3), ``angular_about_point_nms`` (about the fixed
+        world point ``point_m``, default the origin), ``angular_about_com_nms`` (about the
+        centre of mass) and ``com_m`` (N+1, 3); see :mod:`musclefinger.dynamics.momentum`.
+        """
+        from .momentum import centre_of_mass, spatial_momentum
+
+        lin, ang = spatial_momentum(model, self.q, self.v)
+        com = centre_of_mass(model, self.q)
+        point = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float)
+        return {"linear_kg_m_s": lin,
+                "angular_about_point_nms": ang - np.cross(point, lin),
+                "angular_about_com_nms": ang - np.cross(com, lin), "com_m": com}
 
     @property
     def steps(self) -> int:

@@ -77,7 +77,13 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from ..checks import check_unit_quaternions, finite_array, positive_number, time_grid
+from ..checks import (
+    check_mass_matrix,
+    check_unit_quaternions,
+    finite_array,
+    positive_number,
+    time_grid,
+)
 from ..errors import ConvergenceError, ParameterError
 from ..muscles.hill import force_balance_residual, regularization_active, trapezoidal_residual
 from ..muscles.path import MuscleSet
@@ -664,6 +670,7 @@ class VariationalIntegrator:
                                 what=f"nv = {self.nv}"))
         m = pin.crba(self.model.pin, self.model.pin.createData(), q0)
         m = np.triu(m) + np.triu(m, 1).T
+        check_mass_matrix(self.model.pin, q0, m)
         if dl_cc0_m is None:
             # the isometric equilibrium (a Brent solve per muscle) is remembered per start
             key = (q0.tobytes(), np.asarray(act0, dtype=float).tobytes())

@@ -1,0 +1,117 @@
+"""``musclefinger export``: OpenSim Storage and CSV tables, read back by a reader written
+here from the format's definition (and by OpenSim's own where it is installed)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import musclefinger as mf
+from musclefinger.commands.export import export_result
+from musclefinger.errors import ResultError, UnknownNameError
+
+
+def read_sto(path: Path) -> tuple[dict[str, str], list[str], np.ndarray]:
+    """Header (key=value lines, and ``name``), column labels and data of a .sto file."""
+    lines = path.read_text().splitlines()
+    end = lines.index("endheader")
+    header = {"name": lines[0]}
+    for line in lines[1:end]:
+        key, _, value = line.partition("=")
+        header[key] = value
+    labels = lines[end + 1].split("\t")
+    data = np.array([[float(x) for x in line.split("\t")] for line in lines[end + 2:]])
+    return header, labels, data
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    lines = path.read_text().splitlines()
+    return lines[0].split(","), np.array([[float(x) for x in ln.split(",")]
+                                          for ln in lines[1:]])
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    finger = mf.load_model("finger")
+    muscles = mf.load_muscles(finger, "finger")
+    sched = mf.ActivationSchedule.step_response([True, True, False], muscles.hill)
+    tr = mf.VariationalIntegrator(finger, muscles, 1e-4, compile=False).run(sched, 0.01)
+    folder = tmp_path_factory.mktemp("result")
+    tr.save(folder / "trajectory.npz")
+    return finger, tr, folder
+
+
+def test_sto_tables_read_back(result):
+    finger, tr, folder = result
+    files = export_result(folder, "sto")
+    assert [f.name for f in files] == ["trajectory_coordinates.sto", "trajectory_controls.sto",
+                                       "trajectory_muscle_states.sto"]
+    head, labels, data = read_sto(files[0])
+    assert head["name"] == "trajectory_coordinates" and head["version"] == "1"
+    assert head["inDegrees"] == "yes"
+    assert int(head["nRows"]) == data.shape[0] == tr.t_s.size
+    assert int(head["nColumns"]) == data.shape[1] == len(labels)
+    assert labels == ["time", "mcp_rx", "mcp_ry", "mcp_rz", "pip", "dip"]
+    np.testing.assert_array_equal(data[:, 0], tr.t_s)
+    # the ball joint: body-fixed X-Y-Z angles in degrees give back the quaternion
+    quat = Rotation.from_euler("XYZ", np.radians(data[:, 1:4])).as_quat()
+    sign = np.sign(np.sum(quat * tr.q[:, :4], axis=1))[:, None]
+    np.testing.assert_allclose(sign * quat, tr.q[:, :4], rtol=0, atol=1e-12)
+    assert np.abs(data[-1, 1:]).max() > 1.0  # degrees, and the finger did flex
+    np.testing.assert_allclose(np.radians(data[:, 4:]), tr.q[:, 4:], rtol=1e-15, atol=0)
+    head, labels, data = read_sto(files[1])
+    assert head["inDegrees"] == "no" and labels == ["time", "MFDP", "MFDS", "MED"]
+    np.testing.assert_array_equal(data[:, 1:], tr.activation)
+    head, labels, data = read_sto(files[2])
+    assert labels[1:5] == ["MFDP.dl_cc_m", "MFDP.v_cc_m_s", "MFDP.l_mtc_m", "MFDP.f_mtc_n"]
+    assert int(head["nColumns"]) == 1 + 4 * 3
+    np.testing.assert_array_equal(data[:, 4], tr.f_mtc_n[:, 0])
+    np.testing.assert_array_equal(data[:, 11], tr.l_mtc_m[:, 2])
+
+
+def test_csv_equals_sto(result, tmp_path):
+    _, tr, folder = result
+    sto = export_result(folder, "sto", tmp_path)
+    csv = export_result(folder, "csv", tmp_path)
+    for a, b in zip(sto, csv, strict=True):
+        _, la, da = read_sto(a)
+        lb, db = read_csv(b)
+        assert la == lb
+        np.testing.assert_array_equal(da, db)
+
+
+def test_cli_export(result, tmp_path):
+    _, tr, folder = result
+    proc = subprocess.run([sys.executable, "-m", "musclefinger.cli", "export", str(folder),
+                           "--format", "csv", "--out", str(tmp_path / "x")],
+                          capture_output=True, text=True, check=False, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "x" / "trajectory_controls.csv").is_file()
+    bad = subprocess.run([sys.executable, "-m", "musclefinger.cli", "export",
+                          str(tmp_path / "none")], capture_output=True, text=True,
+                         check=False, timeout=300)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert "result folder not found" in bad.stderr
+
+
+def test_export_bad_input(result, tmp_path):
+    _, _, folder = result
+    with pytest.raises(UnknownNameError, match="did you mean 'sto'"):
+        export_result(folder, "stp")
+    with pytest.raises(ResultError, match="no trajectory"):
+        export_result(tmp_path)
+
+
+def test_opensim_reads_the_sto(result, tmp_path):
+    opensim = pytest.importorskip("opensim")
+    _, tr, folder = result
+    files = export_result(folder, "sto", tmp_path)
+    table = opensim.TimeSeriesTable(str(files[0]))
+    assert table.getNumRows() == tr.t_s.size
+    assert list(table.getColumnLabels()) == ["mcp_rx", "mcp_ry", "mcp_rz", "pip", "dip"]
+    assert table.getIndependentColumn()[-1] == pytest.approx(tr.t_s[-1])
