@@ -17,6 +17,7 @@ for _note in checks.check_dependency_versions():
 from .dynamics import (  # noqa: E402
     ActivationSchedule,
     DiscreteMechanics,
+    ExternalWrenchSchedule,
     JointTorqueSchedule,
     Trajectory,
     VariationalIntegrator,
@@ -39,5 +40,5 @@ __all__ = [
     "DiscreteMechanics", "Trajectory", "VariationalIntegrator", "balance", "simulate_classic",
     "simulate_variational", "DMOCC", "GraspProblem", "GraspSolution", "run_grasp",
     "solve_grasp", "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
-    "ConvergenceError",
+    "ConvergenceError", "ExternalWrenchSchedule",
 ]

@@ -38,6 +38,8 @@ __all__ = [
     "check_output_dir",
     "read_utf8",
     "check_mass_matrix",
+    "tuple_of",
+    "piecewise_linear",
 ]
 
 #: Relative tolerance of "t_end is a whole number of steps".
@@ -112,6 +114,39 @@ def finite_array(value: Any, field: str, shape: Sequence[int | None], *, unit: s
 def _short(value: Any) -> str:
     s = repr(value)
     return s if len(s) <= 80 else s[:77] + "..."
+
+
+def tuple_of(value: Any, kind: type, field: str, valid: str) -> tuple:
+    """``value`` (an iterable of ``kind``, or a single one) as a tuple; ParameterError
+    naming the field and the type found otherwise."""
+    if isinstance(value, kind):
+        return (value,)
+    try:
+        out = tuple(value)
+    except TypeError:
+        out = None
+    if out is None or not all(isinstance(x, kind) for x in out):
+        raise ParameterError(f"{field} must be {kind.__name__} objects", field=field,
+                             value=type(value).__name__, valid=valid)
+    return out
+
+
+def piecewise_linear(t_samples: np.ndarray | None, values: np.ndarray,
+                     t_s: float | np.ndarray) -> np.ndarray:
+    """Values at ``t_s``: linear between samples, held outside (constant if no samples).
+
+    ``values`` has shape (n_samples, k), or (k,) when ``t_samples`` is None; the result
+    is (k,) for a scalar ``t_s`` and (len(t_s), k) otherwise.
+    """
+    t = np.asarray(t_s, dtype=float)
+    scalar = t.ndim == 0
+    t = np.atleast_1d(t)
+    if t_samples is None:
+        out = np.tile(values, (t.size, 1))
+    else:
+        out = np.column_stack([np.interp(t, t_samples, values[:, k])
+                               for k in range(values.shape[1])])
+    return out[0] if scalar else out
 
 
 def time_grid(dt_s: Any, t_end_s: Any) -> int:

@@ -3,6 +3,7 @@ here from the format's definition (and by OpenSim's own where it is installed)."
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -107,11 +108,33 @@ def test_export_bad_input(result, tmp_path):
         export_result(tmp_path)
 
 
+_OSIM = """
+import json, sys
+import opensim
+table = opensim.TimeSeriesTable(sys.argv[1])
+print(json.dumps({"rows": table.getNumRows(), "labels": list(table.getColumnLabels()),
+                  "t_end": table.getIndependentColumn()[table.getNumRows() - 1],
+                  "last": [table.getRowAtIndex(table.getNumRows() - 1)[k]
+                           for k in range(table.getNumColumns())],
+                  "degrees": table.getTableMetaDataAsString("inDegrees")}))
+"""
+
+
 def test_opensim_reads_the_sto(result, tmp_path):
-    opensim = pytest.importorskip("opensim")
+    """OpenSim's own reader, in a process of its own: its Python module links its own
+    CasADi, which clashes with the one musclefinger loads."""
+    probe = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
+                           text=True, check=False, timeout=300)
+    if probe.returncode != 0:
+        pytest.skip("the opensim package is not importable (optional extra 'opensim')")
     _, tr, folder = result
     files = export_result(folder, "sto", tmp_path)
-    table = opensim.TimeSeriesTable(str(files[0]))
-    assert table.getNumRows() == tr.t_s.size
-    assert list(table.getColumnLabels()) == ["mcp_rx", "mcp_ry", "mcp_rz", "pip", "dip"]
-    assert table.getIndependentColumn()[-1] == pytest.approx(tr.t_s[-1])
+    proc = subprocess.run([sys.executable, "-c", _OSIM, str(files[0])], capture_output=True,
+                          text=True, check=False, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["rows"] == tr.t_s.size and got["degrees"] == "yes"
+    assert got["labels"] == ["mcp_rx", "mcp_ry", "mcp_rz", "pip", "dip"]
+    assert got["t_end"] == pytest.approx(tr.t_s[-1], rel=1e-15)
+    _, _, data = read_sto(files[0])
+    np.testing.assert_allclose(got["last"], data[-1, 1:], rtol=1e-15, atol=0)

@@ -308,3 +308,66 @@ def test_failure_contract_is_one_exception(finger, finger_run):
         assert isinstance(tr, mf.Trajectory) and not tr.converged and tr.message
         assert tr.steps == err.step - 1 and err.time == pytest.approx(err.step * 5e-3)
         assert np.all(np.isfinite(tr.q))
+
+
+# ------------------------------------------------------------- wrenches on frames
+def test_wrench_generalized_force_is_the_jacobian_transpose(finger):
+    """The step function's J^T w (velocity gradient of the power) equals Pinocchio's
+    frame Jacobian transpose, at seeded random configurations and wrenches."""
+    import casadi as ca
+
+    from musclefinger.dynamics.wrenches import (
+        wrench_generalized_force,
+        wrench_generalized_force_sx,
+    )
+
+    sym = SymbolicModel(finger.pin)
+    q, w = ca.SX.sym("q", finger.nq), ca.SX.sym("w", 6)
+    fn = ca.Function("jtw", [q, w], [wrench_generalized_force_sx(sym, q, "fingertip", w)])
+    rng = np.random.default_rng(3)
+    data = finger.pin.createData()
+    for _ in range(5):
+        qq = pin.integrate(finger.pin, finger.neutral(), rng.normal(size=finger.nv))
+        ww = rng.normal(size=6)
+        jac = pin.computeFrameJacobian(finger.pin, data, qq, finger.frame_id("fingertip"),
+                                       pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(np.asarray(fn(qq, ww)).ravel(), jac.T @ ww, atol=1e-15)
+        np.testing.assert_allclose(wrench_generalized_force(finger, qq, "fingertip", ww),
+                                   jac.T @ ww, atol=1e-15)
+
+
+def test_wrench_at_the_arm_tip_both_integrators(arm):
+    """A force and a moment at the arm's tip, gravity off: the two families agree to the
+    variational integrator's discretisation error; energy change = the wrench's work;
+    the variational angular-momentum balance about the shoulder holds to round-off."""
+    wrench = mf.ExternalWrenchSchedule.sampled(
+        "arm_tip", [0.0, 0.1], [[0.0, 0.02, 0.01], [0.0, -0.01, 0.02]],
+        [[0.001, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    kw = dict(t_end_s=0.1, dt_s=2e-4, gravity=[0, 0, 0], wrenches=wrench)
+    vi = mf.simulate_variational(arm, compile=False, **kw)
+    rk = mf.simulate_classic(arm, rtol=1e-11, atol=1e-13, **kw)
+    assert np.max(np.abs(vi.fingertip_m - vi.fingertip_m[0])) > 1e-3  # it moved
+    assert np.max(np.abs(vi.fingertip_m - rk.fingertip_m)) < 1e-6
+    # energy change = work: the classic integrator to its tolerance, the variational one
+    # to its (bounded, O(h^2)) energy balance error
+    for tr, rtol in ((rk, 1e-6), (vi, 1e-3)):
+        np.testing.assert_allclose(tr.energy_j - tr.energy_j[0], tr.work_j, rtol=rtol,
+                                   atol=1e-12)
+    assert mf.balance(vi).momentum_max_rel < 1e-12
+    # the impulse about the shoulder is that of the tip force's moment p x f plus m
+    np.testing.assert_allclose(vi.angular_impulse[-1], rk.angular_impulse[-1], rtol=1e-5)
+
+
+def test_wrench_bad_input(arm):
+    w = mf.ExternalWrenchSchedule.constant("arm_tip", [0, 0, 1.0])
+    vi = mf.VariationalIntegrator(arm, None, 1e-3, compile=False)
+    with pytest.raises(ParameterError, match="not built for") as exc:
+        vi.run(None, 1e-3, wrenches=w)
+    assert "arm_tip" in str(exc.value)
+    with pytest.raises(mf.errors.UnknownNameError, match="did you mean 'arm_tip'"):
+        mf.simulate_classic(arm, t_end_s=1e-3, dt_s=1e-3,
+                            wrenches=mf.ExternalWrenchSchedule.constant("arm_tp"))
+    with pytest.raises(ParameterError, match="ExternalWrenchSchedule"):
+        mf.simulate_variational(arm, t_end_s=1e-3, dt_s=1e-3, wrenches=[[0, 0, 1]])
+    with pytest.raises(ParameterError, match="force_n"):
+        mf.ExternalWrenchSchedule.constant("arm_tip", [0, 1])

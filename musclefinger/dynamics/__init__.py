@@ -10,8 +10,10 @@ from .scales import generalized_force_scale, momentum_scale
 from .schedules import JointTorqueSchedule
 from .trajectory import ActivationSchedule, Trajectory
 from .variational import VariationalIntegrator, simulate_variational
+from .wrenches import ExternalWrenchSchedule
 
-__all__ = ["ActivationSchedule", "Balance", "DiscreteMechanics", "JointTorqueSchedule",
+__all__ = ["ActivationSchedule", "Balance", "DiscreteMechanics", "ExternalWrenchSchedule",
+           "JointTorqueSchedule",
            "Trajectory", "VariationalIntegrator", "balance", "balance_joint",
            "generalized_force_scale", "momentum_scale", "simulate_classic",
            "simulate_variational"]

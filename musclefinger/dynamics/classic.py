@@ -122,6 +122,7 @@ from ..muscles.hill import HillSmoothing, activation, evaluate_node
 from .balance import balance_joint
 from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
 from .trajectory import ActivationSchedule, Trajectory
+from .wrenches import check_wrenches
 
 if TYPE_CHECKING:
     from ..model import Model
@@ -451,6 +452,7 @@ class ClassicODE:
         smooth: bool | HillSmoothing = False,
         muscle_eval: str = "compiled",
         joint_torques: JointTorqueSchedule | None = None,
+        wrenches: Any = None,
     ) -> None:
         if muscle_eval not in _MUSCLE_EVAL:
             raise UnknownNameError("muscle evaluation", str(muscle_eval), _MUSCLE_EVAL)
@@ -484,6 +486,7 @@ class ClassicODE:
         self.act = _activation_function(schedule)
         torques_on_grid(joint_torques, model.nv, np.zeros(1))  # checks type and size
         self.torque = joint_torques
+        self.wrenches = [(w, self.mdl.getFrameId(w.frame)) for w in check_wrenches(model, wrenches)]
         self.n_calls = 0
         self.rhs_time_s = 0.0
         self.out_of_domain_calls = 0
@@ -514,6 +517,10 @@ class ClassicODE:
         k.act[:] = self.act(t)
         k.eval()
         tau = k.tau if self.torque is None else k.tau + self.torque(t)
+        for w, fid in self.wrenches:  # J(q)^T [f; m], world-aligned frame Jacobian
+            jac = pin.computeFrameJacobian(self.mdl, self.data, qn, fid,
+                                           pin.LOCAL_WORLD_ALIGNED)
+            tau = tau + jac.T @ w(t)
         dy = np.empty(lay.size)
         self.rate(q, v, dy[:nq])
         dy[nq:nq + nv] = pin.aba(self.mdl, self.data, qn, v, tau)
@@ -731,6 +738,7 @@ def simulate_classic(
     dl_cc0_m: np.ndarray | None = None,
     gravity: Any = None,
     joint_torques: JointTorqueSchedule | None = None,
+    wrenches: Any = None,
     rtol: float = 1e-3,
     atol: float = 1e-6,
     smooth: bool | HillSmoothing = False,
@@ -767,6 +775,10 @@ def simulate_classic(
     joint_torques:
         A :class:`~musclefinger.dynamics.schedules.JointTorqueSchedule` of generalised
         forces (nv) [N m or N] added to the muscles' in the equations of motion.
+    wrenches:
+        :class:`~musclefinger.dynamics.wrenches.ExternalWrenchSchedule` (one or a
+        sequence): forces at frame origins and moments, world components, added as
+        ``J(q)^T [f; m]``.
     dl_cc0_m:
         Initial CC elongations [m]; default the isometric equilibrium (eq. 13 with
         ``v_CC = 0``) at ``q0`` and ``schedule(0)``.
@@ -829,7 +841,7 @@ def simulate_classic(
     if schedule is None:
         schedule = ActivationSchedule.constant([], ())
     ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval,
-                     joint_torques=joint_torques)
+                     joint_torques=joint_torques, wrenches=wrenches)
     q_init = _check_q0(model, q0, ode.rate)
     mass = pin.crba(model.pin, model.pin.createData(), q_init)
     check_mass_matrix(model.pin, q_init, np.triu(mass) + np.triu(mass, 1).T)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import finite_array
+from ..checks import finite_array, piecewise_linear
 from ..errors import ParameterError
 from .trajectory import ActivationSchedule
 
@@ -74,15 +74,7 @@ class JointTorqueSchedule:
 
     def __call__(self, t_s: float | np.ndarray) -> np.ndarray:
         """The torques at time(s) ``t_s`` [s]: shape (nv,) or (len(t), nv)."""
-        t = np.asarray(t_s, dtype=float)
-        scalar = t.ndim == 0
-        t = np.atleast_1d(t)
-        if self.t_s is None:
-            out = np.tile(self.values, (t.size, 1))
-        else:
-            out = np.column_stack([np.interp(t, self.t_s, self.values[:, k])
-                                   for k in range(self.nv)])
-        return out[0] if scalar else out
+        return piecewise_linear(self.t_s, self.values, t_s)
 
     def describe(self) -> dict:
         """JSON-ready description."""

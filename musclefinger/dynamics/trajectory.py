@@ -104,15 +104,10 @@ class ActivationSchedule:
 
     @staticmethod
     def _params(params: Any) -> tuple[HillParameters, ...]:
-        try:
-            out = tuple(params)
-        except TypeError:
-            out = None
-        if out is None or not all(isinstance(p, HillParameters) for p in out):
-            raise ParameterError("params must be the muscles' HillParameters",
-                                 field="params", value=type(params).__name__,
-                                 valid="muscles.hill (a tuple of HillParameters)")
-        return out
+        from ..checks import tuple_of
+
+        return tuple_of(params, HillParameters, "params",
+                        "muscles.hill (a tuple of the muscles' HillParameters)")
 
     @staticmethod
     def _per_muscle(values: Any, params: tuple, field_name: str) -> np.ndarray:

@@ -68,7 +68,7 @@ import subprocess
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -91,6 +91,7 @@ from .discrete import DiscreteMechanics
 from .scales import generalized_force_scale, momentum_scale
 from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
 from .trajectory import ActivationSchedule, Trajectory
+from .wrenches import check_wrenches, wrench_generalized_force, wrench_generalized_force_sx
 
 __all__ = ["VariationalIntegrator", "simulate_variational", "check_time_grid",
            "compiled_function", "has_compiler", "cache_dir"]
@@ -285,6 +286,7 @@ class _Layout:
     nm: int
     tip: int
     mom: int
+    nw: int = 0
 
     def x_slices(self) -> dict[str, slice]:
         out, i = {}, 0
@@ -310,8 +312,8 @@ class _Layout:
 
     @property
     def na(self) -> int:
-        """Size of the per-step input: activations and joint torques at node n+1."""
-        return self.nm + self.nv
+        """Size of the per-step input: activations, joint torques, wrenches at node n+1."""
+        return self.nm + self.nv + 6 * self.nw
 
     @property
     def ny(self) -> int:
@@ -355,6 +357,10 @@ class VariationalIntegrator:
         Steps per CasADi call.
     sym, mechanics:
         Reuse an existing :class:`~musclefinger.SymbolicModel` / :class:`DiscreteMechanics`.
+    wrench_frames:
+        Frames that external wrenches (:class:`~musclefinger.dynamics.wrenches.
+        ExternalWrenchSchedule`) may act on in :meth:`run` (their generalised force is part
+        of the step function, so the frames are fixed here).
     """
 
     def __init__(self, model, muscles: MuscleSet | None, dt_s: float, *,
@@ -362,7 +368,8 @@ class VariationalIntegrator:
                  tol: float = 1e-9, max_iter: int = 50, del_iterations: int = 3,
                  muscle_iterations: int = 5, compile: bool | str = "auto",
                  chunk: int = 2000, compile_threshold: int = 50000, sym=None,
-                 mechanics: DiscreteMechanics | None = None) -> None:
+                 mechanics: DiscreteMechanics | None = None,
+                 wrench_frames: Sequence[str] = ()) -> None:
         positive_number(dt_s, "dt_s", unit="s")
         positive_number(tol, "tol")
         if compile not in (True, False, "auto") or not isinstance(compile, (bool, str)):
@@ -409,8 +416,12 @@ class VariationalIntegrator:
         self.tau_scale_nm = generalized_force_scale(model, muscles)
         self.p_scale = momentum_scale(self.h, self.tau_scale_nm)
         self._tip_frame = model.fingertip_frame or None
+        self.wrench_frames = tuple(wrench_frames)
+        for frame in self.wrench_frames:
+            model.frame_id(frame)  # UnknownNameError with a suggestion
         self.layout = _Layout(nq, nv, nm, 3 if self._tip_frame else 0,
-                              3 if self.dm.angular_momentum is not None else 0)
+                              3 if self.dm.angular_momentum is not None else 0,
+                              len(self.wrench_frames))
         self._build()
         self._chunks: dict[tuple[int, bool], ca.Function] = {}
         self._compiled_step: ca.Function | None = None
@@ -581,7 +592,11 @@ class VariationalIntegrator:
         d1, d2, qm, _ = dm.increment_sx(q0, u, h)
         q1 = sym.integrate_sx(q0, u)
         l1, f1, q_f1 = dm.muscle_state_sx(q1, dl1)
-        q_f1 = q_f1 + A[self.nm:]  # the generalised force at n+1: muscles and joint torques
+        # the generalised force at n+1: muscles, joint torques and wrenches on frames
+        q_f1 = q_f1 + A[self.nm:self.nm + self.nv]
+        for k, frame in enumerate(self.wrench_frames):
+            w = A[self.nm + self.nv + 6 * k:self.nm + self.nv + 6 * (k + 1)]
+            q_f1 = q_f1 + wrench_generalized_force_sx(self.sym, q1, frame, w)
         p1 = d2 + 0.5 * h * q_f1
         res = ca.vertcat((c + d1) / X[xs["s"]], self._force_balance(l1, dl1, v1, A),
                          self._trapezoid(dl0, dl1, v0, v1))
@@ -656,12 +671,14 @@ class VariationalIntegrator:
     # ----------------------------------------------------------------------------------
     def initial_state(self, q0: np.ndarray, act0: np.ndarray, v0: np.ndarray | None = None,
                       dl_cc0_m: np.ndarray | None = None, tau0_nm: np.ndarray | None = None,
-                      p_scale: float | None = None) -> np.ndarray:
+                      p_scale: float | None = None,
+                      wrench0: np.ndarray | None = None) -> np.ndarray:
         """Carried state X at t = 0.
 
         ``p(0) = M(q0) v0`` (v0 = 0 by default: at rest), the CC states isometric at q0
         and act0 unless given, ``tau0_nm`` the joint torques at t = 0 (default 0),
-        ``p_scale`` the momentum scale of the DEL residual (default the integrator's).
+        ``p_scale`` the momentum scale of the DEL residual (default the integrator's),
+        ``wrench0`` (n_frames, 6) the wrenches on :attr:`wrench_frames` at t = 0.
         """
         q0 = finite_array(q0, "q0", (self.nq,), what=f"nq = {self.nq}")
         q0 = check_unit_quaternions(self.model.pin, q0, "q0")
@@ -686,6 +703,9 @@ class VariationalIntegrator:
             dl = finite_array(dl_cc0_m, "dl_cc0_m", (self.nm,), unit="m",
                               what=f"one CC elongation per muscle ({self.nm})")
         tau0 = np.zeros(self.nv) if tau0_nm is None else np.asarray(tau0_nm, float).reshape(-1)
+        if wrench0 is not None:
+            for frame, w in zip(self.wrench_frames, np.asarray(wrench0, float), strict=True):
+                tau0 = tau0 + wrench_generalized_force(self.model, q0, frame, w)
         q_f = np.asarray(self.dm.generalized_force(q0, dl)).reshape(-1) + tau0
         xs = self.layout.x_slices()
         X = np.zeros(self.layout.nx)
@@ -712,7 +732,8 @@ class VariationalIntegrator:
 
     def run(self, schedule: ActivationSchedule | None = None, t_end_s: float | None = None, *,
             q0=None, v0=None, dl_cc0_m=None, joint_torques: JointTorqueSchedule | None = None,
-            progress: Callable[[float, float], None] | None = None) -> Trajectory:
+            wrenches=None, progress: Callable[[float, float], None] | None = None
+            ) -> Trajectory:
         """Integrate from t = 0 to t_end (N = t_end/h steps) and return the trajectory.
 
         Parameters
@@ -730,6 +751,10 @@ class VariationalIntegrator:
             A :class:`~musclefinger.dynamics.schedules.JointTorqueSchedule` of generalised
             forces (nv) [N m or N], applied as the trapezoidal discrete forces
             ``f-_n = f+_n = h/2 tau(t_n)`` beside the muscles' ``h/2 Q_n``.
+        wrenches:
+            :class:`~musclefinger.dynamics.wrenches.ExternalWrenchSchedule` (one or a
+            sequence) on frames declared in ``wrench_frames``; the same trapezoidal
+            convention with ``tau = J(q_n)^T w(t_n)``.
         progress:
             Optional ``progress(t_done_s, t_end_s)``.
 
@@ -750,10 +775,13 @@ class VariationalIntegrator:
         t = self.h * np.arange(n_steps + 1)
         acts = activation_on_grid(schedule, self.nm, t)
         taus = torques_on_grid(joint_torques, self.nv, t)
+        wr = self._wrenches_on_grid(wrenches, t)
         q0 = self.model.neutral() if q0 is None else q0
-        X0 = self.initial_state(q0, acts[0], v0, dl_cc0_m, taus[0])
+        X0 = self.initial_state(q0, acts[0], v0, dl_cc0_m, taus[0],
+                                wrench0=wr[0].reshape(-1, 6) if wr.size else None)
         xs0 = self.layout.x_slices()
-        X0[xs0["s"]] = momentum_scale(self.h, self.tau_scale_nm, taus, X0[xs0["p"]])
+        X0[xs0["s"]] = momentum_scale(self.h, self.tau_scale_nm + self._wrench_scale(wr),
+                                      taus, X0[xs0["p"]])
 
         wall = time.perf_counter()
         compiled = self.uses_compiled(n_steps)
@@ -771,7 +799,7 @@ class VariationalIntegrator:
         # trajectory keeps are copied out, so memory grows with the stored trajectory only
         size = min(self.chunk, n_steps)
         xbuf, ybuf = np.empty((size, lay.nx)), np.empty((size, lay.ny))
-        ins = np.ascontiguousarray(np.hstack([acts, taus]))
+        ins = np.ascontiguousarray(np.hstack([acts, taus, wr]))
         X = X0.copy()
         done = 0
         next_report = 0
@@ -810,6 +838,31 @@ class VariationalIntegrator:
         if joint_torques is not None:
             traj.info["joint_torques"] = joint_torques.describe()
         return traj
+
+    def _wrenches_on_grid(self, wrenches, t: np.ndarray) -> np.ndarray:
+        """The wrenches on :attr:`wrench_frames` at the times ``t``: (len(t), 6 n_frames)."""
+        out = np.zeros((t.size, 6 * len(self.wrench_frames)))
+        for w in check_wrenches(self.model, wrenches):
+            if w.frame not in self.wrench_frames:
+                raise ParameterError(
+                    "a wrench acts on a frame the integrator was not built for",
+                    field="wrenches", value=w.frame,
+                    valid=f"one of wrench_frames = {self.wrench_frames!r} (declare it: "
+                    "VariationalIntegrator(..., wrench_frames=(...)))")
+            k = self.wrench_frames.index(w.frame)
+            out[:, 6 * k:6 * (k + 1)] += w(t)
+        return out
+
+    def _wrench_scale(self, wr: np.ndarray) -> float:
+        """Largest generalised force of the wrenches at the neutral pose, over the run [N m]."""
+        if not wr.size:
+            return 0.0
+        q = self.model.neutral()
+        jac = [pin.computeFrameJacobian(self.model.pin, self.model.pin.createData(), q,
+                                        self.model.frame_id(f), pin.LOCAL_WORLD_ALIGNED)
+               for f in self.wrench_frames]
+        peak = np.abs(wr).max(axis=0).reshape(-1, 6)
+        return float(sum(np.abs(j.T) @ w for j, w in zip(jac, peak, strict=True)).max())
 
     @staticmethod
     def _residuals(ys: np.ndarray) -> np.ndarray:
@@ -896,10 +949,11 @@ def simulate_variational(model, muscles: MuscleSet | None = None,
                          schedule: ActivationSchedule | None = None, *,
                          t_end_s: float, dt_s: float = 1e-4, q0=None, v0=None, dl_cc0_m=None,
                          gravity=None, joint_torques: JointTorqueSchedule | None = None,
-                         smooth: bool = False, compile: bool | str = "auto",
+                         wrenches=None, smooth: bool = False, compile: bool | str = "auto",
                          progress=None, tol: float = 1e-9) -> Trajectory:
     """Simulate with the variational integrator (see :class:`VariationalIntegrator`)."""
+    frames = tuple(dict.fromkeys(w.frame for w in check_wrenches(model, wrenches)))
     vi = VariationalIntegrator(model, muscles, dt_s, gravity=gravity, smooth=smooth,
-                               compile=compile, tol=tol)
+                               compile=compile, tol=tol, wrench_frames=frames)
     return vi.run(schedule, t_end_s, q0=q0, v0=v0, dl_cc0_m=dl_cc0_m,
-                  joint_torques=joint_torques, progress=progress)
+                  joint_torques=joint_torques, wrenches=wrenches, progress=progress)
