@@ -40,6 +40,8 @@ __all__ = [
     "check_mass_matrix",
     "tuple_of",
     "piecewise_linear",
+    "positive_int",
+    "boolean",
 ]
 
 #: Relative tolerance of "t_end is a whole number of steps".
@@ -114,6 +116,22 @@ def finite_array(value: Any, field: str, shape: Sequence[int | None], *, unit: s
 def _short(value: Any) -> str:
     s = repr(value)
     return s if len(s) <= 80 else s[:77] + "..."
+
+
+def positive_int(value: Any, field: str) -> int:
+    """``value`` as an int >= 1; ParameterError for strings, floats, booleans, <= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParameterError(f"{field} must be a whole number >= 1", field=field,
+                             value=value, valid="an int >= 1")
+    return int(value)
+
+
+def boolean(value: Any, field: str) -> bool:
+    """``value`` if it is True or False (a truthy string such as ``"no"`` is refused)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{field} must be True or False", field=field, value=value,
+                             valid="True or False")
+    return bool(value)
 
 
 def tuple_of(value: Any, kind: type, field: str, valid: str) -> tuple:

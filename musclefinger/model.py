@@ -578,6 +578,14 @@ def load_model(
             "invalid fuse_ball_joints", field="fuse_ball_joints", value=fuse_ball_joints,
             valid="True, False or 'require'",
         )
+    from .checks import boolean
+
+    boolean(free_flyer, "free_flyer")
+    boolean(check_inertia, "check_inertia")
+    if not isinstance(path_or_name, (str, os.PathLike)):
+        raise ModelFileError("a model is a URDF path or a model name", field="path_or_name",
+                             value=type(path_or_name).__name__,
+                             valid="a str or path: a .urdf file, finger, arm, a robot name")
     path, bundled = _resolve(path_or_name)
     xml = _read_urdf(path, bool(check_inertia))
     try:

@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from musclefinger.checks import check_output_dir
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
 from musclefinger.errors import MuscleFingerError, ParameterError
@@ -381,6 +382,7 @@ def main(argv: list[str] | None = None) -> dict:
     t_end = args.t_end if args.t_end is not None else (0.2 if args.quick else 1.0)
     ref_dt = args.ref_dt if args.ref_dt is not None else (1e-5 if args.quick else 1e-6)
     try:
+        check_output_dir(args.out)  # a file or an unwritable folder: before any run
         setup = prepare(dt, t_end, ref_dt,
                         integrators=tuple(x.strip() for x in args.integrators.split(",")
                                           if x.strip()),

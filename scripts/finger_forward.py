@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from musclefinger.checks import check_output_dir
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import MuscleFingerError, ParameterError
 from musclefinger.experiments import (
@@ -233,6 +234,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     try:
+        check_output_dir(args.out)  # a file or an unwritable folder: before any run
         setup = prepare(args.dt, args.t_end,
                         integrators=tuple(x.strip() for x in args.integrators.split(",")
                                           if x.strip()),

@@ -110,6 +110,14 @@ def npz_bytes(**arrays) -> bytes:
     return buf.getvalue()
 
 
+def altered(ctx, name: str, **changes) -> Path:
+    """The valid trajectory.npz with some arrays replaced."""
+    with np.load(io.BytesIO(ctx.traj_bytes)) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.update(changes)
+    return write_bytes(ctx, name, npz_bytes(**arrays))
+
+
 def huge_member(ctx) -> Path:
     """A zip whose member declares shape (10**12,) float64 but holds 16 bytes."""
     header = io.BytesIO()
@@ -235,6 +243,14 @@ CASES = [
      errors.UnknownNameError, ["tipp", "fingertip"]),
     ("fuse-option", lambda ctx: mf.load_model("finger", fuse_ball_joints="yes"),
      errors.ModelError, ["fuse_ball_joints", "'yes'"]),
+    ("model-free-flyer-string", lambda ctx: mf.load_model("finger", free_flyer="no"), PE,
+     ["free_flyer", "'no'"]),
+    ("model-path-number", lambda ctx: mf.load_model(3), errors.ModelFileError,
+     ["path_or_name", "int"]),
+    ("muscle-set-string", lambda ctx: MuscleSet(ctx.finger, "MFDP"), errors.MusclePathError,
+     ["muscles", "str", "Muscle"]),
+    ("muscle-file-number", lambda ctx: load_muscles(ctx.finger, 5), MFE,
+     ["path_or_bundled_name", "int"]),
     ("gravity-shape", lambda ctx: ctx.finger.with_gravity([0, -9.81]), PE,
      ["gravity", "shape (2,)"]),
     ("gravity-nan", lambda ctx: ctx.finger.with_gravity([0, 0, np.nan]), PE,
@@ -297,6 +313,14 @@ CASES = [
     ("npz-pickle", lambda ctx: load_npz(pickled(ctx)), RE, ["pickle", "t_s"]),
     ("npz-missing-arrays", lambda ctx: Trajectory.load(write_bytes(
         ctx, "few.npz", npz_bytes(t_s=np.zeros(2)))), RE, ["few.npz", "q"]),
+    ("npz-times-decreasing", lambda ctx: Trajectory.load(altered(
+        ctx, "rev.npz", t_s=np.array([1e-4, 0.0]))), RE, ["rev.npz", "t_s", "increasing"]),
+    ("npz-times-text", lambda ctx: Trajectory.load(altered(
+        ctx, "txt.npz", t_s=np.array(["a", "b"]))), RE, ["txt.npz", "t_s"]),
+    ("npz-rows-mismatch", lambda ctx: Trajectory.load(altered(
+        ctx, "rows.npz", q=np.zeros((3, 6)))), RE, ["rows.npz", "field: q", "shape (3, 6)"]),
+    ("npz-q-nan", lambda ctx: Trajectory.load(altered(
+        ctx, "nan.npz", v=np.full((2, 5), np.nan))), RE, ["nan.npz", "field: v"]),
     ("npz-missing-file", lambda ctx: Trajectory.load(ctx.tmp / "nothing.npz"), RE,
      ["nothing.npz", "not found"]),
     ("json-list", lambda ctx: load_json(write_bytes(ctx, "s.json", b"[1, 2]")), RE,
@@ -421,6 +445,17 @@ CASES = [
                                                         compile="no"), PE, ["compile", "'no'"]),
     ("vi-compile-int", lambda ctx: VariationalIntegrator(ctx.finger, ctx.muscles, 1e-4,
                                                          compile=2), PE, ["compile", "2"]),
+    ("vi-chunk-string", lambda ctx: VariationalIntegrator(ctx.finger, ctx.muscles, 1e-4,
+                                                          chunk="100"), PE, ["chunk", "'100'"]),
+    ("vi-del-iterations-float", lambda ctx: VariationalIntegrator(
+        ctx.finger, ctx.muscles, 1e-4, del_iterations=2.5), PE, ["del_iterations", "2.5"]),
+    ("vi-max-iter-zero", lambda ctx: VariationalIntegrator(ctx.finger, ctx.muscles, 1e-4,
+                                                           max_iter=0), PE, ["max_iter", "0"]),
+    ("vi-smooth-string", lambda ctx: VariationalIntegrator(ctx.finger, ctx.muscles, 1e-4,
+                                                           smooth="no"), PE, ["smooth", "'no'"]),
+    ("vi-wrench-frame", lambda ctx: VariationalIntegrator(
+        ctx.finger, ctx.muscles, 1e-4, wrench_frames=("fingertp",)), errors.UnknownNameError,
+     ["fingertp", "did you mean 'fingertip'"]),
     ("vi-muscles-type", lambda ctx: VariationalIntegrator(ctx.finger, "finger", 1e-4), PE,
      ["muscles", "str"]),
     ("vi-muscles-other-model", lambda ctx: VariationalIntegrator(ctx.arm, ctx.muscles, 1e-4),

@@ -157,6 +157,14 @@ def test_scripts_reject_bad_steps(capsys, tmp_path):
         finger.main(["--dt", "-1", "--out", str(tmp_path / "never")])
     assert exc.value.code == 2
     assert not (tmp_path / "never").exists()
+    capsys.readouterr()
+    (tmp_path / "a-file").write_text("x")
+    for script in (arm, finger):  # --out a file: refused before any simulation
+        with pytest.raises(SystemExit) as exc:
+            script.main(["--quick", "--out", str(tmp_path / "a-file")])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "a-file" in err and "not a folder" in err and err.count("\n") == 1
 
 
 # --------------------------------------------------------------------------------------

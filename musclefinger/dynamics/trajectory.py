@@ -261,6 +261,32 @@ class Trajectory:
         return atomic_save_npz(Path(path), meta=meta, dt_s=np.array(self.dt_s),
                                converged=np.array(self.converged), **self.arrays())
 
+    @staticmethod
+    def _check_loaded(kw: dict, path: Path) -> None:
+        """Node times finite and increasing, every node array one row per node, numeric."""
+        t = kw["t_s"]
+        if t.ndim != 1 or t.size < 1 or not np.issubdtype(t.dtype, np.number) \
+                or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ResultError("the node times of the trajectory file are not finite and "
+                              "strictly increasing", file=path, field="t_s",
+                              value=f"shape {t.shape}, dtype {t.dtype}",
+                              valid="a 1-D array of increasing times [s]")
+        for key, arr in kw.items():
+            if key in ("t_s", "balance_point_m"):
+                continue
+            if arr.ndim < 1 or arr.shape[0] != t.size or not np.issubdtype(arr.dtype,
+                                                                          np.number):
+                raise ResultError("an array of the trajectory file does not hold one row "
+                                  "per node", file=path, field=key,
+                                  value=f"shape {arr.shape}, dtype {arr.dtype}",
+                                  valid=f"{t.size} rows of numbers (the node times t_s)")
+        for key in ("q", "v"):
+            if kw[key].ndim != 2 or not np.all(np.isfinite(kw[key])):
+                raise ResultError("the trajectory file holds non-finite or malformed "
+                                  "configurations/velocities", file=path, field=key,
+                                  value=f"shape {kw[key].shape}",
+                                  valid="finite numbers, one row per node")
+
     @classmethod
     def load(cls, path: Path) -> Trajectory:
         """Read a ``trajectory.npz`` written by :meth:`save`."""
@@ -279,6 +305,7 @@ class Trajectory:
         meta = [str(x) for x in z["meta"]]
         if len(meta) < 3:
             raise ResultError("trajectory file has a malformed 'meta' entry", file=path)
+        cls._check_loaded(kw, path)
         return cls(model=meta[0], integrator=meta[1], message=meta[2],
                    muscle_names=tuple(str(x) for x in z.get("muscle_names", [])),
                    dt_s=float(z.get("dt_s", np.nan)),

@@ -7,9 +7,13 @@ the momentum of the step before,
 
 for the increment u (the nodal reparametrisation, eq. 11-12), and the muscle equations at
 node n+1: force balance (13) and the trapezoidal rule (22) for every muscle. Then
-``p(n+1) = D2 L_d(q(n), q(n+1)) + h/2 Q(q(n+1), dl_CC(n+1))``. The start is at rest
-(p(0) = M v(0) = 0 by default) with the CC states in isometric equilibrium at the starting
-posture and activation (:meth:`MuscleSet.isometric_states`).
+``p(n+1) = D2 L_d(q(n), q(n+1)) + h/2 Q(q(n+1), dl_CC(n+1))``. Q is the total generalised
+force at a node: the muscles', plus joint torques tau(t_n)
+(:class:`~musclefinger.dynamics.schedules.JointTorqueSchedule`) and the wrenches on frames
+``J(q_n)^T w(t_n)`` (:class:`~musclefinger.dynamics.wrenches.ExternalWrenchSchedule`),
+all as the trapezoidal discrete forces ``f-_n = f+_n = h/2 Q_n``. The start is
+``p(0) = M(q0) v0`` (at rest by default) with the CC states in isometric equilibrium at
+the starting posture and activation (:meth:`MuscleSet.isometric_states`).
 
 Structure exploited
 -------------------
@@ -35,8 +39,10 @@ solves in sequence, not one coupled solve:
 Acceptance
 ----------
 The iterations are not trusted: every step returns the largest scaled residual of all its
-equations at the returned point (DEL scaled by ``h tau_scale``, force balance by F_im,
-trapezoid by |v_max|). A step above ``tol`` is redone by a deeper iteration (exact Newton
+equations at the returned point (DEL scaled by the run's momentum scale
+:func:`~musclefinger.dynamics.scales.momentum_scale`, the larger of ``h`` times the force
+scale of gravity, muscles and applied forces and the initial momentum; force balance by
+F_im, trapezoid by |v_max|). A step above ``tol`` is redone by a deeper iteration (exact Newton
 Jacobian, more iterations), then by CasADi's iterating Newton rootfinder on the coupled
 system; if that fails too, :class:`~musclefinger.errors.ConvergenceError` names the step,
 time and residual and carries the trajectory up to the step before (``exc.trajectory``).
@@ -78,9 +84,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..checks import (
+    boolean,
     check_mass_matrix,
     check_unit_quaternions,
     finite_array,
+    positive_int,
     positive_number,
     time_grid,
 )
@@ -372,6 +380,7 @@ class VariationalIntegrator:
                  wrench_frames: Sequence[str] = ()) -> None:
         positive_number(dt_s, "dt_s", unit="s")
         positive_number(tol, "tol")
+        boolean(smooth, "smooth")
         if compile not in (True, False, "auto") or not isinstance(compile, (bool, str)):
             raise ParameterError("compile must be True, False or 'auto'", field="compile",
                                  value=compile, valid="True, False, 'auto'")
@@ -398,12 +407,12 @@ class VariationalIntegrator:
         self.h = float(dt_s)
         self.tol = float(tol)
         self.compile = compile
-        self.chunk = max(1, int(chunk))
-        self.compile_threshold = int(compile_threshold)
+        self.chunk = positive_int(chunk, "chunk")
+        self.compile_threshold = positive_int(compile_threshold, "compile_threshold")
         self.sym = sym or SymbolicModel(model.pin)
-        self.del_iterations = max(1, int(del_iterations))
-        self.muscle_iterations = max(1, int(muscle_iterations))
-        self.max_iter = int(max_iter)
+        self.del_iterations = positive_int(del_iterations, "del_iterations")
+        self.muscle_iterations = positive_int(muscle_iterations, "muscle_iterations")
+        self.max_iter = positive_int(max_iter, "max_iter")
         self.dm = mechanics or DiscreteMechanics(self.sym, muscles, smooth=smooth)
         self.smooth = self.dm.smooth  # a given DiscreteMechanics brings its own curves
         nq, nv, nm = self.dm.sizes.nq, self.dm.sizes.nv, self.dm.sizes.nm

@@ -240,6 +240,11 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
                 valid=f"a file named {model.source.stem if model.source else '<model>'}"
                 "_muscles.toml beside the URDF, or an explicit path",
             )
+    elif not isinstance(path_or_bundled_name, (str, os.PathLike)):
+        raise MuscleFileError("a muscle set is a file path or a bundled name",
+                              field="path_or_bundled_name",
+                              value=type(path_or_bundled_name).__name__,
+                              valid="a .toml path, " + ", ".join(BUNDLED) + " or None")
     elif os.fspath(path_or_bundled_name) in BUNDLED:
         path = bundled_path(os.fspath(path_or_bundled_name), "_muscles.toml")
     else:

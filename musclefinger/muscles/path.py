@@ -296,6 +296,13 @@ class Muscle:
         object.__setattr__(self, "tendon_length_m", t)
 
 
+def _iterable(value) -> tuple:
+    try:
+        return tuple(value)
+    except TypeError:
+        return (None,)
+
+
 class MuscleSet:
     """Muscles bound to a model: numeric (Pinocchio) and symbolic (CasADi) evaluation.
 
@@ -313,6 +320,11 @@ class MuscleSet:
 
     def __init__(self, model: Model, muscles: Sequence[Muscle]) -> None:
         self.model = model
+        if isinstance(muscles, (str, bytes)) or not all(
+                isinstance(m, Muscle) for m in _iterable(muscles)):
+            raise MusclePathError("muscles must be a sequence of Muscle objects",
+                                  field="muscles", value=type(muscles).__name__,
+                                  valid="[Muscle(...), ...] (or load_muscles(model, file))")
         self.muscles: tuple[Muscle, ...] = tuple(muscles)
         names = [m.name for m in self.muscles]
         dup = {n for n in names if names.count(n) > 1}
