@@ -34,13 +34,16 @@ def _info_parser(sub: argparse._SubParsersAction) -> Command:
                    help="a muscle-set file (bundled models use their own by default)")
     p.add_argument("--no-fuse", action="store_true", help="do not fuse ball-joint triples")
     p.add_argument("--free-flyer", action="store_true", help="add a free-flyer root joint")
+    p.add_argument("--no-check-inertia", action="store_true",
+                   help="accept link inertias that are not positive semi-definite (warning)")
     return _info
 
 
 def _info(args: argparse.Namespace) -> int:
     from .model import load_model
 
-    model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer)
+    model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer,
+                       check_inertia=not args.no_check_inertia)
     info = model.summary()
     muscles = _muscle_summary(model, args.muscles)
     if muscles is not None:

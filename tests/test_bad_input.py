@@ -549,6 +549,18 @@ def test_valid_inputs_of_the_templates_load(shared, tmp_path):
     assert time_grid(1e-4, 3e-4) == 3 and time_grid(0.1, 0.3) == 3
 
 
+def test_info_accepts_an_indefinite_inertia_on_request(tmp_path):
+    path = tmp_path / "m.urdf"
+    path.write_text(URDF.format(**{**GOOD, "ixy": "0.5"}))
+    refused = cli("info", str(path), cwd=tmp_path)
+    assert refused.returncode == 2 and "positive semi-definite" in refused.stderr
+    assert "check_inertia=False" in refused.stderr
+    accepted = cli("info", str(path), "--no-check-inertia", "--json", cwd=tmp_path)
+    assert accepted.returncode == 0, accepted.stderr
+    assert "positive semi-definite" in accepted.stderr  # the warning
+    assert json.loads(accepted.stdout)["nv"] == 1
+
+
 def test_info_json_is_strict_json():
     """``info --json`` never prints Infinity or NaN (invalid JSON)."""
     proc = cli("info", "finger", "--json", cwd=Path.cwd())

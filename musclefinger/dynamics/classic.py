@@ -562,7 +562,7 @@ def _grid(t_end_s: Any, dt_s: Any) -> tuple[float, float, int]:
     return float(t_end_s), float(dt_s), n
 
 
-def _check_q0(model: Model, q0: Any, rate: ConfigurationRate) -> np.ndarray:
+def _check_q0(model: Model, q0: Any) -> np.ndarray:
     if q0 is None:
         return model.neutral()
     q = finite_array(q0, "q0", (model.nq,), what=f"nq = {model.nq} (model {model.name!r})")
@@ -842,7 +842,7 @@ def simulate_classic(
         schedule = ActivationSchedule.constant([], ())
     ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval,
                      joint_torques=joint_torques, wrenches=wrenches)
-    q_init = _check_q0(model, q0, ode.rate)
+    q_init = _check_q0(model, q0)
     mass = pin.crba(model.pin, model.pin.createData(), q_init)
     check_mass_matrix(model.pin, q_init, np.triu(mass) + np.triu(mass, 1).T)
     vel0 = None if v0 is None else finite_array(v0, "v0", (model.nv,), unit="rad/s or m/s",
