@@ -6,19 +6,37 @@ The data flow runs one way: :mod:`.model` (URDF -> Pinocchio, ball-joint fusion)
 :mod:`.ocp` (DMOCC problems) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
 """
 
-from . import errors
-from .dynamics import (
+import warnings as _warnings
+
+from . import checks, errors
+
+# before anything imports Pinocchio's or CasADi's API: a version known not to work is a
+# clear MissingDependencyError here, not an AttributeError deep inside (E402 below)
+for _note in checks.check_dependency_versions():
+    _warnings.warn(_note, RuntimeWarning, stacklevel=2)
+from .dynamics import (  # noqa: E402
     ActivationSchedule,
     DiscreteMechanics,
+    ExternalWrenchSchedule,
+    JointTorqueSchedule,
     Trajectory,
     VariationalIntegrator,
     balance,
+    generalized_force_scale,
     simulate_classic,
     simulate_variational,
 )
-from .model import FusedBallJoint, Model, load_model
-from .muscles import HillParameters, Muscle, MuscleSet, PathPoint, WrapCylinder, load_muscles
-from .ocp import (
+from .errors import ConvergenceError  # noqa: E402
+from .model import FusedBallJoint, Model, load_model  # noqa: E402
+from .muscles import (  # noqa: E402
+    HillParameters,
+    Muscle,
+    MuscleSet,
+    PathPoint,
+    WrapCylinder,
+    load_muscles,
+)
+from .ocp import (  # noqa: E402
     DMOCC,
     FinalConfiguration,
     FinalRest,
@@ -41,7 +59,7 @@ from .ocp import (
     solve_grasp,
     solve_problem,
 )
-from .symbolic import SymbolicModel
+from .symbolic import SymbolicModel  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -53,5 +71,6 @@ __all__ = [
     "solve_grasp", "Problem", "Horizon", "Start", "TorqueActuator", "FrameTarget",
     "FinalConfiguration", "FinalRest", "JointBounds", "FramePathBounds", "MuscleOptions",
     "Guess", "SolverOptions", "Solution", "load_problem", "solve_problem", "run_problem",
-    "__version__",
+    "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
+    "ConvergenceError", "ExternalWrenchSchedule",
 ]

@@ -1,4 +1,4 @@
-"""The ``musclefinger`` command line: ``info``, ``simulate``, ``solve``, ``view``.
+"""The ``musclefinger`` command line: ``info``, ``simulate``, ``solve``, ``view``, ``export``.
 
 Each sub-command is a module of :mod:`musclefinger.commands`.
 
@@ -21,7 +21,7 @@ __all__ = ["main", "build_parser"]
 Command = Callable[[argparse.Namespace], int]
 
 #: Modules defining the sub-commands, each with ``add_parser(subparsers) -> runner``.
-_SUBCOMMAND_MODULES = ("info", "simulate", "solve", "problem", "view")
+_SUBCOMMAND_MODULES = ("info", "simulate", "solve", "problem", "view", "export")
 
 
 # --------------------------------------------------------------------------------------

@@ -25,19 +25,24 @@ def add_parser(sub: argparse._SubParsersAction) -> Command:
                    help="a muscle-set file (bundled models use their own by default)")
     p.add_argument("--no-fuse", action="store_true", help="do not fuse ball-joint triples")
     p.add_argument("--free-flyer", action="store_true", help="add a free-flyer root joint")
+    p.add_argument("--no-check-inertia", action="store_true",
+                   help="accept link inertias that are not positive semi-definite (warning)")
     return _run
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..model import load_model
 
-    model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer)
+    model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer,
+                       check_inertia=not args.no_check_inertia)
     info = model.summary()
     muscles = _muscle_summary(model, args.muscles)
     if muscles is not None:
         info["muscles"] = muscles
-    if args.json:
-        print(json.dumps(info, indent=2))
+    if args.json:  # strict JSON: a non-finite number is written as null, never Infinity
+        from ..results import to_jsonable
+
+        print(json.dumps(to_jsonable(info), indent=2, allow_nan=False))
         return 0
     print(f"model {info['name']}  ({info['source']})")
     print(f"  nq = {info['nq']}, nv = {info['nv']}, mass = {info['mass_kg']:.6g} kg")

@@ -9,11 +9,17 @@ Balance bookkeeping at every node n (SI units):
 * ``energy_j[n] = T + V`` [J]; ``work_j[n]``: cumulative work of the muscle forces on
   the skeleton since t0 [J]. The energy balance of eq. (3) per step is
   ``(E[n+1] - E[n]) - (W[n+1] - W[n])``.
-* ``angular_momentum[n]``: angular momentum of the moving bodies about the balance point
-  (the centre of the spherical joint at the base), world frame [N m s];
-  ``angular_impulse[n]``: cumulative impulse of the moments of gravity and of the muscle
-  forces about that point [N m s]. The balance of eq. (4)/(23) per step is
-  ``(L[n+1] - L[n]) - (I[n+1] - I[n])``.
+* ``angular_momentum[n]``: angular momentum about the balance point (the centre of the
+  first spherical joint attached to the fixed base, e.g. the finger's MCP) of the bodies
+  that joint carries (its subtree), world frame [N m s]. It is the whole moving body's
+  only when every moving body hangs on that joint (the bundled finger and arm); it is
+  None for models without such a joint (a free-floating root, revolute-only chains).
+  ``angular_impulse[n]``: cumulative impulse of the moments of gravity and of the applied
+  forces (muscles, joint torques) about that point [N m s]. The balance of eq. (4)/(23)
+  per step is ``(L[n+1] - L[n]) - (I[n+1] - I[n])``.
+* Whole-body momenta (linear; angular about any fixed point or about the centre of mass)
+  for any model, fixed or free-floating: :meth:`Trajectory.momenta`
+  (:mod:`musclefinger.dynamics.momentum`).
 """
 
 from __future__ import annotations
@@ -60,8 +66,8 @@ class ActivationSchedule:
     @classmethod
     def constant(cls, levels: Any, params: Any) -> ActivationSchedule:
         """Constant activation per muscle (``levels`` in [A0, 1])."""
-        params = tuple(params)
-        lv = np.broadcast_to(np.asarray(levels, dtype=float), (len(params),)).copy()
+        params = cls._params(params)
+        lv = cls._per_muscle(levels, params, "levels")
         cls._check(lv, params, "constant levels")
         return cls("constant", tuple(float(x) for x in lv), (), params)
 
@@ -69,20 +75,53 @@ class ActivationSchedule:
     def step_response(cls, stimulated: Any, params: Any) -> ActivationSchedule:
         """Eq. (14): stimulated muscles follow ``A = S - exp(-t/tau)`` (at least A0) from
         t = 0; the others stay at A0."""
-        params = tuple(params)
-        st = np.broadcast_to(np.asarray(stimulated, dtype=bool), (len(params),))
+        params = cls._params(params)
+        if isinstance(stimulated, str) or not all(
+                isinstance(x, (bool, np.bool_)) for x in np.atleast_1d(
+                    np.asarray(stimulated, dtype=object)).reshape(-1)):
+            raise ParameterError("stimulated must be True/False per muscle",
+                                 field="stimulated", value=stimulated,
+                                 valid=f"one bool or {len(params)} bools")
+        st = cls._per_muscle(stimulated, params, "stimulated").astype(bool)
         return cls("step", (), tuple(bool(x) for x in st), params)
 
     @classmethod
     def sampled(cls, t_s: Any, values: Any, params: Any) -> ActivationSchedule:
         """Piecewise-linear activation through node values (shape (n_nodes, n_muscles))."""
-        params = tuple(params)
-        t = np.asarray(t_s, dtype=float).reshape(-1)
-        a = np.asarray(values, dtype=float).reshape(t.size, len(params))
+        from ..checks import finite_array
+
+        params = cls._params(params)
+        t = finite_array(t_s, "t_s", (None,), unit="s")
         if t.size < 1 or np.any(np.diff(t) <= 0):
-            raise ParameterError("sample times must increase", field="t_s", value=t.size)
+            raise ParameterError("sample times must increase", field="t_s", value=t.size,
+                                 valid="at least one time, strictly increasing [s]")
+        if len(params) == 1 and np.ndim(values) == 1:
+            values = np.asarray(values)[:, None]
+        a = finite_array(values, "values", (t.size, len(params)),
+                         what="one row per sample time, one column per muscle:")
         cls._check(a, params, "samples")
         return cls("sampled", (), (), params, t.copy(), a.copy())
+
+    @staticmethod
+    def _params(params: Any) -> tuple[HillParameters, ...]:
+        from ..checks import tuple_of
+
+        return tuple_of(params, HillParameters, "params",
+                        "muscles.hill (a tuple of the muscles' HillParameters)")
+
+    @staticmethod
+    def _per_muscle(values: Any, params: tuple, field_name: str) -> np.ndarray:
+        """One value per muscle (a scalar is broadcast); ParameterError otherwise."""
+        try:
+            arr = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{field_name} must be numbers", field=field_name,
+                                 value=values, valid=f"one number or {len(params)}") from exc
+        if arr.ndim > 1 or (arr.ndim == 1 and arr.size != len(params)):
+            raise ParameterError(f"{field_name} must hold one value per muscle",
+                                 field=field_name, value=f"shape {arr.shape}",
+                                 valid=f"one value or {len(params)} (the muscles)")
+        return np.broadcast_to(arr, (len(params),)).copy()
 
     @property
     def n_muscles(self) -> int:
@@ -149,8 +188,10 @@ class Trajectory:
     kinetic_j, potential_j, energy_j, work_j:
         T, V, E = T + V and the cumulative muscle work (N + 1) [J].
     angular_momentum, angular_impulse:
-        (N + 1, 3) [N m s] about ``balance_point_m``; None if the model has no spherical
-        joint on its fixed base.
+        (N + 1, 3) [N m s] about ``balance_point_m``: the angular momentum of the subtree
+        of the first spherical joint on the fixed base (not necessarily of the whole
+        body; see the module docstring and :meth:`momenta`) and the impulse of the moments
+        acting on it; None if the model has no spherical joint on its fixed base.
     residual:
         Per step, the largest scaled residual of the implicit solve (variational) or NaN.
     converged:
@@ -187,6 +228,22 @@ class Trajectory:
     def energy_j(self) -> np.ndarray:
         """Mechanical energy T + V at the nodes [J]."""
         return self.kinetic_j + self.potential_j
+
+    def momenta(self, model, point_m=None) -> dict[str, np.ndarray]:
+        """Whole-body momenta of the moving bodies of ``model`` at every node, world frame.
+
+        Returns ``linear_kg_m_s`` (N+1, 3), ``angular_about_point_nms`` (about the fixed
+        world point ``point_m``, default the origin), ``angular_about_com_nms`` (about the
+        centre of mass) and ``com_m`` (N+1, 3); see :mod:`musclefinger.dynamics.momentum`.
+        """
+        from .momentum import centre_of_mass, spatial_momentum
+
+        lin, ang = spatial_momentum(model, self.q, self.v)
+        com = centre_of_mass(model, self.q)
+        point = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float)
+        return {"linear_kg_m_s": lin,
+                "angular_about_point_nms": ang - np.cross(point, lin),
+                "angular_about_com_nms": ang - np.cross(com, lin), "com_m": com}
 
     @property
     def steps(self) -> int:
@@ -234,6 +291,32 @@ class Trajectory:
         return atomic_save_npz(Path(path), meta=meta, dt_s=np.array(self.dt_s),
                                converged=np.array(self.converged), **self.arrays())
 
+    @staticmethod
+    def _check_loaded(kw: dict, path: Path) -> None:
+        """Node times finite and increasing, every node array one row per node, numeric."""
+        t = kw["t_s"]
+        if t.ndim != 1 or t.size < 1 or not np.issubdtype(t.dtype, np.number) \
+                or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ResultError("the node times of the trajectory file are not finite and "
+                              "strictly increasing", file=path, field="t_s",
+                              value=f"shape {t.shape}, dtype {t.dtype}",
+                              valid="a 1-D array of increasing times [s]")
+        for key, arr in kw.items():
+            if key in ("t_s", "balance_point_m"):
+                continue
+            if arr.ndim < 1 or arr.shape[0] != t.size or not np.issubdtype(arr.dtype,
+                                                                          np.number):
+                raise ResultError("an array of the trajectory file does not hold one row "
+                                  "per node", file=path, field=key,
+                                  value=f"shape {arr.shape}, dtype {arr.dtype}",
+                                  valid=f"{t.size} rows of numbers (the node times t_s)")
+        for key in ("q", "v"):
+            if kw[key].ndim != 2 or not np.all(np.isfinite(kw[key])):
+                raise ResultError("the trajectory file holds non-finite or malformed "
+                                  "configurations/velocities", file=path, field=key,
+                                  value=f"shape {kw[key].shape}",
+                                  valid="finite numbers, one row per node")
+
     @classmethod
     def load(cls, path: Path) -> Trajectory:
         """Read a ``trajectory.npz`` written by :meth:`save`."""
@@ -252,6 +335,7 @@ class Trajectory:
         meta = [str(x) for x in z["meta"]]
         if len(meta) < 3:
             raise ResultError("trajectory file has a malformed 'meta' entry", file=path)
+        cls._check_loaded(kw, path)
         return cls(model=meta[0], integrator=meta[1], message=meta[2],
                    muscle_names=tuple(str(x) for x in z.get("muscle_names", [])),
                    dt_s=float(z.get("dt_s", np.nan)),

@@ -296,6 +296,13 @@ class Muscle:
         object.__setattr__(self, "tendon_length_m", t)
 
 
+def _iterable(value) -> tuple:
+    try:
+        return tuple(value)
+    except TypeError:
+        return (None,)
+
+
 class MuscleSet:
     """Muscles bound to a model: numeric (Pinocchio) and symbolic (CasADi) evaluation.
 
@@ -313,6 +320,11 @@ class MuscleSet:
 
     def __init__(self, model: Model, muscles: Sequence[Muscle]) -> None:
         self.model = model
+        if isinstance(muscles, (str, bytes)) or not all(
+                isinstance(m, Muscle) for m in _iterable(muscles)):
+            raise MusclePathError("muscles must be a sequence of Muscle objects",
+                                  field="muscles", value=type(muscles).__name__,
+                                  valid="[Muscle(...), ...] (or load_muscles(model, file))")
         self.muscles: tuple[Muscle, ...] = tuple(muscles)
         names = [m.name for m in self.muscles]
         dup = {n for n in names if names.count(n) > 1}
@@ -345,9 +357,11 @@ class MuscleSet:
             for i, el in enumerate(m.points):
                 if isinstance(el, WrapCylinder):
                     self._sigma[k][i] = self._wrap_sign(data, k, i)
-        pts = self.point_positions(model.neutral())
-        for m, xyz in zip(self.muscles, pts, strict=True):
-            seg = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        with np.errstate(all="ignore"):  # absurd coordinates: refused below, not warned
+            pts = self.point_positions(model.neutral())
+            segs = [np.linalg.norm(np.diff(xyz, axis=0), axis=1) for xyz in pts]
+            lengths = self.lengths(model.neutral())
+        for m, seg in zip(self.muscles, segs, strict=True):
             bad = np.flatnonzero(seg < COINCIDENT_TOL_M)
             if bad.size:
                 where = [i for i, p in enumerate(m.points) if isinstance(p, PathPoint)]
@@ -358,6 +372,14 @@ class MuscleSet:
                     element=m.name, field=f"points[{i}:{j + 1}]", value=float(seg[int(bad[0])]),
                     valid=f"consecutive points at least {COINCIDENT_TOL_M} m apart",
                 )
+        for m, lm in zip(self.muscles, lengths, strict=True):
+            if not (math.isfinite(lm) and lm > 0.0):
+                raise MusclePathError(
+                    f"muscle {m.name!r} has no positive finite musculotendon length at the "
+                    "neutral configuration (l_MTC = path length - tendon_length_m)",
+                    element=m.name, field="points / tendon_length_m", value=float(lm),
+                    valid=f"0 < l_MTC < inf (path length {float(lm) + m.tendon_length_m!r} m, "
+                    f"tendon {m.tendon_length_m!r} m)")
 
     def _wrap_sign(self, data: pin.Data, k: int, i: int) -> float:
         m = self.muscles[k]

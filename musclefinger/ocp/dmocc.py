@@ -366,20 +366,17 @@ class DMOCC:
 
     def _forward_guess(self) -> tuple[Trajectory, np.ndarray]:
         """A forward simulation at constant controls, sampled on the nodes."""
+        from ..dynamics import JointTorqueSchedule
         from ..dynamics.variational import VariationalIntegrator
-        from ..muscles.path import MuscleSet
 
         tr = self.tr
         levels, tau = self._guess_levels()
-        muscles = self.muscles if tr.nm else MuscleSet(self.model, ())
-        sched = ActivationSchedule.constant(levels, muscles.hill) if tr.nm \
-            else ActivationSchedule.constant(np.zeros(0), ())
+        muscles = self.muscles
+        sched = ActivationSchedule.constant(levels, muscles.hill) if tr.nm else None
         kw: dict[str, Any] = {"q0": tr.q_start}
         if self.problem.start.velocity is not None:
             kw["v0"] = np.asarray(self.problem.start.velocity)
         if tr.nu and np.any(tau != 0):
-            from ..dynamics import JointTorqueSchedule  # type: ignore[attr-defined]
-
             full = np.zeros(tr.nv)
             full[tr.actuated_dofs] = tau
             kw["joint_torques"] = JointTorqueSchedule.constant(full)

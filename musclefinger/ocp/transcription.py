@@ -31,7 +31,7 @@ Constraints (stage functions of one to three consecutive nodes, mapped over the 
 * the terms of the problem: frame targets at the final node, final rest ``p+_N = 0``, a
   final configuration, joint bounds and frame path bounds at every node after the first.
 
-Scaling: the DEL rows by ``h tau_scale`` (:func:`generalized_force_scale`), the muscle rows
+Scaling: the DEL rows by ``h tau_scale`` (:func:`ocp_force_scale`), the muscle rows
 by F_im and |v_max|, frame positions by a length of the model (1 % of the frame's reach,
 at least 1 mm), so that constraint violations and multipliers are of order one.
 
@@ -50,6 +50,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics.discrete import DiscreteMechanics
+from ..dynamics.scales import generalized_force_scale
 from ..errors import OCPError
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
@@ -63,25 +64,20 @@ from .problem import (
     check_against_model,
 )
 
-__all__ = ["Transcription", "Block", "generalized_force_scale", "SEC_SCALE_M"]
+__all__ = ["Transcription", "Block", "ocp_force_scale", "SEC_SCALE_M"]
 
 #: Scale of the SEC elongation variable [m] (the SEC works over about 1 mm).
 SEC_SCALE_M = 1e-3
 
 
-def generalized_force_scale(model, muscles, torque_bounds: np.ndarray | None = None) -> float:
-    """A generalised-force scale of the model [N m]: gravity, muscle reach and actuators.
+def ocp_force_scale(model, muscles, torque_bounds: np.ndarray | None = None) -> float:
+    """The generalised-force scale of a problem [N m]: the model's and its actuators'.
 
-    ``max|g(q_neutral)| + sum_k F_im,k max_j |r_kj| + max|tau_bounds|`` (``r`` the moment
-    arms at the neutral configuration); 1 when all are zero.
+    :func:`musclefinger.dynamics.scales.generalized_force_scale` (gravity and the muscles'
+    reach at the neutral posture) plus the largest torque bound; 1 N m when all are zero.
+    The DEL rows are divided by ``h`` times this scale, as the integrator's residuals.
     """
-    data = model.pin.createData()
-    g0 = pin.computeGeneralizedGravity(model.pin, data, model.neutral())
-    total = float(np.max(np.abs(g0), initial=0.0))
-    if muscles is not None and len(muscles):
-        arms = np.abs(muscles.moment_arms(model.neutral()))
-        f_im = np.array([m.hill.f_im_n for m in muscles.muscles])
-        total += float(f_im @ arms.max(axis=1))
+    total = generalized_force_scale(model, muscles)
     if torque_bounds is not None and np.size(torque_bounds):
         total += float(np.max(np.abs(torque_bounds)))
     return total if total > 0 and math.isfinite(total) else 1.0
@@ -133,7 +129,7 @@ class Transcription:
         self.N = problem.horizon.nodes - 1
         self.h = problem.horizon.dt_s
         self._actuators()
-        self.tau_scale = generalized_force_scale(model, self.muscles, self.tau_unit)
+        self.tau_scale = ocp_force_scale(model, self.muscles, self.tau_unit)
         hills = [m.hill for m in self.muscles.muscles] if nm else []
         self.v_scale = np.array([abs(p.v_max_m_s) for p in hills])
         self.a0 = np.array([p.a0 for p in hills])

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics import JointTorqueSchedule
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError
 from ..joints import quaternion_slice
@@ -157,24 +158,15 @@ def _gap(tr: Transcription, a: np.ndarray, b: np.ndarray) -> float:
 def resimulate_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray) -> dict:
     """Forward re-simulation of the optimal controls (same step, and ten times finer)."""
     from ..dynamics.variational import VariationalIntegrator
-    from ..muscles.path import MuscleSet
 
     out: dict[str, Any] = {"resim_dt": tr.h, "resim_fine_dt": tr.h / 10}
-    muscles = tr.muscles if tr.muscles is not None else MuscleSet(tr.model, ())
+    muscles = tr.muscles
+    sched = None
     if tr.nm:
         sched = ActivationSchedule.sampled(traj.t_s, np.clip(
             traj.activation, tr.a0[None, :], 1.0), muscles.hill)
-    else:
-        sched = ActivationSchedule.constant(np.zeros(0), ())
     kw: dict[str, Any] = {}
     if tr.nu:
-        try:
-            from ..dynamics import JointTorqueSchedule  # type: ignore[attr-defined]
-        except ImportError:
-            out.update(resim_gap_m=None, resim_converged=False, resim_fine_gap_m=None,
-                       resim_fine_converged=False,
-                       resim_message="this version's integrators take no joint torques")
-            return out
         full = np.zeros((traj.t_s.size, tr.nv))
         full[:, tr.actuated_dofs] = tau
         kw["joint_torques"] = JointTorqueSchedule.sampled(traj.t_s, full)

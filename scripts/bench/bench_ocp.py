@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC, GraspProblem
 from musclefinger.ocp.objectives import objective_names
 from musclefinger.ocp.problem import (
