@@ -15,10 +15,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from musclefinger.ocp.grasp import write_solution
-
 import musclefinger as mf
-from musclefinger.ocp import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem
+from musclefinger.ocp import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem, write_solution
 
 
 @dataclass

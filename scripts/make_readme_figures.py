@@ -26,12 +26,10 @@ def prepare(result_dir: Path | None = None) -> Path:
     """A result folder of the grasp: the given one, or a fresh solve of the default."""
     if result_dir is not None:
         return Path(result_dir)
-    from musclefinger.ocp.grasp import run_grasp
-
-    from musclefinger.ocp import GraspProblem
+    from musclefinger.ocp import run_grasp
 
     out = REPO / "results" / "grasp"
-    run_grasp(GraspProblem(print_level=0), out)
+    run_grasp(None, out)
     return out
 
 

@@ -129,7 +129,8 @@ def _bounds_pair(lo: tuple[float, ...], hi: tuple[float, ...], owner: str,
                  names: tuple[str, str] = ("lower", "upper"), strict: bool = True) -> None:
     for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
         if (a >= b) if strict else (a > b):
-            raise OCPError("the range is empty" if strict else "the bounds are inverted",
+            raise OCPError("the range is empty" if strict else
+                           "the box is empty (a lower bound above its upper bound)",
                            field=f"{owner}.{names[0]}/{names[1]}[{i}]", value=(a, b),
                            valid=f"{names[0]} {'<' if strict else '<='} {names[1]}")
 
