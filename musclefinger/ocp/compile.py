@@ -18,7 +18,7 @@ import casadi as ca
 
 from ..codegen import compile_functions, has_compiler
 
-__all__ = ["compile_stage_functions", "stage_key"]
+__all__ = ["compile_stage_functions", "stage_key", "integrator_compile"]
 
 
 def stage_key(fn: ca.Function) -> str:
@@ -44,3 +44,12 @@ def compile_stage_functions(fns: Sequence[ca.Function], *,
     if any(f is None for f in out):
         return None
     return list(out)
+
+
+def integrator_compile(problem) -> bool:
+    """Whether the forward runs of a problem (guess, re-simulation) use compiled steps.
+
+    As the problem's own functions: compiled unless ``solver.compile`` is False or there
+    is no C compiler (the integrator's step functions are cached on disk the same way).
+    """
+    return problem.solver.compile is not False and has_compiler()

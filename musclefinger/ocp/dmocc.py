@@ -28,6 +28,7 @@ import pinocchio as pin
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError, OCPError
 from .assembly import NLPFunctions, assemble, parameters
+from .compile import integrator_compile
 from .objectives import Objective, get_objective, register_objective
 from .problem import (
     FinalConfiguration,
@@ -384,7 +385,8 @@ class DMOCC:
         T = self.problem.horizon.duration_s
         for k in (1, 2, 5, 10, 20):
             vi = VariationalIntegrator(self.model, muscles, tr.h / k,
-                                       smooth=self.problem.muscle.smooth, compile=False,
+                                       smooth=self.problem.muscle.smooth,
+                                       compile=integrator_compile(self.problem),
                                        sym=self.sym, muscle_rule=self.problem.muscle.rule)
             try:
                 traj = vi.run(sched, T, **kw)

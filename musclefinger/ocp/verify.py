@@ -22,6 +22,7 @@ from ..dynamics import JointTorqueSchedule
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError
 from ..joints import quaternion_slice
+from .compile import integrator_compile
 from .problem import FinalConfiguration, FrameTarget
 from .transcription import Transcription
 
@@ -175,7 +176,7 @@ def resimulate_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray) ->
     for key, k, smooth in (("resim", 1, tr.problem.muscle.smooth), ("resim_fine", 10, False)):
         try:
             vi = VariationalIntegrator(tr.model, muscles, tr.h / k, smooth=smooth,
-                                       compile=False, sym=tr.sym,
+                                       compile=integrator_compile(tr.problem), sym=tr.sym,
                                        muscle_rule=tr.problem.muscle.rule)
             run_kw = dict(kw)
             if tr.nm:
