@@ -62,7 +62,11 @@ def prepare_experiment(name: str, *, activation: str | None = None) -> Experimen
         raise UnknownNameError("experiment", name, EXPERIMENTS)
     model = load_model(name)
     muscles = load_muscles(model, name)
-    on = np.array([m.role in ("flexor", "lifter") for m in muscles.muscles])
+    stimulated = STIMULATED[name]
+    missing = [n for n in stimulated if n not in muscles.names]
+    if missing:
+        raise UnknownNameError("muscle", missing[0], muscles.names)
+    on = np.array([m.name in stimulated for m in muscles.muscles])
     kind = activation or ("step" if name == "arm" else "constant")
     if kind == "step":
         schedule = ActivationSchedule.step_response(on, muscles.hill)
@@ -74,6 +78,11 @@ def prepare_experiment(name: str, *, activation: str | None = None) -> Experimen
     t_end, desc = EXPERIMENTS[name]
     return Experiment(name, model, muscles, schedule, t_end, 1e-4, desc)
 
+
+#: name -> the muscles the paper stimulates (the others stay at their pre-activation A0):
+#: the finger's two flexors (section 5) and the arm's one muscle (section 4). An explicit
+#: list, not the muscles' free-text ``role``, so a muscle file's wording cannot change a run.
+STIMULATED = {"arm": ("M",), "finger": ("MFDP", "MFDS")}
 
 #: name -> (duration [s], description)
 EXPERIMENTS = {

@@ -49,6 +49,7 @@ from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import MuscleFingerError, ParameterError
 from musclefinger.experiments import (
     INTEGRATORS,
+    STIMULATED,
     Experiment,
     prepare_experiment,
     simulate_keeping_partial,
@@ -109,7 +110,7 @@ def paper_setting(exp: Experiment) -> dict:
     levels = exp.schedule(0.0)
     rows, ok = [], True
     for m, a in zip(exp.muscles.muscles, levels, strict=True):
-        want = 1.0 if m.role == "flexor" else m.hill.a0
+        want = 1.0 if m.name in STIMULATED["finger"] else m.hill.a0
         ok &= bool(np.isclose(m.hill.f_im_n, PAPER_F_IM_N) and np.isclose(a, want))
         rows.append({"name": m.name, "role": m.role, "f_im_n": m.hill.f_im_n,
                      "activation": float(a)})

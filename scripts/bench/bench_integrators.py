@@ -48,6 +48,7 @@ import musclefinger as mf
 from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
 from musclefinger.errors import MuscleFingerError
+from musclefinger.experiments import STIMULATED
 from musclefinger.muscles import load_muscles
 
 try:  # the classic comparators (musclefinger.dynamics.classic)
@@ -96,7 +97,7 @@ def prepare(quick: bool = False) -> Config:
     cfg.models = {
         "finger": finger, "finger_muscles": fm,
         "finger_schedule": ActivationSchedule.constant(
-            [1.0 if m.role == "flexor" else m.hill.a0 for m in fm.muscles], fm.hill),
+            [1.0 if m.name in STIMULATED["finger"] else m.hill.a0 for m in fm.muscles], fm.hill),
         "arm": arm, "arm_muscles": am,
         "arm_schedule": ActivationSchedule.step_response([True], am.hill),
     }

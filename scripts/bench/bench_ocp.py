@@ -14,7 +14,7 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
   at N = 51 (:func:`target_grid`);
 * each registered muscle objective on the grasp at N = 51;
 * rest-to-rest on a four-muscle finger (the bundled finger plus a central-slip-like
-  extensor inserting on the medial phalanx), where it is feasible;
+  extensor inserting on the medial phalanx), where it is feasible (:func:`rest_to_rest`);
 * torque-driven swing-ups: the cart-pole (T = 2 s) and the double pendulum (T = 1 s),
   rest to rest.
 
@@ -79,6 +79,45 @@ def target_grid(n: int = 5) -> list[tuple[float, float]]:
     return out
 
 
+def four_muscle_finger(folder: Path) -> Path:
+    """A muscle file of the finger with a fourth muscle: a central-slip-like extensor (MEM)
+    along MED's path that inserts on the medial phalanx, at its slack length in the start
+    posture. With it the PIP and DIP can be stopped independently, so rest-to-rest is
+    feasible (it is not with the bundled three muscles: see the README)."""
+    import dataclasses
+
+    from musclefinger.model import bundled_path
+    from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file, save_muscles
+
+    model = mf.load_model("finger")
+    base = read_muscle_file(bundled_path("finger", "_muscles.toml"))
+    med = next(m for m in base if m.name == "MED")
+    pts = med.points[:6] + (PathPoint("middle", (0.013, 0.0, med.points[5].position_m[2])),)
+    mem = dataclasses.replace(med, name="MEM", points=pts, tendon_length_m=0.0,
+                              description="central-slip-like extensor on the middle phalanx")
+    length = MuscleSet(model, [mem]).lengths(model.neutral())[0]
+    l_med = MuscleSet(model, [med]).lengths(model.neutral())[0]
+    mem = dataclasses.replace(mem, tendon_length_m=float(length - l_med))
+    return save_muscles(list(base) + [mem], folder / "finger4_muscles.toml", model_name="finger")
+
+
+def rest_to_rest(folder: Path, nodes: int = 21) -> Problem:
+    """Rest-to-rest on the four-muscle finger: a 4 mm box about where a forward run at
+    activations (0.3, 0.3, 0.2, 0.2) is at mid-horizon, T = 4 ms, ending at rest."""
+    path = four_muscle_finger(folder)
+    dt = 2e-4
+    model = mf.load_model("finger")
+    muscles = mf.load_muscles(model, path)
+    ga = (0.3, 0.3, 0.2, 0.2)
+    vi = mf.VariationalIntegrator(model, muscles, dt, smooth=True,
+                                  muscle_rule="backward_euler", compile=False)
+    tip = vi.run(mf.ActivationSchedule.constant(ga, muscles.hill),
+                 dt * (nodes - 1)).fingertip_m[(nodes - 1) // 2]
+    p = GraspProblem(nodes=nodes, dt_s=dt, guess_activation=ga, rest_to_rest=True,
+                     target_box_m=(tip[0] - 2e-3, tip[0] + 2e-3, tip[2] - 2e-3, tip[2] + 2e-3))
+    return replace(p.to_problem(), muscles=str(path), name=f"rest_to_rest_4muscles_N{nodes}")
+
+
 def swingup(which: str, nodes: int | None = None) -> Problem:
     """Torque-driven rest-to-rest swing-up of the bundled cart-pole or double pendulum."""
     if which == "cartpole":
@@ -99,8 +138,11 @@ def swingup(which: str, nodes: int | None = None) -> Problem:
                    name=f"double_pendulum_swingup_N{nodes}")
 
 
-def battery(kind: str = "full") -> list[Problem]:
-    """The problems of the battery."""
+def battery(kind: str = "full", folder: Path | None = None) -> list[Problem]:
+    """The problems of the battery (``folder``: where the four-muscle file is written)."""
+    import tempfile
+
+    folder = Path(folder or tempfile.mkdtemp(prefix="bench-ocp-"))
     out = [grasp(26), grasp(51)]
     if kind == "full":
         out += [grasp(101), grasp(201), grasp(501)]
@@ -113,7 +155,7 @@ def battery(kind: str = "full") -> list[Problem]:
                 continue
             out.append(replace(GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, objective=name)
                                .to_problem(), name=f"objective_{name}"))
-    out += [swingup("cartpole"), swingup("double_pendulum")]
+    out += [rest_to_rest(folder), swingup("cartpole"), swingup("double_pendulum")]
     return out
 
 
