@@ -160,7 +160,7 @@ def _everything() -> Problem:
         muscle=MuscleOptions(smooth=False, rate_limit=False, rule="trapezoid"),
         guess=Guess("previous/solution.npz", {"M1": 0.5}, (0.1, 0.2, 0.3, 0.4)),
         solver=SolverOptions(max_iter=7, tol=3e-7, print_level=5, hessian="hybrid",
-                             hybrid_tol=2e-2, compile=False, solver="fatrop",
+                             hybrid_tol=2e-2, compile=False, solver="ipopt",
                              ipopt={"mu_strategy": "adaptive", "acceptable_iter": 4,
                                     "bound_push": 1e-8}),
         name='a "quoted" name \\ with ünïcode')

@@ -405,11 +405,10 @@ class MuscleOptions:
         propagates any perturbation of v_CC undamped and alternating in sign from node to
         node (its amplification factor is -1 however stiff the muscle), the ringing seen
         in the extensor's v_CC, and a nearly flat direction of the NLP; backward Euler is
-        L-stable and couples each v_CC to its own interval only. Measured on the N = 50
-        grasp benchmark: 206 IPOPT iterations (trapezoid) against 112 (backward Euler)
-        with the exact Hessian, 127 against 81 with the hybrid strategy. Backward Euler
-        is first order in the muscle state; the skeleton stays second order. The forward
-        re-simulation uses the same rule, so its gap stays at round-off.
+        L-stable and couples each v_CC to its own interval only (both rules are measured
+        side by side by ``scripts/bench/bench_ocp.py``). It is first order in the muscle
+        state; the skeleton stays second order. The forward re-simulation uses the same
+        rule, so its gap stays at round-off.
     """
 
     smooth: bool = True
@@ -512,16 +511,19 @@ class SolverOptions:
     hessian:
         ``"exact"``: IPOPT with the exact Lagrangian Hessian; ``"gauss-newton"``: the
         objective's Hessian only (positive semidefinite; robust far from the solution,
-        linear convergence near it); ``"hybrid"`` (default): Gauss-Newton iterations to
+        linear convergence near it); ``"hybrid"``: Gauss-Newton iterations to
         ``hybrid_tol``, then the exact Hessian from there (IPOPT warm-started with the
-        iterate and its multipliers), which converges fast.
+        iterate and its multipliers). ``exact`` is the default: on the grasp the
+        Gauss-Newton phase converges too slowly to pay off (``docs/bench/``).
     hybrid_tol:
         Where ``hybrid`` switches to the exact Hessian (IPOPT's overall tolerance).
     compile:
         Compile the per-iteration functions to C (cached on disk): ``True``, ``False`` or
         ``"auto"`` (when a C compiler is present).
     solver:
-        ``"ipopt"`` (MUMPS) or ``"fatrop"`` (structure-exploiting, where CasADi carries it).
+        ``"ipopt"`` (with MUMPS), the only one so far: a structure-exploiting solver
+        (e.g. fatrop, which CasADi's wheel carries) needs the NLP in its stage form and is
+        not wired yet, so it is refused rather than silently replaced by IPOPT.
     ipopt:
         Further IPOPT options by name (checked against :data:`IPOPT_OPTION_TYPES`).
     """
@@ -548,7 +550,7 @@ class SolverOptions:
         object.__setattr__(self, "print_level", pl)
         _choice(self.hessian, "hessian", ("exact", "gauss-newton", "hybrid"), owner=o)
         _choice(self.compile, "compile", (True, False, "auto"), owner=o)
-        _choice(self.solver, "solver", ("ipopt", "fatrop"), owner=o)
+        _choice(self.solver, "solver", ("ipopt",), owner=o)
         if not isinstance(self.ipopt, Mapping):
             raise OCPError("must be a table of IPOPT options", field="solver.ipopt",
                            value=self.ipopt, valid="e.g. {mu_strategy = 'adaptive'}")

@@ -66,7 +66,7 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     hessian = "exact"                    # "gauss-newton", "hybrid"
     hybrid_tol = 1e-3
     compile = "auto"                     # true, false
-    solver = "ipopt"                     # "fatrop"
+    solver = "ipopt"                     # the NLP solver (IPOPT with MUMPS)
 
     [solver.ipopt]                       # further IPOPT options by name
     mu_strategy = "adaptive"

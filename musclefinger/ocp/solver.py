@@ -1,4 +1,4 @@
-"""The NLP solver driver: IPOPT (or fatrop) on assembled DMOCC functions.
+"""The NLP solver driver: IPOPT on assembled DMOCC functions.
 
 :func:`solve_nlp` runs the solver and returns a typed :class:`SolveReport`: the status as
 IPOPT gives it, iterations, restoration-phase iterations, the time in function
