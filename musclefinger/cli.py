@@ -40,12 +40,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     runners: dict[str, Command] = {}
     for name in _SUBCOMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"musclefinger.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"musclefinger.commands.{name}":
-                raise
-            continue
+        mod = importlib.import_module(f"musclefinger.commands.{name}")
         runners[name] = mod.add_parser(sub)
     return ap, runners
 

@@ -1,5 +1,8 @@
 """Loading skeletal models from URDF into Pinocchio, with ball-joint fusion.
 
+One job: turning a model file (or a bundled or robot name) into a checked
+:class:`Model`; the URDF checks before and after Pinocchio reads it are part of that.
+
 :func:`load_model` reads a URDF file (or a bundled model, or an example-robot-data robot
 by name) with Pinocchio's own URDF parser and returns a :class:`Model`: the
 ``pinocchio.Model``, its visual geometry, and the names users need.
@@ -56,6 +59,7 @@ __all__ = [
     "load_model",
     "bundled_models",
     "bundled_path",
+    "bundled_dir",
     "example_robot_names",
     "example_robot_urdf",
 ]
@@ -68,7 +72,7 @@ ROBOTS_HINT = "install the optional extra: pip install 'musclefinger[robots]'"
 # --------------------------------------------------------------------------------------
 # finding files
 # --------------------------------------------------------------------------------------
-def _bundled_dir() -> Path:
+def bundled_dir() -> Path:
     """The folder of the bundled URDFs, in an installed package or in the source tree.
 
     Installed, the top-level ``models/`` folder is the package ``musclefinger.bundled``;
@@ -90,7 +94,7 @@ def bundled_path(name: str, suffix: str = ".urdf") -> Path:
     """Path of a bundled file: ``bundled_path("finger")``, ``("finger", "_muscles.toml")``."""
     if name not in BUNDLED:
         raise UnknownNameError("bundled model", name, BUNDLED)
-    return _bundled_dir() / f"{name}{suffix}"
+    return bundled_dir() / f"{name}{suffix}"
 
 
 @functools.lru_cache(maxsize=1)

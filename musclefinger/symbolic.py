@@ -766,6 +766,31 @@ class SymbolicModel:
         """
         return self.kinematics_sx(q, v).frame_velocity(frame, reference)
 
+    def perturb_sx(self, q: Any, eta: Any) -> Any:
+        """``integrate(q, eta)`` to first order in ``eta`` (exact first derivatives at 0).
+
+        Linear in ``eta``, so the gradient of a function of it at ``eta = 0`` (a tangent
+        derivative at q: generalised forces, the slot derivatives of the discrete
+        Lagrangian) costs one reverse sweep and carries no exponential map; joints without a
+        cheap form use the exact :meth:`integrate_sx`.
+        """
+        parts = []
+        exact = None
+        for j in self.joints:
+            qj = q[j.idx_q:j.idx_q + j.nq]
+            ej = eta[j.idx_v:j.idx_v + j.nv]
+            if j.kind in ("revolute", "prismatic", "translation"):
+                parts.append(qj + ej)
+            elif j.kind == "revolute_unbounded":
+                parts.append(ca.vertcat(qj[0] - qj[1] * ej[0], qj[1] + qj[0] * ej[0]))
+            elif j.kind == "spherical":
+                parts.append(quaternion_product(qj, ca.vertcat(0.5 * ej, 1)))
+            else:
+                if exact is None:
+                    exact = self.integrate_sx(q, eta)
+                parts.append(exact[j.idx_q:j.idx_q + j.nq])
+        return ca.vertcat(*parts) if parts else q
+
     def integrate_sx(self, q: Any, v: Any) -> Any:
         """``q ⊕ v`` (``pin.integrate``) for expressions ``q`` (nq) and ``v`` (nv)."""
         q = self._column(q, self.nq, "q")

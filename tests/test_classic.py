@@ -184,7 +184,7 @@ def test_activation_kernels_equal_the_schedule(finger_muscles):
         ActivationSchedule.sampled([0.0, 0.1, 0.2], [[0.01, 1, 0.5], [1, 0.02, 0.5],
                                                      [0.3, 0.3, 0.3]], muscles.hill),
     ):
-        fn = classic._activation_function(sched)
+        fn = classic.activation_function(sched)
         got = np.array([fn(float(ti)).copy() for ti in t])
         np.testing.assert_allclose(got, sched(t), rtol=1e-15, atol=1e-15)
 

@@ -666,7 +666,11 @@ def extensor_objective():
             register_objective(name, lambda n: n.f_mtc_n[2] ** 2)
         register_objective(name, lambda n: n.f_mtc_n[2] ** 2, replace=True)
     finally:
-        obj_mod._REGISTRY.pop(name, None)
+        if name in objective_names():
+            obj_mod.unregister_objective(name)
+    assert name not in objective_names()
+    with pytest.raises(ParameterError, match="built in"):
+        obj_mod.unregister_objective("forces")
 
 
 def test_user_objective_by_name(extensor_objective, tiny_case, finger, muscles, tiny_box):
@@ -910,3 +914,45 @@ def test_problem_checked_against_its_model(finger, muscles, change, culprit):
     with pytest.raises(OCPError) as exc:
         DMOCC(finger, muscles, change(P, base))
     assert culprit in str(exc.value)
+
+
+def test_hybrid_hessian_runs_two_phases(finger, muscles, tiny_box, tiny_case):
+    """Gauss-Newton to a loose tolerance, then the exact Hessian warm-started: the same
+    optimum as the exact Hessian alone, both phases reported."""
+    _, exact = tiny_case
+    _, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
+                    hessian="hybrid")
+    assert sol.success, sol.summary()
+    phases = sol.report.phases
+    assert [p["hessian"] for p in phases] == ["gauss-newton", "exact"]
+    assert sol.iterations == sum(p["iterations"] for p in phases)
+    assert sol.objective == pytest.approx(exact.objective, rel=1e-6)
+
+
+def test_cli_problem_file_round_trip(tmp_path):
+    """``musclefinger problem NAME`` prints a bundled file; ``solve FILE`` solves it."""
+    cli = [sys.executable, "-m", "musclefinger.cli"]
+    out = subprocess.run([*cli, "problem", "--list"], capture_output=True, text=True,
+                         timeout=120, check=True)
+    names = out.stdout.split()
+    assert {"grasp", "cartpole_swingup", "double_pendulum_swingup"} <= set(names)
+    text = subprocess.run([*cli, "problem", "double_pendulum_swingup"], capture_output=True,
+                          text=True, timeout=120, check=True).stdout
+    path = tmp_path / "dp.toml"
+    path.write_text(text.replace("nodes = 101", "nodes = 41").replace("dt_s = 0.01",
+                                                                       "dt_s = 0.025"))
+    res = subprocess.run([*cli, "solve", str(path), "--out", str(tmp_path / "dp"), "--quiet",
+                          "--no-html"], capture_output=True, text=True, timeout=600,
+                         check=False)
+    assert "Traceback" not in res.stderr, res.stderr
+    summary = json.loads((tmp_path / "dp" / "summary.json").read_text())
+    assert res.returncode == 0 and summary["success"] is True, res.stdout + res.stderr
+    assert summary["nodes"] == 41 and summary["actuated_dofs"] == ["shoulder", "elbow"]
+    for name in ("solution.npz", "controls.npz", "problem.toml", "joints.png"):
+        assert (tmp_path / "dp" / name).stat().st_size > 0, name
+    # the problem written beside the result solves to the same optimum
+    again = mf.solve_problem(mf.load_problem(tmp_path / "dp" / "problem.toml"))
+    assert again.objective == pytest.approx(summary["objective"], rel=1e-9)
+    bad = subprocess.run([*cli, "problem", "grsap"], capture_output=True, text=True,
+                         timeout=120, check=False)
+    assert bad.returncode == 2 and "did you mean 'grasp'" in bad.stderr

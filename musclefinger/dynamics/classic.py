@@ -1,5 +1,9 @@
 """Classic Runge-Kutta integration of the muscle-driven multibody ODE (the paper's comparators).
 
+One job: the classic integrators (the ODE right-hand side on Pinocchio, rk45 and the
+fixed-step rk8, their failure handling and outputs); long because of the quaternion
+rate map and the muscle state it carries.
+
 What
 ----
 Maas et al. (2011) compare their structure-preserving variational integrator with
@@ -131,6 +135,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ClassicODE",
+    "activation_function",
     "ConfigurationRate",
     "METHODS",
     "angular_momentum_about",
@@ -351,7 +356,7 @@ class _StepActivation:
         return self._a
 
 
-def _activation_function(schedule: ActivationSchedule) -> Callable[[float], np.ndarray]:
+def activation_function(schedule: ActivationSchedule) -> Callable[[float], np.ndarray]:
     """Return a fast ``t -> A(t)`` equal to ``schedule(t)`` (constant, eq. 14 compiled, ...)."""
     n = schedule.n_muscles
     if schedule.kind == "constant":
@@ -473,7 +478,7 @@ class ClassicODE:
         self.layout = _Layout(model.nq, model.nv, len(muscles), self.joint is not None)
         kernel = _CompiledMuscles if muscle_eval == "compiled" else _ReferenceMuscles
         self.kernel = kernel(muscles, smooth)
-        self.act = _activation_function(schedule)
+        self.act = activation_function(schedule)
         torques_on_grid(joint_torques, model.nv, np.zeros(1))  # checks type and size
         self.torque = joint_torques
         self.wrenches = [(w, self.mdl.getFrameId(w.frame)) for w in check_wrenches(model, wrenches)]

@@ -95,30 +95,6 @@ INCREMENT_JOINTS = frozenset({"revolute", "prismatic", "translation", "revolute_
                               "spherical"})
 
 
-def _perturb(sym, q, eta):
-    """``integrate(q, eta)`` to first order in ``eta`` (exact first derivatives at 0).
-
-    Linear in ``eta``, so gradients at ``eta = 0`` cost one reverse sweep and carry no
-    exponential map; joints without a cheap form use the exact ``integrate``.
-    """
-    parts = []
-    exact = None
-    for j in sym.joints:
-        qj = q[j.idx_q:j.idx_q + j.nq]
-        ej = eta[j.idx_v:j.idx_v + j.nv]
-        if j.kind in ("revolute", "prismatic", "translation"):
-            parts.append(qj + ej)
-        elif j.kind == "revolute_unbounded":
-            parts.append(ca.vertcat(qj[0] - qj[1] * ej[0], qj[1] + qj[0] * ej[0]))
-        elif j.kind == "spherical":
-            parts.append(quaternion_product(qj, ca.vertcat(0.5 * ej, 1)))
-        else:
-            if exact is None:
-                exact = sym.integrate_sx(q, eta)
-            parts.append(exact[j.idx_q:j.idx_q + j.nq])
-    return ca.vertcat(*parts) if parts else q
-
-
 def _skew(w):
     return ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]),
                       ca.horzcat(-w[1], w[0], 0))
@@ -212,16 +188,9 @@ class DiscreteMechanics:
         if nm:
             smu = muscles.with_symbolic(sym)
             l_mtc = smu.lengths(q)
-            tension = ca.vertcat(*[
-                sec_force(sec_elongation(l_mtc[k], dl[k], m.hill), m.hill, smooth)
-                for k, m in enumerate(muscles.muscles)
-            ])
-            # Q = -(dl/du)^T F as one reverse sweep: the tangent gradient of F . l_MTC at q
-            fsym = ca.SX.sym("f", nm)
-            weighted = ca.dot(fsym, smu.lengths(_perturb(sym, q, e)))
-            self._force_map = ca.Function(
-                "muscle_generalized_force", [q, fsym],
-                [-ca.substitute(ca.gradient(weighted, e), e, zero)], ["q", "f"], ["Q"])
+            tension = self._tensions(l_mtc, dl)
+            # Q = -(dl/du)^T F, one reverse sweep (SymbolicMuscles.generalized_force)
+            self._force_map = smu.generalized_force
             gen_force = self._force_map(q, tension)
             fb = ca.vertcat(*[
                 force_balance_residual(l_mtc[k], dl[k], vcc[k], act[k], m.hill, smooth,
@@ -274,7 +243,7 @@ class DiscreteMechanics:
 
         # -- increment form of the slot derivatives (see the module docstring) -------------
         v = ca.SX.sym("v", nv)
-        qp = _perturb(sym, q, e)
+        qp = sym.perturb_sx(q, e)
         lag = sym.kinetic_energy_sx(qp, v) - sym.potential_energy_sx(qp)
         grad = ca.substitute(ca.gradient(lag, ca.vertcat(e, v)), e, zero)
         self.lagrangian_gradient = ca.Function(
@@ -369,11 +338,15 @@ class DiscreteMechanics:
         if not self.sizes.nm:
             return ca.SX.zeros(0), ca.SX.zeros(0), ca.SX.zeros(self.sizes.nv)
         l_mtc = self.muscle_lengths(q)
-        tension = ca.vertcat(*[
+        tension = self._tensions(l_mtc, dl)
+        return l_mtc, tension, self._force_map(q, tension)
+
+    def _tensions(self, l_mtc, dl):
+        """MTC forces ``F_SEC(l_MTC - dl_CC - l_m)`` of every muscle (eq. 15-16, 20) [N]."""
+        return ca.vertcat(*[
             sec_force(sec_elongation(l_mtc[k], dl[k], m.hill), m.hill, self.smooth)
             for k, m in enumerate(self.muscles.muscles)
         ])
-        return l_mtc, tension, self._force_map(q, tension)
 
     # ----------------------------------------------------------------------------------
     def work_increment(self, q0: np.ndarray, q1: np.ndarray, dl0: np.ndarray,

@@ -1,5 +1,8 @@
 """The variational integrator: symplectic momentum method with muscles (eq. 5-12, 13-22).
 
+One job: the forward variational stepper (its unrolled Newton solves, fallbacks, chunked
+runs and outputs); the discrete mechanics it solves live in :mod:`.discrete`.
+
 One step n -> n+1 solves the forced discrete Euler-Lagrange equation (eq. 8) written with
 the momentum of the step before,
 

@@ -1,5 +1,9 @@
 """Hill-type muscle model [CC] of Maas, Siebert & Leyendecker (2011), eq. (13)-(22).
 
+One job, and long for it: every curve of the [CC] model (SEC, PEC, f_l, f_v, activation)
+written once for floats, arrays and CasADi, published and C2-smoothed, with their
+inverses and the node-wise evaluation.
+
 What this module implements
 ---------------------------
 The muscle-tendon complex (MTC) of Siebert et al. (2008), arrangement [CC]: a

@@ -51,7 +51,8 @@ else:  # pragma: no cover
 if TYPE_CHECKING:
     from ..model import Model
 
-__all__ = ["load_muscles", "save_muscles", "read_muscle_file", "default_muscle_file"]
+__all__ = ["load_muscles", "save_muscles", "read_muscle_file", "default_muscle_file",
+           "toml_value"]
 
 FORMAT = "musclefinger-muscles"
 VERSION = 1
@@ -274,7 +275,8 @@ def _toml_char(c: str) -> str:
     return c
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """A Python value (bool, number, string, list, dict) as a TOML inline value."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -282,9 +284,9 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return '"' + "".join(_toml_char(c) for c in v) + '"'
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -315,28 +317,28 @@ def save_muscles(
     lines = [f"# {line}" for line in header.splitlines()] if header else []
     lines += [f'format = "{FORMAT}"', f"version = {VERSION}"]
     if model_name:
-        lines.append(f"model = {_toml_value(model_name)}")
-    lines += ["", "[hill]"] + [f"{k} = {_toml_value(v)}" for k, v in shared.items()]
+        lines.append(f"model = {toml_value(model_name)}")
+    lines += ["", "[hill]"] + [f"{k} = {toml_value(v)}" for k, v in shared.items()]
     for m in ms:
-        lines += ["", "[[muscles]]", f"name = {_toml_value(m.name)}"]
+        lines += ["", "[[muscles]]", f"name = {toml_value(m.name)}"]
         if m.role:
-            lines.append(f"role = {_toml_value(m.role)}")
+            lines.append(f"role = {toml_value(m.role)}")
         if m.description:
-            lines.append(f"description = {_toml_value(m.description)}")
-        lines.append(f"tendon_length_m = {_toml_value(m.tendon_length_m)}")
+            lines.append(f"description = {toml_value(m.description)}")
+        lines.append(f"tendon_length_m = {toml_value(m.tendon_length_m)}")
         own = _hill_diff(m.hill, shared_p)
         if own:
-            lines.append(f"hill = {_toml_value(own)}")
+            lines.append(f"hill = {toml_value(own)}")
         lines.append("points = [")
         for p in m.points:
             if isinstance(p, WrapCylinder):
-                lines.append(f"  {{ frame = {_toml_value(p.frame)}, "
-                             f"wrap_radius_m = {_toml_value(p.radius_m)}, "
-                             f"axis = {_toml_value(list(p.axis))}, "
-                             f"side = {_toml_value(list(p.side))}, "
-                             f"centre_m = {_toml_value(list(p.centre_m))} }},")
+                lines.append(f"  {{ frame = {toml_value(p.frame)}, "
+                             f"wrap_radius_m = {toml_value(p.radius_m)}, "
+                             f"axis = {toml_value(list(p.axis))}, "
+                             f"side = {toml_value(list(p.side))}, "
+                             f"centre_m = {toml_value(list(p.centre_m))} }},")
                 continue
-            lines.append(f"  {{ frame = {_toml_value(p.frame)}, "
-                         f"position_m = {_toml_value(list(p.position_m))} }},")
+            lines.append(f"  {{ frame = {toml_value(p.frame)}, "
+                         f"position_m = {toml_value(list(p.position_m))} }},")
         lines.append("]")
     return atomic_write_text(Path(path), "\n".join(lines) + "\n")

@@ -698,7 +698,12 @@ class SymbolicMuscles:
                                         ["q", "v"], ["l_dot"])
         self.length_jacobian = ca.Function("muscle_length_jacobian", [q], [jac], ["q"], ["dl_du"])
         self.moment_arms = ca.Function("muscle_moment_arms", [q], [-jac], ["q"], ["r"])
+        # Q = -(dl/du)^T F as one reverse sweep: the tangent gradient of F . l_MTC at q,
+        # through the first-order perturbation integrate(q, e) (no exponential map)
         f = ca.SX.sym("f", len(mset.muscles))
+        e = ca.SX.sym("e", nv)
+        weighted = ca.dot(f, self.lengths(sym.perturb_sx(q, e)))
         self.generalized_force = ca.Function(
-            "muscle_generalized_force", [q, f], [-ca.mtimes(jac.T, f)], ["q", "f"], ["Q"]
+            "muscle_generalized_force", [q, f],
+            [-ca.substitute(ca.gradient(weighted, e), e, ca.DM.zeros(nv))], ["q", "f"], ["Q"]
         )

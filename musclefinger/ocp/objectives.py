@@ -42,7 +42,8 @@ import numpy as np
 
 from ..errors import ParameterError, UnknownNameError
 
-__all__ = ["Node", "Scales", "Objective", "register_objective", "get_objective", "objective_names",
+__all__ = ["Node", "Scales", "Objective", "register_objective", "unregister_objective",
+           "get_objective", "objective_names",
            "weighted"]
 
 
@@ -133,6 +134,16 @@ def register_objective(name: str, integrand: Callable[[Node], Any], description:
     return obj
 
 
+def unregister_objective(name: str) -> Objective:
+    """Remove a user objective from the registry and return it (built-ins stay)."""
+    if name in _BUILTIN:
+        raise ParameterError(f"objective {name!r} is built in and cannot be removed",
+                             field="name", value=name, valid="a user-registered objective")
+    if name not in _REGISTRY:
+        raise UnknownNameError("objective", name, _REGISTRY)
+    return _REGISTRY.pop(name)
+
+
 def get_objective(name: str | Objective) -> Objective:
     """An objective by name (an :class:`Objective` is returned as is)."""
     if isinstance(name, Objective):
@@ -184,3 +195,6 @@ register_objective("weighted", lambda n: _sumsq(n.f_mtc_n / n.f_im_n) + _sumsq(n
 register_objective("torques", lambda n: _sumsq(n.tau),
                    "squared joint torques of the torque actuators, sum tau^2 [N^2 m^2]",
                    scale=lambda s: _sum(np.square(s.tau_max)))
+
+#: The objectives this module registers (they cannot be unregistered).
+_BUILTIN = frozenset(_REGISTRY)

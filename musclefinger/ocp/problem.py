@@ -1,5 +1,7 @@
 """Optimal control problems declared apart from their transcription and solver.
 
+One job: the problem's declaration and the validation of every field.
+
 A :class:`Problem` is data: which model and muscle set, which joint-torque actuators, the
 horizon, the start, the terms (targets, final conditions, bounds) and the objective as a
 weighted sum of registered terms, plus the settings of the muscle discretisation, the

@@ -96,7 +96,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MuscleFingerError, ProblemFileError, UnknownNameError, closest
-from ..muscles.io import _toml_value
+from ..muscles.io import toml_value
 from .objectives import objective_names
 from .problem import (
     FinalConfiguration,
@@ -153,9 +153,9 @@ _AXES = "xyz"
 # --------------------------------------------------------------------------------------
 def _problems_dir() -> Path:
     """The bundled problem files: ``problems/`` beside the bundled URDFs' folder."""
-    from ..model import _bundled_dir
+    from ..model import bundled_dir
 
-    return _bundled_dir().parent / "problems"
+    return bundled_dir().parent / "problems"
 
 
 def bundled_problems() -> tuple[str, ...]:
@@ -585,7 +585,7 @@ _BARE = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 def _key(k: str) -> str:
-    return k if _BARE.match(k) else _toml_value(str(k))
+    return k if _BARE.match(k) else toml_value(str(k))
 
 
 def _value(v: Any) -> str:
@@ -594,7 +594,7 @@ def _value(v: Any) -> str:
         return "{ " + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + " }"
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_value(x) for x in v) + "]"
-    return _toml_value(v)
+    return toml_value(v)
 
 
 def _section(lines: list[str], header: str, comment: str,
