@@ -31,7 +31,6 @@ module and checked for many things:
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import subprocess
@@ -47,8 +46,7 @@ import musclefinger as mf
 from musclefinger.dynamics.discrete import DiscreteMechanics
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import OCPError, ParameterError, UnknownNameError
-from musclefinger.model import bundled_path
-from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file
+from musclefinger.muscles import MuscleSet
 from musclefinger.ocp import objectives as obj_mod
 from musclefinger.ocp import solver as solver_mod
 from musclefinger.ocp.dmocc import DMOCC, PAPER_GUESS_ACTIVATION, GraspProblem
@@ -81,7 +79,8 @@ SUMMARY_KEYS = {"status", "success", "objective", "objective_weights", "objectiv
 # --------------------------------------------------------------------------------------
 def _guess(model, muscles, nodes, ga=PAPER_GUESS_ACTIVATION, **kw):
     return DMOCC(model, muscles, GraspProblem(nodes=nodes, dt_s=DT, guess_activation=ga,
-                                              print_level=0, **kw)).initial_guess()[0]
+                                              compile=False, print_level=0, **kw)
+                 ).initial_guess()[0]
 
 
 def _box(tip, shift=(0.0, 0.0), half=2e-3):
@@ -101,16 +100,11 @@ def _solve(model, muscles, **kw):
 
 def _two_extensor_muscles(model) -> MuscleSet:
     """The bundled finger muscles and a second extensor inserting on the middle phalanx
-    (the first part of MED's path), at its slack length in the start posture."""
-    base = read_muscle_file(bundled_path("finger", "_muscles.toml"))
-    med = next(m for m in base if m.name == "MED")
-    pts = med.points[:6] + (PathPoint("middle", (0.013, 0.0, med.points[5].position_m[2])),)
-    mem = dataclasses.replace(med, name="MEM", points=pts, tendon_length_m=0.0,
-                              description="test extensor on the middle phalanx")
-    length = MuscleSet(model, [mem]).lengths(model.neutral())[0]
-    l_med = MuscleSet(model, [med]).lengths(model.neutral())[0]
-    mem = dataclasses.replace(mem, tendon_length_m=float(length - l_med))
-    return MuscleSet(model, list(base) + [mem])
+    (the first part of MED's path), at its slack length in the start posture: the
+    benchmark battery's four-muscle finger."""
+    from scripts_loader import load_script
+
+    return MuscleSet(model, load_script("bench/bench_ocp").four_muscles(model))
 
 
 def _mcp_flexion(model, q: np.ndarray) -> float:
@@ -523,7 +517,8 @@ def test_previous_solution_as_guess(finger, muscles, tiny_box, tmp_path):
                                atol=1e-7)
     with pytest.raises(mf.errors.MuscleFingerError):
         DMOCC(finger, muscles, GraspProblem(nodes=6, dt_s=DT, target_box_m=tiny_box,
-                                            guess=tmp_path / "missing.npz")).initial_guess()
+                                            compile=False, guess=tmp_path / "missing.npz")
+              ).initial_guess()
 
 
 def test_unreachable_target_is_no_success(finger, muscles):

@@ -80,17 +80,16 @@ def target_grid(n: int = 5) -> list[tuple[float, float]]:
     return out
 
 
-def four_muscle_finger(folder: Path) -> Path:
-    """A muscle file of the finger with a fourth muscle: a central-slip-like extensor (MEM)
-    along MED's path that inserts on the medial phalanx, at its slack length in the start
+def four_muscles(model) -> list:
+    """The finger's bundled muscles and a fourth: a central-slip-like extensor (MEM) along
+    MED's path that inserts on the medial phalanx, at its slack length in the start
     posture. With it the PIP and DIP can be stopped independently, so rest-to-rest is
     feasible (it is not with the bundled three muscles: see the README)."""
     import dataclasses
 
     from musclefinger.model import bundled_path
-    from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file, save_muscles
+    from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file
 
-    model = mf.load_model("finger")
     base = read_muscle_file(bundled_path("finger", "_muscles.toml"))
     med = next(m for m in base if m.name == "MED")
     pts = med.points[:6] + (PathPoint("middle", (0.013, 0.0, med.points[5].position_m[2])),)
@@ -98,8 +97,15 @@ def four_muscle_finger(folder: Path) -> Path:
                               description="central-slip-like extensor on the middle phalanx")
     length = MuscleSet(model, [mem]).lengths(model.neutral())[0]
     l_med = MuscleSet(model, [med]).lengths(model.neutral())[0]
-    mem = dataclasses.replace(mem, tendon_length_m=float(length - l_med))
-    return save_muscles(list(base) + [mem], folder / "finger4_muscles.toml", model_name="finger")
+    return list(base) + [dataclasses.replace(mem, tendon_length_m=float(length - l_med))]
+
+
+def four_muscle_finger(folder: Path) -> Path:
+    """:func:`four_muscles` as a muscle file in ``folder``."""
+    from musclefinger.muscles import save_muscles
+
+    return save_muscles(four_muscles(mf.load_model("finger")), folder / "finger4_muscles.toml",
+                        model_name="finger")
 
 
 def rest_to_rest(folder: Path, nodes: int = 21) -> Problem:
