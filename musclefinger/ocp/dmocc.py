@@ -28,7 +28,6 @@ import pinocchio as pin
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError, OCPError
 from .assembly import NLPFunctions, assemble, parameters
-from .compile import integrator_compile
 from .objectives import Objective, get_objective, register_objective
 from .problem import (
     FinalConfiguration,
@@ -368,7 +367,6 @@ class DMOCC:
     def _forward_guess(self) -> tuple[Trajectory, np.ndarray]:
         """A forward simulation at constant controls, sampled on the nodes."""
         from ..dynamics import JointTorqueSchedule
-        from ..dynamics.variational import VariationalIntegrator
 
         tr = self.tr
         levels, tau = self._guess_levels()
@@ -384,10 +382,7 @@ class DMOCC:
         last: Exception | None = None
         T = self.problem.horizon.duration_s
         for k in (1, 2, 5, 10, 20):
-            vi = VariationalIntegrator(self.model, muscles, tr.h / k,
-                                       smooth=self.problem.muscle.smooth,
-                                       compile=integrator_compile(self.problem),
-                                       sym=self.sym, muscle_rule=self.problem.muscle.rule)
+            vi = tr.integrator(k)
             try:
                 traj = vi.run(sched, T, **kw)
                 return traj.subsample(k), np.tile(tau, (tr.N + 1, 1))

@@ -143,6 +143,7 @@ class Transcription:
                        "tau": slice(nv + 3 * nm, nv + 3 * nm + nu)}
         self.nw = nv + 3 * nm + nu
         self.q_start = self._start_configuration()
+        self._integrators: dict = {}
         self._symbols()
         self.blocks = self._blocks()
         self.ng = sum(b.m * b.count for b in self.blocks)
@@ -373,6 +374,25 @@ class Transcription:
         return f, np.array(lo), np.array(hi), names
 
     # ----------------------------------------------------------------------------------
+    def integrator(self, k: int = 1, smooth: bool | None = None):
+        """The forward variational integrator of this problem at the step h / k (cached).
+
+        The same discrete equations as the NLP (model, muscles, CC rule; the problem's
+        smooth curves unless ``smooth`` says otherwise), for the guess and the
+        re-simulations: built once per step and curves, and shared by both.
+        """
+        from ..dynamics.variational import VariationalIntegrator
+        from .compile import integrator_compile
+
+        smooth = self.problem.muscle.smooth if smooth is None else bool(smooth)
+        key = (int(k), smooth)
+        if key not in self._integrators:
+            self._integrators[key] = VariationalIntegrator(
+                self.model, self.muscles, self.h / k, smooth=smooth,
+                compile=integrator_compile(self.problem), sym=self.sym,
+                muscle_rule=self.problem.muscle.rule)
+        return self._integrators[key]
+
     def scales(self) -> Scales:
         """Constants for the objectives' nominal scales."""
         return Scales(self.f_im, self.pcsa, self.tau_unit)

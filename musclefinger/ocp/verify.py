@@ -22,7 +22,6 @@ from ..dynamics import JointTorqueSchedule
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError
 from ..joints import quaternion_slice
-from .compile import integrator_compile
 from .problem import FinalConfiguration, FrameTarget
 from .transcription import Transcription
 
@@ -158,8 +157,6 @@ def _gap(tr: Transcription, a: np.ndarray, b: np.ndarray) -> float:
 
 def resimulate_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray) -> dict:
     """Forward re-simulation of the optimal controls (same step, and ten times finer)."""
-    from ..dynamics.variational import VariationalIntegrator
-
     out: dict[str, Any] = {"resim_dt": tr.h, "resim_fine_dt": tr.h / 10}
     muscles = tr.muscles
     sched = None
@@ -175,9 +172,7 @@ def resimulate_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray) ->
         kw["v0"] = np.asarray(tr.problem.start.velocity)
     for key, k, smooth in (("resim", 1, tr.problem.muscle.smooth), ("resim_fine", 10, False)):
         try:
-            vi = VariationalIntegrator(tr.model, muscles, tr.h / k, smooth=smooth,
-                                       compile=integrator_compile(tr.problem), sym=tr.sym,
-                                       muscle_rule=tr.problem.muscle.rule)
+            vi = tr.integrator(k, smooth)
             run_kw = dict(kw)
             if tr.nm:
                 run_kw["dl_cc0_m"] = traj.dl_cc_m[0]
