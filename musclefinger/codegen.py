@@ -18,8 +18,8 @@ A library is named ``<function name>_<24 hex digits>.so``, the digits a hash of 
 source (or of a caller's ``key``), the flags, the compiler, and the CasADi and musclefinger
 versions, so a second process with the same function loads it without compiling. Files are
 moved into place atomically (concurrent processes never load a partial library). After each
-compilation the cache keeps the :data:`CACHE_KEEP` most recently written libraries of every
-kind (step functions, OCP derivatives, ...).
+compilation the cache keeps the :data:`CACHE_KEEP` most recently used libraries of every
+kind (step functions, OCP derivatives, ...): loading a cached library marks it used.
 
 Failures are reported, not swallowed: a failed compilation warns once per function and is
 not retried in the same process (later calls return None: CasADi's virtual machine is
@@ -53,8 +53,10 @@ __all__ = ["COMPILE_FLAGS", "CACHE_KEEP", "MAX_WORKERS", "compiled_function",
 #: cached library runs on any machine of the same kind.
 COMPILE_FLAGS = ("-O1", "-fno-math-errno", "-ffp-contract=off", "-fPIC", "-shared")
 
-#: Compiled libraries kept in the disk cache (all kinds together).
-CACHE_KEEP = 64
+#: Compiled libraries kept in the disk cache (all kinds together): the DMOCC compiles one
+#: library per stage function (about 20 per model, muscle set and set of terms), so a few
+#: hundred keep the problems of a study cached (about 0.3 MB each on average).
+CACHE_KEEP = 512
 
 #: Compilers run at the same time by :func:`compile_functions`.
 MAX_WORKERS = 2
@@ -107,8 +109,16 @@ def cache_dir() -> Path | None:
     return Path(base) / "musclefinger"
 
 
+def _mark_used(lib: Path) -> None:
+    """Set a library's modification time to now, so pruning keeps what is in use."""
+    try:
+        os.utime(lib)
+    except OSError:  # missing, or a read-only cache: pruning order is only a preference
+        pass
+
+
 def prune_cache(folder: Path, keep: int = CACHE_KEEP) -> int:
-    """Delete all but the ``keep`` most recently written libraries in ``folder``.
+    """Delete all but the ``keep`` most recently used libraries in ``folder``.
 
     Every kind of cached library counts (any ``<name>_<hash>.so``). Returns the number
     deleted; a failure (e.g. permissions) warns once and deletes what it can.
@@ -249,6 +259,8 @@ def compile_functions(fns: Sequence[ca.Function], *, keys: Sequence[str | None] 
                            "machine runs it", stacklevel=3)
         if persistent:
             prune_cache(folder)
+    for j in jobs:
+        _mark_used(j.lib)
     return [ca.external(j.fn.name(), str(j.lib)) if j.lib.exists() else None for j in jobs]
 
 

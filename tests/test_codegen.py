@@ -98,3 +98,15 @@ def test_unusable_cache_folder_is_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(codegen, "compiler", lambda: None)
     with pytest.warns(RuntimeWarning, match="cannot use the compiled-function cache"):
         assert codegen.compiled_function(_function("cg_nocache", 2)) is None
+
+
+def test_loading_a_cached_library_marks_it_used(tmp_path, monkeypatch):
+    """Pruning keeps the most recently *used* libraries: a load refreshes the file's time."""
+    monkeypatch.setenv("MUSCLEFINGER_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x")
+    fn = ca.Function("used_lib", [x], [x * x + 1])
+    assert codegen.compiled_function(fn) is not None
+    (lib,) = tmp_path.glob("used_lib_*.so")
+    os.utime(lib, (1_000_000, 1_000_000))  # as if written long ago
+    assert codegen.compiled_function(fn, cached_only=True) is not None
+    assert lib.stat().st_mtime > 1_000_000 + 1e6
