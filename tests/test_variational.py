@@ -308,3 +308,46 @@ def test_literal_slot_derivatives_path_agrees(finger, finger_muscles, flexors, r
     assert np.all(tr.residual <= 1e-9)
     assert np.allclose(tr.q, run.q[:101], rtol=0, atol=1e-10)
     assert np.allclose(tr.p, run.p[:101], rtol=1e-8, atol=1e-14)
+
+
+# -------------------------------------------------------------- the CC rule between nodes
+@pytest.fixture(scope="module")
+def backward_euler(finger, finger_muscles, flexors):
+    vi = VariationalIntegrator(finger, finger_muscles, H, compile=False,
+                               muscle_rule="backward_euler")
+    return vi.run(flexors, 0.05)
+
+
+def test_backward_euler_rule_holds_and_balances(backward_euler, finger_muscles):
+    """With the backward Euler rule the CC state obeys (dl1 - dl0)/h = v1 at every step,
+    the steps settle, and the angular-momentum balance still holds to round-off (the rule
+    changes the muscle discretisation, not the mechanics)."""
+    tr = backward_euler
+    assert tr.converged and np.all(tr.residual[1:] <= 1e-9)
+    vmax = np.array([abs(m.hill.v_max_m_s) for m in finger_muscles.muscles])
+    r = (np.diff(tr.dl_cc_m, axis=0) / H - tr.v_cc_m_s[1:]) / vmax
+    assert np.max(np.abs(r)) < 1e-9
+    b = balance(tr)
+    assert b.momentum_max_rel <= 1e-10
+
+
+def test_cc_rules_converge_to_the_same_motion(finger, finger_muscles, flexors, run,
+                                              backward_euler):
+    """Both rules discretise the same ODE: their gap is O(h) (backward Euler is first
+    order in the muscle state) and halves with h; at 1e-4 s it is below a millimetre."""
+    gaps = []
+    for k in (1, 2):
+        h = H / k
+        tr_t = run if k == 1 else VariationalIntegrator(
+            finger, finger_muscles, h, compile=False).run(flexors, 0.05)
+        tr_b = backward_euler if k == 1 else VariationalIntegrator(
+            finger, finger_muscles, h, compile=False, muscle_rule="backward_euler").run(
+            flexors, 0.05)
+        gaps.append(np.linalg.norm(tr_t.fingertip_m[-1] - tr_b.fingertip_m[-1]))
+    assert gaps[0] < 1e-3
+    assert 1.6 < gaps[0] / gaps[1] < 2.6, gaps
+
+
+def test_unknown_cc_rule_refused(finger, finger_muscles):
+    with pytest.raises(ParameterError, match="muscle_rule"):
+        VariationalIntegrator(finger, finger_muscles, H, muscle_rule="midpoint")
