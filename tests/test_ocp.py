@@ -823,23 +823,31 @@ def test_iteration_counts_stay_bounded(swingups, tiny_case):
     assert sol.iterations <= 31
 
 
-def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box):
-    """Reserve actuators at the PIP and DIP beside the muscles: the torques are weighted
-    heavily, so the optimum uses them little and still reaches the target."""
+def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box, tiny_case):
+    """Reserve actuators at the PIP and DIP beside the muscles. Expensive (weight 10), the
+    optimum hardly uses them and is no worse than without them (zero torque is feasible);
+    cheap (weight 0.01), they take over part of the work and the muscle forces drop."""
     from musclefinger.ocp.problem import TorqueActuator
 
-    base = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box,
-                        compile=False).to_problem()
-    prob = base.replace(torques=(TorqueActuator("pip", -0.05, 0.05),
-                                 TorqueActuator("dip", -0.05, 0.05)),
-                        objective={"forces": 1.0, "activations": 0.01, "torques": 10.0})
-    sol = DMOCC(finger, muscles, prob).solve()
-    s = sol.summary()
-    assert sol.status == "Solve_Succeeded", s
-    assert s["in_target"] and s["del_residual_max"] < 1e-8
-    assert s["actuated_dofs"] == ["pip", "dip"]
-    assert np.max(np.abs(sol.torques)) <= 0.05 + 1e-6
-    assert s["objective_terms"]["torques"] >= 0.0
+    _, base = tiny_case
+    prob = base.problem.replace(torques=(TorqueActuator("pip", -0.05, 0.05),
+                                         TorqueActuator("dip", -0.05, 0.05)))
+    used = {}
+    for w in (10.0, 0.01):
+        p = prob.replace(objective={"forces": 1.0, "activations": 0.01, "torques": w})
+        sol = DMOCC(finger, muscles, p).solve()
+        s = sol.summary()
+        assert sol.status == "Solve_Succeeded", s
+        assert s["in_target"] and s["del_residual_max"] < 1e-8 and s["resim_gap_m"] < 1e-9
+        assert s["actuated_dofs"] == ["pip", "dip"]
+        assert np.max(np.abs(sol.torques)) <= 0.05 + 1e-6
+        used[w] = (sol, np.max(np.abs(sol.torques)))
+    expensive, tau_e = used[10.0]
+    cheap, tau_c = used[0.01]
+    assert expensive.objective <= base.objective * (1 + 1e-9)
+    assert tau_e < 0.01 * 0.05
+    assert tau_c > 10 * tau_e
+    assert cheap.objective_terms["forces"] < 0.8 * base.objective_terms["forces"]
 
 
 # --------------------------------------------------------------------------------------

@@ -97,8 +97,7 @@ def apply_overrides(problem, args: argparse.Namespace):
         changes["guess"] = Guess(args.guess, g.activation, g.torque)
     solver = problem.solver
     if args.max_iter is not None:
-        solver = replace(solver, max_iter=args.max_iter)
-        solver.__post_init__()
+        solver = replace(solver, max_iter=args.max_iter)  # validated by SolverOptions
     if args.quiet:
         solver = replace(solver, print_level=0)
     elif solver.print_level == 0:
@@ -108,12 +107,13 @@ def apply_overrides(problem, args: argparse.Namespace):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..checks import check_output_dir
     from ..ocp.problem_file import load_problem
-    from ..ocp.run import check_output_folder, run_problem
+    from ..ocp.run import run_problem
 
     problem = apply_overrides(load_problem(args.problem), args)
     out = args.out if args.out is not None else Path("results") / problem.name
-    check_output_folder(out)
+    check_output_dir(out)
     h = problem.horizon
     print(f"solving {problem.name}: {h.nodes} nodes, dt = {h.dt_s:g} s (T = {h.duration_s:g} "
           f"s), objective {problem.objective}; Ctrl-C stops after the current iteration")

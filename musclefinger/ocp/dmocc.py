@@ -496,9 +496,7 @@ class DMOCC:
         success = report.solved and ver.ok
         spiral = _spiral_summary(traj.fingertip_m) if traj.fingertip_m is not None \
             and self.problem.terms_of(FrameTarget) else {}
-        names = self.model.pin.names
         dof_names = tuple(_dof_name(self.model, i) for i in self.tr.actuated_dofs)
-        del names
         return Solution(problem=self.problem, status=report.status, success=success,
                         report=report, verification=ver, trajectory=traj, guess=gtraj,
                         torques=tau, guess_torques=gtau, actuated_dofs=dof_names,

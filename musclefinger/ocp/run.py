@@ -24,33 +24,18 @@ writes its last iterate with ``status`` saying so.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from ..checks import check_output_dir
 from ..errors import OCPError, ViewerError
 from ..results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
 from .dmocc import DMOCC, GraspProblem, Solution, load_problem_models
 from .problem import FrameTarget, Problem
 from .spiral import Spiral
 
-__all__ = ["run_problem", "run_grasp", "write_solution", "check_output_folder"]
-
-
-def check_output_folder(out: Path) -> Path:
-    """Refuse an output folder that is a file or cannot be written, before any work."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OCPError("the output folder is a file", file=out, field="--out", value=str(out),
-                       valid="a folder (existing or new)")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise OCPError("the output folder cannot be written", file=out, field="--out",
-                       value=str(probe), valid="a writable folder")
-    return out
+__all__ = ["run_problem", "run_grasp", "write_solution"]
 
 
 def _spiral_points(d: dict | None) -> np.ndarray | None:
@@ -74,7 +59,7 @@ def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = Tru
     from ..viz import plots as pl
     from .problem_file import dump_problem
 
-    out = check_output_folder(out)
+    out = check_output_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     traj = sol.trajectory
     traj.save(out / "solution.npz")
@@ -135,7 +120,7 @@ def run_problem(problem: Problem, out: Path | None = None, *, html: bool = True,
                 plots: bool = True, model=None, muscles=None) -> tuple[Solution, dict]:
     """Build, solve and verify a problem; write its results to ``out`` (if given)."""
     if out is not None:
-        check_output_folder(out)
+        check_output_dir(out)
     if model is None:
         model, loaded = load_problem_models(problem)
         muscles = loaded if muscles is None else muscles

@@ -123,7 +123,6 @@ class _IterationCallback(ca.Callback):
 
 
 _RESTO = re.compile(r"^\s*\d+r\s", re.MULTILINE)
-_SOLVERS: dict[tuple, ca.Function] = {}
 
 
 def _ipopt(fns: NLPFunctions, hessian: str, opts: SolverOptions, cb, log: str,

@@ -299,14 +299,13 @@ class Transcription:
             tol = t.tolerance
             add("final_configuration", 1, expr, 1, N, -tol * np.ones(idx), tol * np.ones(idx))
         bounds = p.terms_of(JointBounds)
+        #: ``q -> the bounded joint angles`` (None without joint bounds), their joints
+        self.angle_function, self.bounded_joints = None, []
         if bounds:
             f, lo, hi, names = self._joint_angles(bounds[0])
-            self.bounded_joints = names
             if names:
+                self.angle_function, self.bounded_joints = f, names
                 add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi)
-        else:
-            self.bounded_joints = []
-        self._angle_fn = getattr(self, "_angle_fn", None)
         return rows
 
     def _final_configuration(self, t: FinalConfiguration, q):
@@ -370,7 +369,6 @@ class Transcription:
         if not exprs:
             return None, np.zeros(0), np.zeros(0), []
         f = ca.Function("joint_angles", [q], [ca.vertcat(*exprs)])
-        self._angle_fn = f
         return f, np.array(lo), np.array(hi), names
 
     # ----------------------------------------------------------------------------------

@@ -106,10 +106,10 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
                 np.linalg.norm(traj.q[:, sl], axis=1) - 1.0))))
     # bounds
     bounds_violation = 0.0
-    if tr.bounded_joints and tr._angle_fn is not None:
+    if tr.angle_function is not None:
         lo = np.concatenate([b.lower for b in tr.blocks if b.name == "joint_bounds"])
         hi = np.concatenate([b.upper for b in tr.blocks if b.name == "joint_bounds"])
-        ang = np.asarray(tr._angle_fn.map(N + 1)(Q))
+        ang = np.asarray(tr.angle_function.map(N + 1)(Q))
         viol = np.maximum(lo[:, None] - ang, ang - hi[:, None])[:, 1:]
         bounds_violation = float(max(np.max(viol), 0.0))
     # targets
