@@ -8,16 +8,21 @@ damp motion. Per degree of freedom (dof) of a joint this module models
 
 * an **elastic limit moment** from the double-exponential potential
 
-      V(theta) = A w [exp((theta_lo - theta)/w) + exp((theta - theta_hi)/w)]    [J]
-      M(theta) = -dV/dtheta = A [exp((theta_lo - theta)/w) - exp((theta - theta_hi)/w)]
+      V(theta) = A_lo w_lo exp((theta_lo - theta)/w_lo) + A_hi w_hi exp((theta - theta_hi)/w_hi)
+      M(theta) = -dV/dtheta = A_lo exp((theta_lo - theta)/w_lo) - A_hi exp((theta - theta_hi)/w_hi)
 
-  (``A = limit_moment_nm`` [N m], the moment at a limit; ``w = width_rad`` [rad], the
-  angle over which it grows by e; ``theta_lo``, ``theta_hi`` the range [rad]): a flexing
-  moment below the lower limit, an extending one above the upper limit, nearly zero in
-  between. This is the double-exponential form used for passive joint moments in the
-  biomechanics literature (e.g. Hatze 1997; Riener & Edrich 1999 for the leg; for the
-  finger joints e.g. Esteki & Mansour 1996, Knutson et al. 2000, Sancho-Bru et al. 2001),
-  written with two interpretable parameters per limit.
+  [J, N m] (``A_lo = limit_moment_nm`` [N m], the flexing moment at the lower limit;
+  ``w_lo = width_rad`` [rad], the angle over which it grows by e; ``A_hi =
+  upper_limit_moment_nm`` and ``w_hi = upper_width_rad`` the same for the extending moment
+  at the upper limit, equal to the lower side's when not given; ``theta_lo``, ``theta_hi``
+  the range [rad]): a flexing moment below the lower limit, an extending one above the
+  upper limit, small in between when the widths are small. This is the double-exponential
+  form used for passive joint moments in the biomechanics literature (e.g. Riener & Edrich
+  1999 for the leg; for the finger's MCP Knutson et al. 2000, J Biomech 33:1675, Eq. 2:
+  ``A1 (exp(-k1 (theta - theta1)) - 1) - A2 (exp(k2 (theta - theta2)) - 1)``, which is
+  this one up to the constant ``A2 - A1``), written with interpretable parameters per
+  limit. With wide widths it also represents a stiffness over the whole range (the
+  bundled sets are least-squares fits of published curves, see ``models/README.md``).
 * **damping** ``tau = -c v`` (``c = damping_nm_s_rad`` [N m s/rad], ``v`` the dof's
   velocity): a dissipative force.
 
@@ -76,7 +81,9 @@ SPHERICAL_DOFS = {"axial": 0, "flexion": 1, "abduction": 2}
 DOFS = tuple(SPHERICAL_DOFS)
 #: Fields of a ``[[passive]]`` table.
 FIELDS = ("joint", "dof", "lower_rad", "upper_rad", "limit_moment_nm", "width_rad",
-          "damping_nm_s_rad")
+          "upper_limit_moment_nm", "upper_width_rad", "damping_nm_s_rad")
+#: Optional fields (absent: the upper side equals the lower side).
+OPTIONAL_FIELDS = ("upper_limit_moment_nm", "upper_width_rad")
 
 
 def _number(value: Any, field: str, joint: str, *, positive: bool = False,
@@ -107,11 +114,18 @@ class PassiveDof:
         ``"flexion"`` (a revolute joint's angle, or a spherical joint's flexion),
         ``"abduction"`` or ``"axial"`` (spherical joints only).
     lower_rad, upper_rad:
-        The range at whose ends the elastic moment equals ``limit_moment_nm`` [rad].
+        The range at whose ends the two exponential terms equal ``limit_moment_nm`` and
+        ``upper_limit_moment_nm`` [rad].
     limit_moment_nm:
-        Elastic moment at a limit, A [N m] (0: no elastic part).
+        Flexing (lower-limit) term of the elastic moment at the lower limit, A_lo [N m]
+        (0, with a zero upper one: no elastic part); also the upper one when that is None.
     width_rad:
-        Angle over which the elastic moment grows by a factor e, w [rad].
+        Angle over which the lower term grows by a factor e, w_lo [rad]; also the upper
+        one when that is None.
+    upper_limit_moment_nm:
+        Extending (upper-limit) term at the upper limit, A_hi [N m], or None (= A_lo).
+    upper_width_rad:
+        Angle over which the upper term grows by e, w_hi [rad], or None (= w_lo).
     damping_nm_s_rad:
         Damping coefficient c [N m s/rad] (0: no damping).
     """
@@ -123,6 +137,8 @@ class PassiveDof:
     limit_moment_nm: float = 0.0
     width_rad: float = 0.1
     damping_nm_s_rad: float = 0.0
+    upper_limit_moment_nm: float | None = None
+    upper_width_rad: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.joint, str) or not self.joint:
@@ -144,27 +160,53 @@ class PassiveDof:
                                    nonneg=True))
         object.__setattr__(self, "width_rad",
                            _number(self.width_rad, "width_rad", self.joint, positive=True))
+        if self.upper_limit_moment_nm is not None:
+            object.__setattr__(self, "upper_limit_moment_nm",
+                               _number(self.upper_limit_moment_nm, "upper_limit_moment_nm",
+                                       self.joint, nonneg=True))
+        if self.upper_width_rad is not None:
+            object.__setattr__(self, "upper_width_rad",
+                               _number(self.upper_width_rad, "upper_width_rad", self.joint,
+                                       positive=True))
         object.__setattr__(self, "damping_nm_s_rad",
                            _number(self.damping_nm_s_rad, "damping_nm_s_rad", self.joint,
                                    nonneg=True))
 
+    @property
+    def upper_moment_nm(self) -> float:
+        """A_hi [N m]: ``upper_limit_moment_nm``, or ``limit_moment_nm`` when not given."""
+        return self.limit_moment_nm if self.upper_limit_moment_nm is None \
+            else self.upper_limit_moment_nm
+
+    @property
+    def upper_width(self) -> float:
+        """w_hi [rad]: ``upper_width_rad``, or ``width_rad`` when not given."""
+        return self.width_rad if self.upper_width_rad is None else self.upper_width_rad
+
+    @property
+    def elastic(self) -> bool:
+        """Whether this dof has an elastic moment (either term non-zero)."""
+        return self.limit_moment_nm > 0 or self.upper_moment_nm > 0
+
     def as_table(self) -> dict:
-        """The ``[[passive]]`` table of this dof (field -> value)."""
-        return {k: getattr(self, k) for k in FIELDS}
+        """The ``[[passive]]`` table of this dof (field -> value; optional fields only
+        when given)."""
+        return {k: getattr(self, k) for k in FIELDS
+                if not (k in OPTIONAL_FIELDS and getattr(self, k) is None)}
 
 
 def limit_potential(theta, dof: PassiveDof):
     """Elastic potential V(theta) [J] of one dof (floats, numpy or CasADi)."""
     exp = ca.exp if isinstance(theta, (ca.SX, ca.MX, ca.DM)) else np.exp
-    a, w = dof.limit_moment_nm, dof.width_rad
-    return a * w * (exp((dof.lower_rad - theta) / w) + exp((theta - dof.upper_rad) / w))
+    a, w, b, v = dof.limit_moment_nm, dof.width_rad, dof.upper_moment_nm, dof.upper_width
+    return a * w * exp((dof.lower_rad - theta) / w) + b * v * exp((theta - dof.upper_rad) / v)
 
 
 def limit_moment(theta, dof: PassiveDof):
     """Elastic moment M(theta) = -dV/dtheta [N m] of one dof (floats, numpy or CasADi)."""
     exp = ca.exp if isinstance(theta, (ca.SX, ca.MX, ca.DM)) else np.exp
-    a, w = dof.limit_moment_nm, dof.width_rad
-    return a * (exp((dof.lower_rad - theta) / w) - exp((theta - dof.upper_rad) / w))
+    a, w, b, v = dof.limit_moment_nm, dof.width_rad, dof.upper_moment_nm, dof.upper_width
+    return a * exp((dof.lower_rad - theta) / w) - b * exp((theta - dof.upper_rad) / v)
 
 
 def spherical_angles(rot) -> dict:
@@ -246,7 +288,7 @@ class PassiveJoints:
     @property
     def elastic(self) -> bool:
         """Whether any dof has an elastic limit moment."""
-        return any(d.limit_moment_nm > 0 for d in self.dofs)
+        return any(d.elastic for d in self.dofs)
 
     @property
     def damped(self) -> bool:
@@ -285,7 +327,7 @@ class PassiveJoints:
         """Elastic potential energy of all dofs [J] (CasADi expression of q)."""
         total = ca.SX(0) if not isinstance(q, ca.MX) else ca.MX(0)
         for d, theta in zip(self.dofs, self.angles_sx(q), strict=True):
-            if d.limit_moment_nm > 0:
+            if d.elastic:
                 total = total + limit_potential(theta, d)
         return total
 
@@ -293,7 +335,7 @@ class PassiveJoints:
         """Elastic potential energy [J] at q (numeric; sum of :func:`limit_potential`)."""
         return float(sum(limit_potential(float(t), d) for d, t in
                          zip(self.dofs, self.angles(q), strict=True)
-                         if d.limit_moment_nm > 0))
+                         if d.elastic))
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
         """``(q -> V_p [J], q -> tau_p [N m or N])`` as CasADi functions.

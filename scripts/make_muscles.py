@@ -262,6 +262,38 @@ def index7_muscles():
 # --------------------------------------------------------------------------------------
 # passive joint properties
 # --------------------------------------------------------------------------------------
+# Published values (see models/README.md, "Passive joint properties", for the full table).
+#
+# Kamper DG, Hornby TG, Rymer WZ (2002). Extrinsic flexor muscles generate concurrent flexion
+# of all three finger joints. J Biomech 35(12):1581-1589, doi:10.1016/S0021-9290(02)00229-4.
+# Table 2, healthy subjects, index finger, wrist neutral and the finger's other joints held
+# (system identification with angular perturbations about operating points from -10 to
+# 60 deg of flexion): the static passive torque of each joint as a cubic of its flexion
+# angle, tau_s = c3 th^3 + c2 th^2 + c1 th + c0 [N m, th in rad, positive flexing], and
+# the joint damping B [N m s/rad]. The coefficients are as transcribed from the paper's
+# Table 2 by the MyoSuite myo_sim project (myo_sim/build/data/passive_joint_moments.json,
+# which states them checked against the PDF); the paper itself could not be read here.
+#: Kamper et al. 2002 Table 2: (c3, c2, c1, c0) of tau_s [N m; rad].
+KAMPER2002_STATIC = {
+    "mcp": (-0.071, 0.145, -0.154, 0.029),  # Table 2, MCP
+    "pip": (0.056, 0.016, -0.132, 0.015),  # Table 2, PIP
+    "dip": (-0.103, 0.102, -0.052, -0.019),  # Table 2, DIP (zero at -14 deg, see README)
+}
+#: Kamper et al. 2002 Table 2: damping B [N m s/rad].
+KAMPER2002_DAMPING = {"mcp": 0.0142, "pip": 0.0105, "dip": 0.0081}
+#: Kamper et al. 2002: the operating points span -10..60 deg of flexion [rad].
+KAMPER2002_RANGE_RAD = (-10.0 * 3.141592653589793 / 180.0, 60.0 * 3.141592653589793 / 180.0)
+#: Fit grid spacing [rad] (0.5 deg) and the bounds of a fitted width [rad]. Wider than
+#: 2 rad a term is linear over the whole range. The lower bound is the rule's width (0.1
+#: rad): the published curves end short of the limits and do not resolve a narrower wall
+#: (the DIP's least-squares optimum, 0.046 rad, fits 3 % better in rms than 0.1 rad), and
+#: such a wall would need integrator steps below 0.2 ms.
+PASSIVE_FIT_STEP_RAD = 0.5 * 3.141592653589793 / 180.0
+PASSIVE_FIT_WIDTH_BOUNDS_RAD = (0.1, 2.0)
+#: Significant digits of the fitted parameters in the files.
+PASSIVE_DIGITS = 6
+
+# Rules, for the dofs without a published value (MCP ab/adduction and axial rotation):
 #: Width w of the elastic limit moment (it grows by e per w beyond a limit) [rad].
 PASSIVE_WIDTH_RAD = 0.1
 #: Elastic moment at a limit, as a fraction of the largest maximal isometric moment a
@@ -271,14 +303,86 @@ PASSIVE_LIMIT_FRACTION = 0.25
 PASSIVE_TAU_S = 0.025
 
 
-def passive_dofs(model, muscles):
+def kamper2002_torque(joint: str, theta_rad):
+    """Kamper et al. 2002 Table 2 static passive torque [N m] (positive flexing) at flexion
+    angles ``theta_rad`` [rad]."""
+    import numpy as np
+
+    c3, c2, c1, c0 = KAMPER2002_STATIC[joint]
+    t = np.asarray(theta_rad, dtype=float)
+    return ((c3 * t + c2) * t + c1) * t + c0
+
+
+def fit_double_exponential(theta_rad, moment_nm, lower_rad: float, upper_rad: float):
+    """Least-squares fit of our limit moment to published moments at given angles.
+
+    The moment ``A_lo exp((lower - th)/w_lo) - A_hi exp((th - upper)/w_hi)`` with the range
+    fixed (the URDF's) has four free parameters; they are fitted by unweighted least
+    squares of the moment [N m] over the angles (several starts, the best kept), the widths
+    bounded by ``PASSIVE_FIT_WIDTH_BOUNDS_RAD``. Returns ``(A_lo, w_lo, A_hi, w_hi)`` rounded
+    to ``PASSIVE_DIGITS`` significant digits and the fit's errors (of the rounded
+    parameters): ``rms_nm``, ``max_nm`` and ``peak_nm`` (the largest published |moment|).
+    """
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    th = np.asarray(theta_rad, dtype=float)
+    y = np.asarray(moment_nm, dtype=float)
+
+    def model(p):
+        a, b, w, v = np.exp(p)
+        return a * np.exp((lower_rad - th) / w) - b * np.exp((th - upper_rad) / v)
+
+    lo_w, hi_w = np.log(PASSIVE_FIT_WIDTH_BOUNDS_RAD)
+    best = None
+    for w0 in (0.1, 0.3, 1.0):
+        for a0 in (1e-3, 1e-2, 1e-1):
+            p0 = np.log([a0, a0, w0, w0])
+            r = least_squares(lambda p: model(p) - y, p0, method="trf",
+                              bounds=([-40.0, -40.0, lo_w, lo_w], [5.0, 5.0, hi_w, hi_w]),
+                              xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=20000)
+            if best is None or r.cost < best.cost:
+                best = r
+    a, b, w, v = (float(f"{x:.{PASSIVE_DIGITS}g}") for x in np.exp(best.x))
+    err = model(np.log([a, b, w, v])) - y
+    return (a, w, b, v), {"rms_nm": float(np.sqrt(np.mean(err ** 2))),
+                    "max_nm": float(np.abs(err).max()), "peak_nm": float(np.abs(y).max())}
+
+
+def kamper2002_fit(joint: str, lower_rad: float, upper_rad: float):
+    """Our parameters for ``joint`` fitted to Kamper et al. 2002 over the published
+    operating points within the joint's range, up to the cubic's first stationary point
+    (0.5 deg grid); see :func:`fit_double_exponential`. Returns ``(params, errors,
+    (th0, th1))``."""
+    import numpy as np
+
+    th0 = max(KAMPER2002_RANGE_RAD[0], lower_rad)
+    th1 = min(KAMPER2002_RANGE_RAD[1], upper_rad)
+    # up to the cubic's first stationary point in the range: beyond it the published
+    # polynomial turns back (the PIP's above 45.6 deg), which no restoring moment does
+    c3, c2, c1, _ = KAMPER2002_STATIC[joint]
+    stationary = [float(r.real) for r in np.roots([3 * c3, 2 * c2, c1])
+                  if abs(r.imag) < 1e-12 and th0 < r.real < th1]
+    th1 = min([th1] + stationary)
+    n = int(round((th1 - th0) / PASSIVE_FIT_STEP_RAD)) + 1
+    th = np.linspace(th0, th1, n)
+    params, err = fit_double_exponential(th, kamper2002_torque(joint, th), lower_rad,
+                                         upper_rad)
+    return params, err, (th0, th1)
+
+
+def passive_dofs(model, muscles, fits: list | None = None):
     """Passive joint properties of a finger model (see models/README.md).
 
-    Ranges: the URDF's (the fused MCP's from its three revolute joints); limit moment
-    ``PASSIVE_LIMIT_FRACTION`` times the strongest muscle moment about the dof (at least
-    the MCP flexion's for the MCP's other two dofs, unactuated on the paper's finger);
-    damping from
-    the time constant ``PASSIVE_TAU_S`` and the diagonal of the mass matrix at neutral.
+    Ranges: the URDF's (the fused MCP's from its three revolute joints). MCP flexion, PIP
+    and DIP: the elastic moment fitted to Kamper et al. 2002 Table 2 (their static passive
+    torque of the healthy index finger, :func:`kamper2002_fit`) and their damping B.
+    MCP ab/adduction and axial rotation (no published value found), by rule: width
+    ``PASSIVE_WIDTH_RAD``, limit moment ``PASSIVE_LIMIT_FRACTION`` times the strongest
+    muscle moment about the dof (at least the MCP flexion's, for the paper's finger whose
+    MCP's other two dofs are unactuated), damping from the time constant
+    ``PASSIVE_TAU_S`` and the diagonal of the mass matrix at neutral. ``fits``, when
+    given, receives one ``(joint, dof, errors, fit range)`` per fitted dof.
     """
     import numpy as np
     import pinocchio as pin
@@ -297,24 +401,49 @@ def passive_dofs(model, muscles):
     dof_joint = {"axial": ball.revolute_joints[2], "flexion": ball.revolute_joints[1],
                  "abduction": ball.revolute_joints[0]}
     iv_mcp = model.pin.joints[model.joint_id(ball.name)].idx_v
-    out = []
     flex_moment = moment[iv_mcp + SPHERICAL_DOFS["flexion"]]
+
+    def published(joint, dof, lo, hi):
+        (a, w, b, v), err, rng = kamper2002_fit(joint if joint in KAMPER2002_STATIC else "mcp",
+                                                lo, hi)
+        if fits is not None:
+            fits.append((joint, dof, err, rng))
+        key = joint if joint in KAMPER2002_DAMPING else "mcp"
+        return PassiveDof(joint, dof, lo, hi, a, w, KAMPER2002_DAMPING[key],
+                          upper_limit_moment_nm=b, upper_width_rad=v)
+
+    out = []
     for dof in ("flexion", "abduction", "axial"):
         jid = u.getJointId(dof_joint[dof])
         iq = u.joints[jid].idx_q
         iv = iv_mcp + SPHERICAL_DOFS[dof]
-        a = PASSIVE_LIMIT_FRACTION * max(moment[iv], flex_moment)
-        out.append(PassiveDof(ball.name, dof, float(u.lowerPositionLimit[iq]),
-                              float(u.upperPositionLimit[iq]), round(a, 9), PASSIVE_WIDTH_RAD,
+        lo, hi = float(u.lowerPositionLimit[iq]), float(u.upperPositionLimit[iq])
+        if dof == "flexion":
+            out.append(published(ball.name, dof, lo, hi))
+            continue
+        a = PASSIVE_LIMIT_FRACTION * max(moment[iv], flex_moment)  # rule (no published value)
+        out.append(PassiveDof(ball.name, dof, lo, hi, round(a, 9), PASSIVE_WIDTH_RAD,
                               round(float(mass[iv, iv]) / PASSIVE_TAU_S, 12)))
     for joint in ("pip", "dip"):
         j = model.pin.joints[model.joint_id(joint)]
-        out.append(PassiveDof(joint, "flexion", float(model.pin.lowerPositionLimit[j.idx_q]),
-                              float(model.pin.upperPositionLimit[j.idx_q]),
-                              round(PASSIVE_LIMIT_FRACTION * float(moment[j.idx_v]), 9),
-                              PASSIVE_WIDTH_RAD,
-                              round(float(mass[j.idx_v, j.idx_v]) / PASSIVE_TAU_S, 12)))
+        out.append(published(joint, "flexion", float(model.pin.lowerPositionLimit[j.idx_q]),
+                             float(model.pin.upperPositionLimit[j.idx_q])))
     return out
+
+
+def fit_report(fits) -> str:
+    """Header lines stating each fit's quality (for the generated files)."""
+    import math
+
+    lines = ["Elastic moments of MCP flexion, PIP and DIP: least-squares fits of Kamper et al."
+             " 2002 Table 2", "(static passive torque); damping: their Table 2 B. MCP "
+             "ab/adduction and axial rotation: rules (models/README.md)."]
+    for joint, dof, err, (th0, th1) in fits:
+        lines.append(f"{joint}.{dof}: fit over {math.degrees(th0):.1f}..{math.degrees(th1):.1f}"
+                     f" deg, rms {1e3 * err['rms_nm']:.2f} mN m, max {1e3 * err['max_nm']:.2f}"
+                     f" mN m ({100 * err['max_nm'] / err['peak_nm']:.0f} % of the published "
+                     f"peak {1e3 * err['peak_nm']:.1f} mN m)")
+    return "\n".join(lines)
 
 
 def arm_muscles():
@@ -342,20 +471,24 @@ def generate() -> dict[str, str]:
     out = {}
     finger = finger_muscles()
     index7 = index7_muscles()
-    index7_passive = passive_dofs(musclefinger.load_model("index7"), index7)
+    fits7: list = []
+    index7_passive = passive_dofs(musclefinger.load_model("index7"), index7, fits7)
+    fits: list = []
+    finger_passive = passive_dofs(musclefinger.load_model("finger"), finger, fits)
     with tempfile.TemporaryDirectory() as tmp:
         for fname, muscles, model, passive in (
                 ("finger_muscles.toml", finger, "finger.urdf", None),
                 ("arm_muscles.toml", arm_muscles(), "arm.urdf", None),
                 ("index7_muscles.toml", index7, "index7.urdf", index7_passive)):
-            path = save_muscles(muscles, Path(tmp) / fname, model_name=model, header=HEADER,
+            header = HEADER if passive is None else HEADER + "\n" + fit_report(fits7)
+            path = save_muscles(muscles, Path(tmp) / fname, model_name=model, header=header,
                                 passive=passive)
             out[fname] = path.read_text()
-        path = save_passive(passive_dofs(musclefinger.load_model("finger"), finger),
-                            Path(tmp) / "finger_passive.toml", model_name="finger.urdf",
+        path = save_passive(finger_passive, Path(tmp) / "finger_passive.toml",
+                            model_name="finger.urdf",
                             header=HEADER + "\nPassive joint properties of the paper's finger:"
                             " off by default;\nmuscles.with_passive(load_passive(model, "
-                            "\"finger\")) turns them on.")
+                            "\"finger\")) turns them on.\n" + fit_report(fits))
         out["finger_passive.toml"] = path.read_text()
     return out
 

@@ -69,12 +69,14 @@ def _run(args: argparse.Namespace) -> int:
             print(f"    {m['name']:<8} l_MTC = {1e3 * m['length_m']:.2f} mm; "
                   f"moment arms [mm] {arms}")
     if passive:
-        print("  passive joint properties (limit moment [N m], width [rad], damping "
-              "[N m s/rad]):")
+        print("  passive joint properties (lower limit moment [N m], width [rad] / upper "
+              "ones, damping [N m s/rad]):")
         for d in passive:
+            upper = (f" / {d.get('upper_limit_moment_nm', d['limit_moment_nm']):g}, "
+                     f"{d.get('upper_width_rad', d['width_rad']):g}")
             print(f"    {d['joint']}.{d['dof']:<10} range [{d['lower_rad']:g}, "
-                  f"{d['upper_rad']:g}] rad, {d['limit_moment_nm']:g}, {d['width_rad']:g}, "
-                  f"{d['damping_nm_s_rad']:g}")
+                  f"{d['upper_rad']:g}] rad, {d['limit_moment_nm']:g}, {d['width_rad']:g}"
+                  f"{upper}, {d['damping_nm_s_rad']:g}")
     return 0
 
 

@@ -33,6 +33,8 @@ Passive joint properties (:mod:`musclefinger.passive`) of the model as actuated,
     upper_rad = 1.9
     limit_moment_nm = 0.05           # elastic moment at a limit [N m] (0: none)
     width_rad = 0.1                  # it grows by e per width beyond a limit [rad]
+    upper_limit_moment_nm = 0.03     # optional: the upper limit's own moment [N m]
+    upper_width_rad = 0.2            # optional: the upper limit's own width [rad]
     damping_nm_s_rad = 1e-4          # damping [N m s/rad] (0: none)
 
 :func:`load_passive` reads them from a muscle file or from a passive file
