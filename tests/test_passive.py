@@ -71,6 +71,15 @@ def test_limit_moment_is_minus_the_potential_derivative():
     ratio = limit_moment(dof.lower_rad - dof.width_rad, dof) / limit_moment(dof.lower_rad, dof)
     assert ratio == pytest.approx(np.e, rel=1e-8)
     assert abs(limit_moment(0.9, dof)) < 1e-5 * 0.2
+    # the upper limit with its own moment and width: the closed form against differences,
+    # and its own e-folding beyond the upper limit
+    two = dataclasses.replace(dof, upper_limit_moment_nm=0.05, upper_width_rad=0.3)
+    fd = -(limit_potential(theta + eps, two) - limit_potential(theta - eps, two)) / (2 * eps)
+    np.testing.assert_allclose(limit_moment(theta, two), fd, rtol=1e-7, atol=1e-9)
+    lower_part = 0.2 * np.exp((two.lower_rad - theta) / two.width_rad)
+    upper_part = lower_part - limit_moment(theta, two)
+    np.testing.assert_allclose(upper_part, 0.05 * np.exp((theta - two.upper_rad) / 0.3),
+                               rtol=1e-12, atol=1e-14)  # atol: cancellation below the limit
 
 
 def test_spherical_chart_recovers_its_angles():
@@ -209,6 +218,8 @@ def test_ocp_del_rows_contain_the_passive_terms(finger, finger_muscles, passive)
     ({"width_rad": 0.0}, "width_rad"),
     ({"limit_moment_nm": float("nan")}, "limit_moment_nm"),
     ({"dof": "twist"}, "dof"),
+    ({"upper_width_rad": 0.0}, "upper_width_rad"),
+    ({"upper_limit_moment_nm": -0.1}, "upper_limit_moment_nm"),
 ])
 def test_bad_passive_dof(kw, field):
     base = {"joint": "pip", "lower_rad": -0.1, "upper_rad": 1.9}
