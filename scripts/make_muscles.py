@@ -403,13 +403,11 @@ def passive_dofs(model, muscles, fits: list | None = None):
     iv_mcp = model.pin.joints[model.joint_id(ball.name)].idx_v
     flex_moment = moment[iv_mcp + SPHERICAL_DOFS["flexion"]]
 
-    def published(joint, dof, lo, hi):
-        (a, w, b, v), err, rng = kamper2002_fit(joint if joint in KAMPER2002_STATIC else "mcp",
-                                                lo, hi)
+    def published(joint, dof, lo, hi):  # joint: "mcp", "pip" or "dip" (Table 2's rows)
+        (a, w, b, v), err, rng = kamper2002_fit(joint, lo, hi)
         if fits is not None:
             fits.append((joint, dof, err, rng))
-        key = joint if joint in KAMPER2002_DAMPING else "mcp"
-        return PassiveDof(joint, dof, lo, hi, a, w, KAMPER2002_DAMPING[key],
+        return PassiveDof(joint, dof, lo, hi, a, w, KAMPER2002_DAMPING[joint],
                           upper_limit_moment_nm=b, upper_width_rad=v)
 
     out = []
