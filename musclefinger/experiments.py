@@ -30,7 +30,7 @@ from .dynamics.balance import balance
 from .dynamics.trajectory import ActivationSchedule, Trajectory
 from .errors import ConvergenceError, UnknownNameError
 from .model import Model, load_model
-from .muscles import MuscleSet, load_muscles
+from .muscles import MuscleSet, load_muscles, load_passive
 from .results import atomic_write_json, model_identity
 
 __all__ = ["Experiment", "EXPERIMENTS", "INTEGRATORS", "prepare_experiment", "simulate",
@@ -52,16 +52,24 @@ class Experiment:
     description: str
 
 
-def prepare_experiment(name: str, *, activation: str | None = None) -> Experiment:
+def prepare_experiment(name: str, *, activation: str | None = None,
+                       passive: str | None = None) -> Experiment:
     """Set up the ``arm`` or ``finger`` experiment of the paper.
 
     ``activation`` overrides the paper's choice: ``"constant"`` (flexors / the arm's muscle
-    fully activated from t = 0) or ``"step"`` (eq. 14's step response).
+    fully activated from t = 0) or ``"step"`` (eq. 14's step response). ``passive`` adds
+    passive joint properties (a bundled name such as ``"finger"`` or a file, read by
+    :func:`~musclefinger.muscles.load_passive`) or, as ``"none"``, removes the muscle set's
+    own; None (the default) keeps the set as bundled (the paper's finger without them).
     """
     if name not in EXPERIMENTS:
         raise UnknownNameError("experiment", name, EXPERIMENTS)
     model = load_model(name)
     muscles = load_muscles(model, name)
+    if passive == "none":
+        muscles = muscles.with_passive(None)
+    elif passive is not None:
+        muscles = muscles.with_passive(load_passive(model, passive))
     stimulated = STIMULATED[name]
     missing = [n for n in stimulated if n not in muscles.names]
     if missing:
@@ -213,6 +221,7 @@ def summarize(exp: Experiment, traj: Trajectory) -> dict:
         "momentum_scale_definition": "max(max |L|, max |I|) over the run [N m s], about the "
                                      "centre of the spherical base joint",
         "muscles": list(traj.muscle_names),
+        "passive": exp.muscles.passive.as_tables() if exp.muscles.passive is not None else [],
         "f_mtc_max_n": [float(x) for x in np.max(traj.f_mtc_n, axis=0)],
         "info": {k: v for k, v in traj.info.items() if isinstance(v, (int, float, str, bool))},
     }
@@ -259,11 +268,13 @@ def write_outputs(exp: Experiment, traj: Trajectory, out: Path, *, html: bool = 
 def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | None = None,
                    t_end_s: float | None = None, out: Path | None = None,
                    activation: str | None = None, compile: bool | str = "auto",
-                   html: bool = True, plots: bool = True, progress: bool = True) -> dict:
-    """Run an experiment end to end; returns the summary (also written to ``out``)."""
+                   html: bool = True, plots: bool = True, progress: bool = True,
+                   passive: str | None = None) -> dict:
+    """Run an experiment end to end; returns the summary (also written to ``out``);
+    ``passive`` as in :func:`prepare_experiment`."""
     if out is not None:
         check_output_dir(out)
-    exp = prepare_experiment(name, activation=activation)
+    exp = prepare_experiment(name, activation=activation, passive=passive)
     time_grid(exp.dt_s if dt_s is None else dt_s, exp.t_end_s if t_end_s is None else t_end_s)
     bar = ProgressBar(f"{name}/{integrator}") if progress else None
     try:

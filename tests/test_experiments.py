@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from scripts_loader import load_script
 
+import musclefinger as mf
 from musclefinger.dynamics.trajectory import ActivationSchedule, Trajectory
 from musclefinger.errors import ConvergenceError, ParameterError, UnknownNameError
 from musclefinger.experiments import (
@@ -228,7 +229,9 @@ def test_cli_simulate_reproducible(cli_variational):
     (("finger", "--dt", "nan"), 2),
     (("hand",), 2),                              # argparse choice error
     (("finger", "--integrator", "euler"), 2),    # argparse choice error
-], ids=["dt0", "dt-neg", "t_end<dt", "t_end-not-multiple", "dt-nan", "model", "integrator"])
+    (("finger", "--passive", "no_such_passive.toml"), 2),
+], ids=["dt0", "dt-neg", "t_end<dt", "t_end-not-multiple", "dt-nan", "model", "integrator",
+        "passive-file-missing"])
 def test_cli_simulate_bad_input(tmp_path, args, code):
     proc = _cli(*args, "--out", "bad", "--no-html", "--quiet", cwd=tmp_path)
     assert proc.returncode == code, (proc.stdout, proc.stderr)
@@ -238,6 +241,24 @@ def test_cli_simulate_bad_input(tmp_path, args, code):
     if args[0] == "finger" and "--integrator" not in args:  # ours, not argparse's: one line
         assert len(lines) == 1, proc.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_cli_simulate_passive_keeps_the_dip_in_range(cli_variational, tmp_path):
+    """``--passive finger`` turns the paper's finger's bundled passive joint properties on:
+    the summary lists them, and the forward experiment (flexors on) keeps the DIP inside
+    its URDF range [-0.3, 1.5] rad throughout, which it leaves without them."""
+    proc = _cli("finger", "--passive", "finger", "--out", "p", "--no-html", "--no-plots",
+                "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert {d["joint"] for d in s["passive"]} == {"mcp", "pip", "dip"}
+    model = mf.load_model("finger")
+    lo = model.pin.lowerPositionLimit[-1]
+    dip = Trajectory.load(tmp_path / "p" / "trajectory.npz").q[:, -1]
+    assert lo == pytest.approx(-0.3) and dip.min() > lo
+    root, _ = cli_variational
+    assert json.loads((root / "run1" / "summary.json").read_text())["passive"] == []
+    assert Trajectory.load(root / "run1" / "trajectory.npz").q[:, -1].min() < lo
 
 
 def test_cli_simulate_newton_failure(tmp_path):

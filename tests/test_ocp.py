@@ -31,6 +31,7 @@ module and checked for many things:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -854,6 +855,45 @@ def test_iteration_counts_stay_bounded(swingups, tiny_case):
     assert sol.iterations <= 31
 
 
+def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tiny_box,
+                                                           tiny_case):
+    """IPOPT's objective scaling ("guess": the scaled objective has magnitude 1 at the
+    guess) changes the iterates only: the tiny grasp's optimum is the one found with the
+    objective as it is, to the solver's tolerance. The factor is 1 / |J(x0)| of the
+    assembled objective at the start point, evaluated here on its own; an objective that
+    vanishes at the guess (zero torques) leaves the factor at 1."""
+    from musclefinger.ocp.solver import objective_scaling_factor
+
+    oc, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
+                     ipopt_options={}, objective_scaling="guess")
+    x0, par = oc.start_point(*oc.initial_guess())
+    f0 = float(oc.nlp.f(x0, par))
+    assert f0 > 0
+    assert objective_scaling_factor(oc.nlp, x0, par, oc.problem.solver) == \
+        pytest.approx(1.0 / f0)
+    _, ref = tiny_case
+    assert sol.success and sol.report.objective_scaling_factor == pytest.approx(1.0 / f0)
+    assert ref.report.objective_scaling_factor == 1.0
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
+    assert np.max(np.abs(sol.trajectory.q - ref.trajectory.q)) < 1e-5
+    fixed = dataclasses.replace(oc.problem.solver, objective_scaling=7.0)
+    assert objective_scaling_factor(oc.nlp, x0, par, fixed) == 7.0
+    zero = np.zeros_like(x0)
+    torque_free = dataclasses.replace(oc.problem.solver, objective_scaling="guess")
+    assert objective_scaling_factor(_ZeroObjective(oc.nlp), zero, par, torque_free) == 1.0
+
+
+class _ZeroObjective:
+    """An NLP whose objective is zero everywhere (as a torque objective at a zero-torque
+    guess)."""
+
+    def __init__(self, nlp):
+        self.nlp = nlp
+
+    def f(self, x, p):
+        return 0.0
+
+
 def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box, tiny_case):
     """Reserve actuators at the PIP and DIP beside the muscles. Expensive (weight 10), the
     optimum hardly uses them and is no worse than without them (zero torque is feasible);
@@ -920,6 +960,9 @@ def test_bad_problem_fields(kw, culprit):
     (lambda P: P.SolverOptions(hessian="exct"), "did you mean 'exact'"),
     (lambda P: P.SolverOptions(print_level=13), "print_level"),
     (lambda P: P.SolverOptions(ipopt={"tol": "small"}), "solver.ipopt.tol"),
+    (lambda P: P.SolverOptions(objective_scaling="gues"), "solver.objective_scaling"),
+    (lambda P: P.SolverOptions(objective_scaling=-2.0), "objective_scaling"),
+    (lambda P: P.SolverOptions(objective_scaling_target=0.0), "objective_scaling_target"),
     (lambda P: P.Guess("forwrd"), "did you mean 'forward'"),
     (lambda P: P.Guess(activation=(0.5, 2.0)), "guess.activation"),
 ])

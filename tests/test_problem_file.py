@@ -264,6 +264,12 @@ def add(text: str) -> str:
 
 
 BAD = [
+    pytest.param(sub('muscles = "finger"', 'muscles = "finger"\npassive = 3'),
+                 ["model.passive", "3"], id="passive-not-a-string"),
+    pytest.param(sub('muscles = "finger"', 'passive = "finger"'),
+                 ["model.passive", "muscle set"], id="passive-without-muscles"),
+    pytest.param(sub('muscles = "finger"', 'muscles = "finger"\npasive = "finger"'),
+                 ["model.pasive", "did you mean 'passive'"], id="passive-misspelt"),
     # unknown tables and keys, with suggestions
     pytest.param(add("[solvr]\nx = 1"), ["solvr", "did you mean 'solver'"], id="unknown-table"),
     pytest.param(add("[torques]\njoint = 'x'"), ["torques", "did you mean 'torque'"],
@@ -484,6 +490,45 @@ def test_bad_against_the_model(tmp_path, finger, text, fragments):
     with pytest.raises(OCPError) as info:
         check_against_model(problem, *finger)
     _assert_names(info.value, path, fragments)
+
+
+def test_passive_entry_sets_the_muscles_passive_properties(tmp_path):
+    """``[model] passive`` attaches the named passive set (the same tables as
+    :func:`musclefinger.load_passive` reads), ``"none"`` removes a muscle file's own, and
+    the entry round-trips through the dump."""
+    path = tmp_path / "p.toml"
+    path.write_text(sub('muscles = "finger"', 'muscles = "finger"\npassive = "finger"'))
+    problem = load_problem(path)
+    assert problem.passive == "finger"
+    assert loads_problem(dump_problem(problem)).passive == "finger"
+    model, muscles = load_problem_models(problem)
+    ref = mf.load_passive(model, "finger")
+    assert muscles.passive is not None
+    assert muscles.passive.as_tables() == ref.as_tables()
+    oc = DMOCC(model, load_muscles(model, "finger"), problem)  # DMOCC applies it too
+    assert oc.muscles.passive is not None
+    assert load_problem_models(GraspProblem(nodes=11).to_problem())[1].passive is None
+    index7 = Problem(model="index7", muscles="index7", passive="none",
+                     horizon=Horizon(11, 5e-4), terms=(FinalRest(),),
+                     objective={"activations": 1.0})
+    assert load_problem_models(index7)[1].passive is None
+    assert load_problem_models(replace_passive(index7, None))[1].passive is not None
+
+
+def replace_passive(problem, value):
+    import dataclasses
+
+    return dataclasses.replace(problem, passive=value)
+
+
+def test_missing_passive_file_names_it(tmp_path):
+    from musclefinger.errors import MuscleFingerError
+
+    problem = Problem(model="finger", muscles="finger", passive=str(tmp_path / "no.toml"),
+                      horizon=Horizon(11, 5e-4), terms=(FinalRest(),),
+                      objective={"forces": 1.0})
+    with pytest.raises(MuscleFingerError, match="no.toml"):
+        load_problem_models(problem)
 
 
 def test_load_checked_problem_names_the_file(tmp_path):

@@ -36,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction):
                    help="output folder (default results/<model>-<integrator>)")
     p.add_argument("--compile", choices=("auto", "yes", "no"), default="auto",
                    help="compile the variational step with the C compiler")
+    p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
+                   help="passive joint properties: a bundled set (e.g. finger, off by "
+                   "default for the paper's finger), a passive or muscle file, or none")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -52,7 +55,7 @@ def _run(args: argparse.Namespace) -> int:
         summary = run_simulation(args.model, args.integrator, dt_s=args.dt, t_end_s=args.t_end,
                                  out=out, activation=args.activation, compile=comp,
                                  html=not args.no_html, plots=not args.no_plots,
-                                 progress=not args.quiet)
+                                 progress=not args.quiet, passive=args.passive)
     except ConvergenceError as exc:  # both integrator families fail this way
         print(f"musclefinger simulate: error: {exc}; the trajectory up to the step before "
               f"is in {out}", file=sys.stderr)

@@ -36,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction):
     p.add_argument("--no-joint-bounds", action="store_true", help="drop the joint bounds")
     p.add_argument("--guess", default=None,
                    help="'forward', 'interpolate' or a previous solution.npz")
+    p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
+                   help="passive joint properties for the problem's muscle set: a bundled "
+                   "set (e.g. finger), a passive or muscle file, or none")
     p.add_argument("--max-iter", type=int, default=None)
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default results/<problem name>)")
@@ -92,6 +95,8 @@ def apply_overrides(problem, args: argparse.Namespace):
     changes["terms"] = tuple(terms)
     if args.objective is not None:
         changes["objective"] = _objective(args.objective, dict(problem.objective))
+    if getattr(args, "passive", None) is not None:
+        changes["passive"] = args.passive
     if args.guess is not None:
         g = problem.guess
         changes["guess"] = Guess(args.guess, g.activation, g.torque)

@@ -46,7 +46,7 @@ from .transcription import Transcription
 from .verify import Verification, verify_solution
 
 __all__ = ["GraspProblem", "Solution", "GraspSolution", "DMOCC", "solve_grasp", "solve_problem",
-           "DEFAULT_TARGET_BOX_M", "load_problem_models"]
+           "DEFAULT_TARGET_BOX_M", "load_problem_models", "with_problem_passive"]
 
 #: Default target for the fingertip at the final node, (x_min, x_max, z_min, z_max) [m]:
 #: 6 mm squares below and in front of the straight fingertip (0.0946, 0, 0), reached by
@@ -93,7 +93,12 @@ class GraspProblem:
     guess, guess_activation:
         ``"forward"`` or a previous ``solution.npz``; the guess's constant activations
         (default: the paper's, flexors fully on and the extensor at A0).
-    max_iter, tol, print_level, hessian, compile, ipopt_options:
+    passive:
+        Passive joint properties (:attr:`~.problem.Problem.passive`): None (the default,
+        the paper's finger without them) or e.g. ``"finger"`` (``finger_passive.toml``).
+    max_shortening:
+        :attr:`~.problem.MuscleOptions.max_shortening` (None: CC velocities unbounded).
+    max_iter, tol, print_level, hessian, objective_scaling, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
     """
 
@@ -109,10 +114,13 @@ class GraspProblem:
     muscle_rule: str = "backward_euler"
     guess: str | Path = "forward"
     guess_activation: tuple[float, ...] | None = PAPER_GUESS_ACTIVATION
+    passive: str | None = None
+    max_shortening: float | None = None
     max_iter: int = 1000
     tol: float = 1e-9
     print_level: int = 0
     hessian: str = "exact"
+    objective_scaling: float | str = SolverOptions.objective_scaling
     compile: bool | str = "auto"
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
 
@@ -161,13 +169,14 @@ class GraspProblem:
         if reg > 0 and obj != "activations":
             weights["activations"] = float(reg)
         return Problem(
-            model="finger", muscles="finger", horizon=Horizon(self.nodes, self.dt_s),
-            terms=tuple(terms), objective=weights,
+            model="finger", muscles="finger", passive=self.passive,
+            horizon=Horizon(self.nodes, self.dt_s), terms=tuple(terms), objective=weights,
             muscle=MuscleOptions(smooth=self.smooth, rate_limit=self.activation_rate_limit,
-                                 rule=self.muscle_rule),
+                                 rule=self.muscle_rule, max_shortening=self.max_shortening),
             guess=Guess(kind=str(self.guess), activation=self.guess_activation),
             solver=SolverOptions(max_iter=self.max_iter, tol=self.tol,
                                  print_level=self.print_level, hessian=self.hessian,
+                                 objective_scaling=self.objective_scaling,
                                  compile=self.compile, ipopt=dict(self.ipopt_options)),
             name="grasp")
 
@@ -261,25 +270,41 @@ class Solution:
 GraspSolution = Solution
 
 
+def _resolve_path(problem: Problem, name: str) -> str:
+    """A URDF or TOML name relative to the problem's file, where that file exists."""
+    if problem.source and (name.endswith(".urdf") or name.endswith(".toml")):
+        cand = Path(problem.source).parent / name
+        if cand.exists():
+            return str(cand)
+    return name
+
+
 def load_problem_models(problem: Problem):
-    """The model and muscle set a problem names (paths relative to its file)."""
+    """The model and muscle set a problem names (paths relative to its file), the set with
+    the passive joint properties the problem names (:func:`with_problem_passive`)."""
     from ..model import load_model
     from ..muscles import load_muscles
 
-    base = Path(problem.source).parent if problem.source else None
-
-    def resolve(name: str) -> str:
-        if base is not None and (name.endswith(".urdf") or name.endswith(".toml")):
-            cand = base / name
-            if cand.exists():
-                return str(cand)
-        return name
-
-    model = load_model(resolve(problem.model))
+    model = load_model(_resolve_path(problem, problem.model))
     muscles = None
     if problem.muscles is not None:
-        muscles = load_muscles(model, resolve(problem.muscles))
+        muscles = load_muscles(model, _resolve_path(problem, problem.muscles))
+        muscles = with_problem_passive(problem, model, muscles)
     return model, muscles
+
+
+def with_problem_passive(problem: Problem, model, muscles):
+    """``muscles`` with the passive joint properties ``problem.passive`` names: unchanged
+    when it names none, without any for ``"none"``, else those of the file or bundled name
+    (:func:`musclefinger.load_passive`, a path relative to the problem's file)."""
+    from ..muscles import load_passive
+
+    name = problem.passive
+    if name is None or muscles is None:
+        return muscles
+    if name == "none":
+        return muscles.with_passive(None)
+    return muscles.with_passive(load_passive(model, _resolve_path(problem, name)))
 
 
 class DMOCC:
@@ -304,6 +329,7 @@ class DMOCC:
         self.problem = problem
         self.model = model
         self.compiled = False
+        muscles = with_problem_passive(problem, model, muscles)
         self.tr = Transcription(problem, model, muscles, sym=sym)
         self.muscles = self.tr.muscles
         self.sym = self.tr.sym

@@ -539,6 +539,17 @@ class SolverOptions:
         Gauss-Newton phase converges too slowly to pay off (``docs/bench/``).
     hybrid_tol:
         Where ``hybrid`` switches to the exact Hessian (IPOPT's overall tolerance).
+    objective_scaling:
+        How IPOPT sees the objective (its ``obj_scaling_factor``): a positive number (the
+        factor itself; 1 leaves the weighted objective as it is), or ``"guess"``: the
+        factor ``objective_scaling_target / |J(x0)|``, so that the objective IPOPT works
+        on has the magnitude ``objective_scaling_target`` at the initial guess, whatever
+        the terms' nominal scales. The barrier terms of the interior-point method (``mu``
+        times the logarithms of the bound distances) are absolute, so an objective much
+        smaller than they are leaves the first barrier problems dominated by the bounds.
+        An ``obj_scaling_factor`` in ``ipopt`` overrides it.
+    objective_scaling_target:
+        The magnitude of the scaled objective at the guess for ``"guess"``.
     compile:
         Compile the per-iteration functions to C (cached on disk): ``True``, ``False`` or
         ``"auto"`` (when a C compiler is present).
@@ -555,6 +566,8 @@ class SolverOptions:
     print_level: int = 0
     hessian: str = "exact"
     hybrid_tol: float = 1e-3
+    objective_scaling: float | str = 1.0
+    objective_scaling_target: float = 1.0
     compile: bool | str = "auto"
     solver: str = "ipopt"
     ipopt: Mapping[str, Any] = field(default_factory=dict)
@@ -565,6 +578,16 @@ class SolverOptions:
         object.__setattr__(self, "tol", _float(self.tol, "tol", positive=True, owner=o))
         object.__setattr__(self, "hybrid_tol", _float(self.hybrid_tol, "hybrid_tol",
                                                       positive=True, owner=o))
+        if self.objective_scaling != "guess":
+            if isinstance(self.objective_scaling, str):
+                raise OCPError("must be a positive number or 'guess'",
+                               field="solver.objective_scaling", value=self.objective_scaling,
+                               valid="a number > 0 or 'guess'")
+            object.__setattr__(self, "objective_scaling", _float(
+                self.objective_scaling, "objective_scaling", positive=True, owner=o))
+        object.__setattr__(self, "objective_scaling_target", _float(
+            self.objective_scaling_target, "objective_scaling_target", positive=True,
+            owner=o))
         pl = _int(self.print_level, "print_level", lo=0, owner=o)
         if pl > 12:
             raise OCPError("IPOPT's print level is 0 .. 12", field="solver.print_level",
@@ -607,6 +630,12 @@ class Problem:
         A bundled model name (``finger``, ``arm``, ...), a URDF path, or a robot name.
     muscles:
         The muscle set: a bundled name, a muscle-set TOML path, or None for none.
+    passive:
+        Passive joint properties (:mod:`musclefinger.passive`): None keeps the muscle
+        set's own (the ``[[passive]]`` tables of its file, if any); ``"none"`` removes
+        them; otherwise a passive file, a muscle file with ``[[passive]]`` tables, or a
+        bundled name (``"finger"``: ``finger_passive.toml``, off by default for the
+        paper's finger), read by :func:`musclefinger.load_passive`.
     torques:
         Joint-torque actuators (alone, for torque-driven models, or beside muscles as
         reserve actuators).
@@ -630,6 +659,7 @@ class Problem:
 
     model: str = "finger"
     muscles: str | None = None
+    passive: str | None = None
     torques: tuple[TorqueActuator, ...] = ()
     horizon: Horizon = field(default_factory=Horizon)
     start: Start = field(default_factory=Start)
@@ -649,6 +679,14 @@ class Problem:
             if isinstance(self.muscles, Path):
                 object.__setattr__(self, "muscles", str(self.muscles))
             _name(self.muscles, "muscles")
+        if self.passive is not None:
+            if isinstance(self.passive, Path):
+                object.__setattr__(self, "passive", str(self.passive))
+            _name(self.passive, "passive")
+            if self.muscles is None:
+                raise OCPError("passive joint properties act with a muscle set",
+                               field="passive", value=self.passive,
+                               valid="a muscle set (muscles = ...) or no passive entry")
         for name, typ in (("horizon", Horizon), ("start", Start), ("muscle", MuscleOptions),
                           ("guess", Guess), ("solver", SolverOptions)):
             if not isinstance(getattr(self, name), typ):

@@ -13,6 +13,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     name = "finger"                      # a bundled model name, a URDF path (relative to
     muscles = "finger"                   # this file) or a robot name; the muscle set: a
                                          # bundled name or a muscle-set TOML (optional)
+    passive = "finger"                   # passive joint properties: a bundled name, a
+                                         # passive or muscle file, or "none" (default:
+                                         # the muscle set's own [[passive]] tables)
     [horizon]
     nodes = 101                          # time nodes (>= 3)
     dt_s = 5e-4                          # time step h [s]; T = (nodes - 1) h
@@ -69,6 +72,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     print_level = 0
     hessian = "exact"                    # "gauss-newton", "hybrid"
     hybrid_tol = 1e-3
+    objective_scaling = "guess"          # or a factor (IPOPT's obj_scaling_factor)
+    objective_scaling_target = 1.0       # "guess": the scaled objective at the guess
     compile = "auto"                     # true, false
     solver = "ipopt"                     # the NLP solver (IPOPT with MUMPS)
 
@@ -134,7 +139,7 @@ MAX_NESTING = 16
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "problem": ("name",),
-    "model": ("name", "muscles"),
+    "model": ("name", "muscles", "passive"),
     "horizon": ("nodes", "dt_s"),
     "start": ("configuration", "velocity"),
     "torque": ("joint", "lower", "upper"),
@@ -145,8 +150,8 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening"),
     "guess": ("kind", "activation", "torque"),
-    "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "compile", "solver",
-               "ipopt"),
+    "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
+               "objective_scaling_target", "compile", "solver", "ipopt"),
 }
 _ARRAYS = ("torque", "target", "path")  # arrays of tables: [[torque]], [[target]], [[path]]
 _REQUIRED = {"model": ("name",), "horizon": ("nodes", "dt_s")}
@@ -469,11 +474,16 @@ class _Reader:
         self.string(model["name"], "model.name", "a bundled model name or a URDF path")
         if muscles is not None:
             self.string(muscles, "model.muscles", "a bundled muscle-set name or a TOML path")
+        passive = model.get("passive")
+        if passive is not None:
+            self.string(passive, "model.passive",
+                        "a bundled name, a passive-file or muscle-file path, or 'none'")
         rename = {"model": "model.name", "muscles": "model.muscles", "name": "problem.name",
-                  "torques": "torque"}
+                  "torques": "torque", "passive": "model.passive"}
         try:
             return Problem(
-                model=model["name"], muscles=muscles, torques=tuple(torques), horizon=horizon,
+                model=model["name"], muscles=muscles, passive=passive,
+                torques=tuple(torques), horizon=horizon,
                 start=start, terms=tuple(terms), objective=objective, muscle=muscle,
                 guess=guess, solver=solver, name=name,
                 source=None if self.path is None else str(self.path))
@@ -662,6 +672,8 @@ def dump_problem(problem: Problem) -> str:
     model = [("name", p.model, "bundled model name or URDF path")]
     if p.muscles is not None:
         model.append(("muscles", p.muscles, "bundled muscle set or muscle-set TOML"))
+    if p.passive is not None:
+        model.append(("passive", p.passive, "passive joint properties (or 'none')"))
     _section(lines, "[model]", "the skeleton and its muscle set", model)
     _section(lines, "[horizon]", f"time grid: T = (nodes - 1) dt_s = {p.horizon.duration_s:g} s",
              [("nodes", p.horizon.nodes, "time nodes"), ("dt_s", p.horizon.dt_s, "step [s]")])

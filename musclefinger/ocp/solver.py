@@ -32,7 +32,7 @@ from ..errors import OCPError
 from .assembly import NLPFunctions
 from .problem import SolverOptions
 
-__all__ = ["SolveReport", "solve_nlp"]
+__all__ = ["SolveReport", "solve_nlp", "objective_scaling_factor"]
 
 
 @dataclass
@@ -57,6 +57,10 @@ class SolveReport:
         rest is linear algebra and IPOPT's own work).
     x, lam_g, lam_x:
         Final iterate and multipliers.
+    objective_scaled:
+        The NLP's objective at the final iterate (before IPOPT's own scaling).
+    objective_scaling_factor:
+        IPOPT's ``obj_scaling_factor`` in the solve (:func:`objective_scaling_factor`).
     """
 
     status: str
@@ -70,6 +74,7 @@ class SolveReport:
     lam_x: np.ndarray
     objective_scaled: float
     phases: list[dict] = field(default_factory=list)
+    objective_scaling_factor: float = 1.0
 
     def summary(self) -> dict:
         """JSON-ready numbers."""
@@ -77,7 +82,9 @@ class SolveReport:
                 "restoration_iterations": self.restoration_iterations,
                 "solve_time_s": self.solve_time_s, "function_time_s": self.function_time_s,
                 "linear_algebra_time_s": max(self.solve_time_s - self.function_time_s, 0.0),
-                "objective_scaled": self.objective_scaled, "phases": self.phases}
+                "objective_scaled": self.objective_scaled,
+                "objective_scaling_factor": self.objective_scaling_factor,
+                "phases": self.phases}
 
 
 class _IterationCallback(ca.Callback):
@@ -125,8 +132,21 @@ class _IterationCallback(ca.Callback):
 _RESTO = re.compile(r"^\s*\d+r\s", re.MULTILINE)
 
 
+def objective_scaling_factor(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray,
+                             opts: SolverOptions) -> float:
+    """IPOPT's ``obj_scaling_factor`` for :attr:`~.problem.SolverOptions.objective_scaling`:
+    the number given, or for ``"guess"`` the target magnitude over ``|J(x0)|`` (1 when the
+    objective vanishes at the guess or is not finite there)."""
+    if opts.objective_scaling != "guess":
+        return float(opts.objective_scaling)
+    f0 = abs(float(fns.f(x0, p)))
+    if not np.isfinite(f0) or f0 <= 1e-300:
+        return 1.0
+    return float(opts.objective_scaling_target / f0)
+
+
 def _ipopt(fns: NLPFunctions, hessian: str, opts: SolverOptions, cb, log: str,
-           warm: bool, tol: float) -> ca.Function:
+           warm: bool, tol: float, obj_scale: float) -> ca.Function:
     nlp = {"x": fns.x, "p": fns.p, "f": fns.f(fns.x, fns.p), "g": fns.g(fns.x, fns.p)}
     o: dict[str, Any] = {
         "ipopt.print_level": opts.print_level,
@@ -147,6 +167,7 @@ def _ipopt(fns: NLPFunctions, hessian: str, opts: SolverOptions, cb, log: str,
         # (bounds on activations and torques) outweigh the objective by orders of
         # magnitude and the first iterations leave the feasible region
         "ipopt.mu_init": 1e-3,
+        "ipopt.obj_scaling_factor": obj_scale,
         "ipopt.sb": "yes",
         "iteration_callback": cb,
         "grad_f": fns.grad_f,
@@ -225,11 +246,13 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
     wall = ftime = 0.0
     status = "Not_Started"
     fval = float("nan")
+    obj_scale = objective_scaling_factor(fns, x, p, opts)
     fd, log = tempfile.mkstemp(prefix="dmocc-ipopt-", suffix=".log")
     os.close(fd)
     try:
         for hessian, tol, warm in plan:
-            solver = _ipopt(fns, hessian, opts, cb, log, warm and lam_g is not None, tol)
+            solver = _ipopt(fns, hessian, opts, cb, log, warm and lam_g is not None, tol,
+                            obj_scale)
             args = {"x0": x, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
             if warm and lam_g is not None:
                 args.update(lam_g0=lam_g, lam_x0=lam_x)
@@ -262,4 +285,6 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
     return SolveReport(status=status, solved=solved, iterations=total_iter,
                        restoration_iterations=total_resto, solve_time_s=wall,
                        function_time_s=ftime, x=np.asarray(x), lam_g=np.asarray(lam_g),
-                       lam_x=np.asarray(lam_x), objective_scaled=fval, phases=phases)
+                       lam_x=np.asarray(lam_x), objective_scaled=fval, phases=phases,
+                       objective_scaling_factor=float(opts.ipopt.get("obj_scaling_factor",
+                                                                     obj_scale)))

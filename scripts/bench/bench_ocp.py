@@ -56,12 +56,13 @@ GRASP_T_S = 0.05
 
 
 def grasp(nodes: int, **changes) -> Problem:
-    """The default grasp at ``nodes`` nodes over T = 0.05 s."""
+    """The default grasp at ``nodes`` nodes over T = 0.05 s (``changes``: GraspProblem
+    fields)."""
     return replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1), **changes)
                    .to_problem(), name=f"grasp_N{nodes}")
 
 
-def target_grid(n: int = 5) -> list[tuple[float, float]]:
+def target_grid(n: int = 5, passive: str | None = None) -> list[tuple[float, float]]:
     """Fingertip target centres (x, z) [m] across the reachable workspace at T = 0.05 s.
 
     The end points of forward simulations (the variational integrator at h = 0.5 ms, the
@@ -75,6 +76,8 @@ def target_grid(n: int = 5) -> list[tuple[float, float]]:
     """
     model = mf.load_model("finger")
     muscles = mf.load_muscles(model, "finger")
+    if passive is not None:
+        muscles = muscles.with_passive(mf.load_passive(model, passive))
     vi = mf.VariationalIntegrator(model, muscles, GRASP_T_S / 100, smooth=True,
                                   muscle_rule="backward_euler", compile=False)
     out = []
@@ -151,31 +154,37 @@ def swingup(which: str, nodes: int | None = None) -> Problem:
                    name=f"double_pendulum_swingup_N{nodes}")
 
 
-def battery(kind: str = "full", folder: Path | None = None) -> list[Problem]:
-    """The problems of the battery (``folder``: where the four-muscle file is written)."""
+def battery(kind: str = "full", folder: Path | None = None,
+            passive: str | None = None) -> list[Problem]:
+    """The problems of the battery (``folder``: where the four-muscle file is written;
+    ``passive``: passive joint properties for the three-muscle finger's problems, e.g.
+    ``"finger"``, the grid's targets then made by runs with them)."""
     import tempfile
 
     folder = Path(folder or tempfile.mkdtemp(prefix="bench-ocp-"))
-    out = [grasp(26), grasp(51)]
+    pk = {"passive": passive}
+    out = [grasp(26, **pk), grasp(51, **pk)]
     if kind in ("full", "large"):
-        out += [grasp(101), grasp(201), grasp(501)]
+        out += [grasp(101, **pk), grasp(201, **pk), grasp(501, **pk)]
         if kind == "large":
-            out.append(grasp(1001))
+            out.append(grasp(1001, **pk))
         for n in (51, 101):  # the paper's rule (22) beside the default backward Euler
-            out.append(replace(grasp(n, muscle_rule="trapezoid"), name=f"grasp_N{n}_trapezoid"))
+            out.append(replace(grasp(n, muscle_rule="trapezoid", **pk),
+                               name=f"grasp_N{n}_trapezoid"))
         for n in (51, 101):  # CC velocities bounded to 1.05 v_max (MuscleOptions)
-            p = grasp(n)
+            p = grasp(n, **pk)
             out.append(replace(p, muscle=replace(p.muscle, max_shortening=1.05),
                                name=f"grasp_N{n}_max_shortening"))
-        for k, (x, z) in enumerate(target_grid()):
-            p = GraspProblem(nodes=51, dt_s=GRASP_T_S / 50,
+        for k, (x, z) in enumerate(target_grid(passive=passive)):
+            p = GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, passive=passive,
                              target_box_m=(x - 1e-3, x + 1e-3, z - 1e-3, z + 1e-3))
             out.append(replace(p.to_problem(), name=f"grid_{k // 5}{k % 5}"))
         for name in objective_names():
             if name in ("forces", "torques"):
                 continue
-            out.append(replace(GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, objective=name)
-                               .to_problem(), name=f"objective_{name}"))
+            out.append(replace(GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, objective=name,
+                                            passive=passive).to_problem(),
+                               name=f"objective_{name}"))
     out += [rest_to_rest(folder), swingup("cartpole"), swingup("double_pendulum")]
     return out
 
@@ -209,6 +218,7 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
         "problem": problem.name, "nodes": problem.horizon.nodes, "dt_s": problem.horizon.dt_s,
         "status": sol.status, "success": sol.success, "iterations": sol.iterations,
         "restoration_iterations": sol.report.restoration_iterations,
+        "objective_scaling_factor": sol.report.objective_scaling_factor,
         "build_cold_s": cold, "build_warm_s": warm, "compiled": oc.compiled,
         "guess_s": guess_time, "solve_s": sol.report.solve_time_s,
         "time_per_iteration_s": sol.report.solve_time_s / it,
@@ -236,22 +246,34 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="IPOPT options over the problems' own (numbers as numbers), to "
                          "compare settings on the whole battery")
+    ap.add_argument("--solver", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="SolverOptions fields over the problems' own, e.g. "
+                         "objective_scaling=guess")
+    ap.add_argument("--passive", default=None,
+                    help="passive joint properties for the finger's problems, e.g. finger")
     args = ap.parse_args(argv)
-    overrides = {}
-    for item in args.ipopt:
-        key, _, value = item.partition("=")
-        try:
-            overrides[key] = int(value) if value.lstrip("-").isdigit() else float(value)
-        except ValueError:
-            overrides[key] = value
+
+    def parse(items):
+        out = {}
+        for item in items:
+            key, _, value = item.partition("=")
+            try:
+                out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
+            except ValueError:
+                out[key] = value
+        return out
+
+    overrides, solver_fields = parse(args.ipopt), parse(args.solver)
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
-    problems = battery(args.battery)
+    problems = battery(args.battery, passive=args.passive)
     if args.only:
         problems = [p for p in problems if p.name in args.only]
     rows = []
     for p in problems:
         if overrides:
             p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **overrides}))
+        if solver_fields:
+            p = replace(p, solver=replace(p.solver, **solver_fields))
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
@@ -259,7 +281,8 @@ def main(argv: list[str] | None = None) -> dict:
               flush=True)
     grasp_rows = [r for r in rows if r["problem"].startswith("grasp_N")]
     out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
-           "python": platform.python_version(), "ipopt_overrides": overrides, "runs": rows,
+           "python": platform.python_version(), "ipopt_overrides": overrides,
+           "solver_overrides": solver_fields, "passive": args.passive, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
     if len(grasp_rows) >= 2:
