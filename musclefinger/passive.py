@@ -21,10 +21,11 @@ damp motion. Per degree of freedom (dof) of a joint this module models
   1999 for the leg; for the finger's MCP Knutson et al. 2000, J Biomech 33:1675, Eq. 2:
   ``A1 (exp(-k1 (theta - theta1)) - 1) - A2 (exp(k2 (theta - theta2)) - 1)``, which is
   this one up to the constant ``A2 - A1``), written with interpretable parameters per
-  limit. With wide widths it also represents a stiffness over the whole range: the
-  bundled sets fit the published static passive torques of the relaxed index finger
-  (muscle-tendon units included) where they exist, and keep stated rules elsewhere (see
-  ``models/README.md``).
+  limit. With wide widths it also represents a stiffness over the whole range. The
+  models' default sets come from stated rules (narrow walls at the limits); the bundled
+  set ``"kamper2002"`` fits the published static passive torques of the relaxed index
+  finger (muscle-tendon units included) where they exist and keeps the rules elsewhere
+  (see ``models/README.md``).
 * **damping** ``tau = -c v`` (``c = damping_nm_s_rad`` [N m s/rad], ``v`` the dof's
   velocity): a dissipative force.
 

@@ -293,7 +293,8 @@ PASSIVE_FIT_WIDTH_BOUNDS_RAD = (0.1, 2.0)
 #: Significant digits of the fitted parameters in the files.
 PASSIVE_DIGITS = 6
 
-# Rules, for the dofs without a published value (MCP ab/adduction and axial rotation):
+# Rules: every dof of the two models' default sets (finger_passive.toml, index7's
+# [[passive]] tables), and the published set's MCP ab/adduction and axial rotation:
 #: Width w of the elastic limit moment (it grows by e per w beyond a limit) [rad].
 PASSIVE_WIDTH_RAD = 0.1
 #: Elastic moment at a limit, as a fraction of the largest maximal isometric moment a
@@ -371,18 +372,14 @@ def kamper2002_fit(joint: str, lower_rad: float, upper_rad: float):
     return params, err, (th0, th1)
 
 
-def passive_dofs(model, muscles, fits: list | None = None):
+def passive_dofs(model, muscles):
     """Passive joint properties of a finger model (see models/README.md).
 
-    Ranges: the URDF's (the fused MCP's from its three revolute joints). MCP flexion, PIP
-    and DIP: the elastic moment fitted to Kamper et al. 2002 Table 2 (their static passive
-    torque of the healthy index finger, :func:`kamper2002_fit`) and their damping B.
-    MCP ab/adduction and axial rotation (no published value found), by rule: width
-    ``PASSIVE_WIDTH_RAD``, limit moment ``PASSIVE_LIMIT_FRACTION`` times the strongest
-    muscle moment about the dof (at least the MCP flexion's, for the paper's finger whose
-    MCP's other two dofs are unactuated), damping from the time constant
-    ``PASSIVE_TAU_S`` and the diagonal of the mass matrix at neutral. ``fits``, when
-    given, receives one ``(joint, dof, errors, fit range)`` per fitted dof.
+    Ranges: the URDF's (the fused MCP's from its three revolute joints); limit moment
+    ``PASSIVE_LIMIT_FRACTION`` times the strongest muscle moment about the dof (at least
+    the MCP flexion's for the MCP's other two dofs, unactuated on the paper's finger);
+    damping from
+    the time constant ``PASSIVE_TAU_S`` and the diagonal of the mass matrix at neutral.
     """
     import numpy as np
     import pinocchio as pin
@@ -401,31 +398,51 @@ def passive_dofs(model, muscles, fits: list | None = None):
     dof_joint = {"axial": ball.revolute_joints[2], "flexion": ball.revolute_joints[1],
                  "abduction": ball.revolute_joints[0]}
     iv_mcp = model.pin.joints[model.joint_id(ball.name)].idx_v
-    flex_moment = moment[iv_mcp + SPHERICAL_DOFS["flexion"]]
-
-    def published(joint, dof, lo, hi):  # joint: "mcp", "pip" or "dip" (Table 2's rows)
-        (a, w, b, v), err, rng = kamper2002_fit(joint, lo, hi)
-        if fits is not None:
-            fits.append((joint, dof, err, rng))
-        return PassiveDof(joint, dof, lo, hi, a, w, KAMPER2002_DAMPING[joint],
-                          upper_limit_moment_nm=b, upper_width_rad=v)
-
     out = []
+    flex_moment = moment[iv_mcp + SPHERICAL_DOFS["flexion"]]
     for dof in ("flexion", "abduction", "axial"):
         jid = u.getJointId(dof_joint[dof])
         iq = u.joints[jid].idx_q
         iv = iv_mcp + SPHERICAL_DOFS[dof]
-        lo, hi = float(u.lowerPositionLimit[iq]), float(u.upperPositionLimit[iq])
-        if dof == "flexion":
-            out.append(published(ball.name, dof, lo, hi))
-            continue
-        a = PASSIVE_LIMIT_FRACTION * max(moment[iv], flex_moment)  # rule (no published value)
-        out.append(PassiveDof(ball.name, dof, lo, hi, round(a, 9), PASSIVE_WIDTH_RAD,
+        a = PASSIVE_LIMIT_FRACTION * max(moment[iv], flex_moment)
+        out.append(PassiveDof(ball.name, dof, float(u.lowerPositionLimit[iq]),
+                              float(u.upperPositionLimit[iq]), round(a, 9), PASSIVE_WIDTH_RAD,
                               round(float(mass[iv, iv]) / PASSIVE_TAU_S, 12)))
     for joint in ("pip", "dip"):
         j = model.pin.joints[model.joint_id(joint)]
-        out.append(published(joint, "flexion", float(model.pin.lowerPositionLimit[j.idx_q]),
-                             float(model.pin.upperPositionLimit[j.idx_q])))
+        out.append(PassiveDof(joint, "flexion", float(model.pin.lowerPositionLimit[j.idx_q]),
+                              float(model.pin.upperPositionLimit[j.idx_q]),
+                              round(PASSIVE_LIMIT_FRACTION * float(moment[j.idx_v]), 9),
+                              PASSIVE_WIDTH_RAD,
+                              round(float(mass[j.idx_v, j.idx_v]) / PASSIVE_TAU_S, 12)))
+    return out
+
+
+def kamper2002_dofs(model, muscles, fits: list | None = None):
+    """The published passive set ``kamper2002_passive.toml`` for the index finger's
+    skeleton (shared by ``finger`` and ``index7``; see models/README.md).
+
+    MCP flexion, PIP and DIP: the elastic moment fitted to Kamper et al. 2002 Table 2
+    (their static passive torque of the healthy index finger, :func:`kamper2002_fit`) over
+    the URDF's range, and their damping B. MCP ab/adduction and axial rotation (no
+    published value found): :func:`passive_dofs`'s rules with ``muscles`` (index7's: the
+    realistic muscle set). ``fits``, when given, receives one ``(joint, dof, errors, fit
+    range)`` per fitted dof.
+    """
+    from musclefinger.passive import PassiveDof
+
+    rules = {(d.joint, d.dof): d for d in passive_dofs(model, muscles)}
+    out = []
+    for (joint, dof), d in rules.items():
+        if dof != "flexion":
+            out.append(d)  # rule (no published value)
+            continue
+        (a, w, b, v), err, rng = kamper2002_fit(joint, d.lower_rad, d.upper_rad)
+        if fits is not None:
+            fits.append((joint, dof, err, rng))
+        out.append(PassiveDof(joint, dof, d.lower_rad, d.upper_rad, a, w,
+                              KAMPER2002_DAMPING[joint], upper_limit_moment_nm=b,
+                              upper_width_rad=v))
     return out
 
 
@@ -435,7 +452,8 @@ def fit_report(fits) -> str:
 
     lines = ["Elastic moments of MCP flexion, PIP and DIP: least-squares fits of Kamper et al."
              " 2002 Table 2", "(static passive torque); damping: their Table 2 B. MCP "
-             "ab/adduction and axial rotation: rules (models/README.md)."]
+             "ab/adduction and axial rotation:", "rules, with index7's muscles "
+             "(models/README.md)."]
     for joint, dof, err, (th0, th1) in fits:
         lines.append(f"{joint}.{dof}: fit over {math.degrees(th0):.1f}..{math.degrees(th1):.1f}"
                      f" deg, rms {1e3 * err['rms_nm']:.2f} mN m, max {1e3 * err['max_nm']:.2f}"
@@ -469,25 +487,38 @@ def generate() -> dict[str, str]:
     out = {}
     finger = finger_muscles()
     index7 = index7_muscles()
-    fits7: list = []
-    index7_passive = passive_dofs(musclefinger.load_model("index7"), index7, fits7)
+    index7_model = musclefinger.load_model("index7")
+    index7_passive = passive_dofs(index7_model, index7)
     fits: list = []
-    finger_passive = passive_dofs(musclefinger.load_model("finger"), finger, fits)
+    published = kamper2002_dofs(index7_model, index7, fits)
+    # one published set for both skeletons: they must share the joints and their ranges
+    finger_model = musclefinger.load_model("finger")
+    finger_passive = passive_dofs(finger_model, finger)
+    if [(d.joint, d.dof, d.lower_rad, d.upper_rad) for d in finger_passive] != \
+            [(d.joint, d.dof, d.lower_rad, d.upper_rad) for d in published]:
+        raise SystemExit("finger and index7 differ in their joints or ranges")
     with tempfile.TemporaryDirectory() as tmp:
         for fname, muscles, model, passive in (
                 ("finger_muscles.toml", finger, "finger.urdf", None),
                 ("arm_muscles.toml", arm_muscles(), "arm.urdf", None),
                 ("index7_muscles.toml", index7, "index7.urdf", index7_passive)):
-            header = HEADER if passive is None else HEADER + "\n" + fit_report(fits7)
-            path = save_muscles(muscles, Path(tmp) / fname, model_name=model, header=header,
+            path = save_muscles(muscles, Path(tmp) / fname, model_name=model, header=HEADER,
                                 passive=passive)
             out[fname] = path.read_text()
-        path = save_passive(finger_passive, Path(tmp) / "finger_passive.toml",
-                            model_name="finger.urdf",
+        path = save_passive(finger_passive,
+                            Path(tmp) / "finger_passive.toml", model_name="finger.urdf",
                             header=HEADER + "\nPassive joint properties of the paper's finger:"
                             " off by default;\nmuscles.with_passive(load_passive(model, "
-                            "\"finger\")) turns them on.\n" + fit_report(fits))
+                            "\"finger\")) turns them on.")
         out["finger_passive.toml"] = path.read_text()
+        path = save_passive(published, Path(tmp) / "kamper2002_passive.toml",
+                            model_name="finger.urdf, index7.urdf",
+                            header=HEADER + "\nA published passive set for the index finger's "
+                            "skeleton (finger.urdf and index7.urdf,\nwhich share joints and "
+                            "ranges); not the default of either model: "
+                            "load_passive(model,\n\"kamper2002\"), or [model] passive = "
+                            "\"kamper2002\" in a problem file.\n" + fit_report(fits))
+        out["kamper2002_passive.toml"] = path.read_text()
     return out
 
 

@@ -47,11 +47,6 @@ def test_radial_target_needs_abduction():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "open: with the published PIP and DIP passive moments and damping (Kamper et al. 2002, "
-    "models/README.md) IPOPT ends in Infeasible_Problem_Detected at 21 and 41 nodes "
-    "(0.05 s; also at 0.075 s and at 41 nodes over 0.1 s); with either joint's former "
-    "rule-derived values it solves"))
 def test_index7_rest_to_rest_solves():
     """21 nodes, compile=False (about 70 s on a loaded 2-core machine)."""
     problem, model, muscles = pf.load_checked_problem("index7_grasp_rest")

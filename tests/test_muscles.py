@@ -115,7 +115,7 @@ def _fd_jacobian(model, lengths, q: np.ndarray) -> np.ndarray:
 def test_generated_muscle_files_identical_to_committed(gen):
     files = gen.generate()
     assert set(files) == {"finger_muscles.toml", "arm_muscles.toml", "index7_muscles.toml",
-                          "finger_passive.toml"}
+                          "finger_passive.toml", "kamper2002_passive.toml"}
     for rel, text in files.items():
         assert (URDF_DIR / rel).read_text() == text, rel
 

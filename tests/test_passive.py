@@ -107,9 +107,7 @@ def test_passive_force_is_minus_the_manifold_gradient(finger, passive):
 
 # -------------------------------------------------------------------- the integrators
 def _free_run(finger, pj, h, t_end=0.2):
-    # steps solved to round-off (tol), so that the balances can be checked at round-off
-    vi = VariationalIntegrator(finger, mf.MuscleSet(finger, [], passive=pj), h, compile=False,
-                               tol=1e-13)
+    vi = VariationalIntegrator(finger, mf.MuscleSet(finger, [], passive=pj), h, compile=False)
     return vi.run(None, t_end, v0=V_INTO_LIMITS)
 
 
@@ -152,20 +150,15 @@ def test_damping_dissipation_equals_the_damping_work(finger, passive):
 
 
 def test_classic_integrator_energy_balance_with_passive(finger, passive):
-    """rk8 at a fine fixed step: E(T) - E(0) = W(T) (damping work; the elastic part in E).
-
-    The step resolves the stiffest damping time constant of the bundled set (the DIP's
-    I/c, a few microseconds: the published damping on the model's light distal phalanx),
-    which an explicit method must; 5 ms keep the run short."""
-    t_end = 0.005
+    """rk8 at a fine fixed step: E(T) - E(0) = W(T) (damping work; the elastic part in E)."""
     tr = mf.simulate_classic(finger, mf.MuscleSet(finger, [], passive=passive),
-                             method="rk8", t_end_s=t_end, dt_s=2.5e-6, v0=V_INTO_LIMITS)
+                             method="rk8", t_end_s=0.2, dt_s=2e-4, v0=V_INTO_LIMITS)
     v_el = np.array([passive.potential(q) for q in tr.q])
     assert v_el.max() > 0.0 and tr.work_j[-1] < 0
     b = mf.balance(tr)
     assert abs(b.energy_total_j) < 1e-8 * b.energy_scale_j
     # the same motion as the variational integrator, to the latter's O(h^2) error
-    vi = _free_run(finger, passive, 2e-4, t_end=t_end)
+    vi = _free_run(finger, passive, 2e-4)
     assert np.abs(vi.q[-1] - tr.q[-1]).max() < 2e-3
 
 

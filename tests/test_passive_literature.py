@@ -1,4 +1,5 @@
-"""The bundled passive joint moments against the published ones they were fitted to.
+"""The bundled published passive set (``kamper2002``) against the published moments it
+was fitted to.
 
 The independent truth is the published equation, evaluated here from the published
 coefficients (written out below, not imported from the generator): Kamper, Hornby & Rymer
@@ -6,12 +7,14 @@ coefficients (written out below, not imported from the generator): Kamper, Hornb
 finger's MCP, PIP and DIP as cubics of the joint's flexion angle, tau_s = c3 th^3 + c2 th^2
 + c1 th + c0 [N m, th in rad, positive flexing], and the joints' damping B [N m s/rad].
 
-The bundled moments are least-squares fits of our double-exponential form to those cubics
-(``scripts/make_muscles.py``); they must agree at a few angles per joint within the
-stated fit tolerance (``models/README.md``: the largest fit error over the fit range,
-rounded up), for both models that carry them (the paper's finger, off by default, and
-index7), read through the model (the passive generalised force at a posture), not through
-the file's numbers. The damping is the published B exactly.
+The set ``kamper2002_passive.toml`` holds least-squares fits of our double-exponential form
+to those cubics (``scripts/make_muscles.py``); it is no model's default (the defaults are
+the rule-derived sets, see ``models/README.md``). Its moments must agree at a few angles
+per joint within the stated fit tolerance (``models/README.md``: the largest fit error over
+the fit range, rounded up), for both skeletons it is loaded for (the paper's finger and
+index7, which share joints and ranges), read through the model (the passive generalised
+force at a posture), not through the file's numbers. The damping is the published B
+exactly.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ import pinocchio as pin
 import pytest
 
 import musclefinger as mf
+from musclefinger.errors import MuscleFileError
+from musclefinger.ocp.dmocc import load_problem_models
+from musclefinger.ocp.problem import FinalRest, Horizon, Problem
 
 #: Kamper et al. 2002 Table 2: (c3, c2, c1, c0) [N m; rad] and B [N m s/rad].
 KAMPER_2002 = {
@@ -59,7 +65,7 @@ def _posture(model, theta: dict[str, float]) -> np.ndarray:
 @pytest.mark.parametrize("name", ["finger", "index7"])
 def test_bundled_moments_match_kamper_2002(name):
     model = mf.load_model(name)
-    passive = mf.load_passive(model, name)
+    passive = mf.load_passive(model, "kamper2002")
     _, tau = passive.functions()
     iv = {"mcp": model.pin.joints[model.joint_id("mcp")].idx_v + 1,  # tangent y: flexion
           "pip": model.pin.joints[model.joint_id("pip")].idx_v,
@@ -75,7 +81,7 @@ def test_bundled_moments_match_kamper_2002(name):
 @pytest.mark.parametrize("name", ["finger", "index7"])
 def test_bundled_damping_is_kamper_2002(name):
     model = mf.load_model(name)
-    passive = mf.load_passive(model, name)
+    passive = mf.load_passive(model, "kamper2002")
     c = passive.damping_matrix()
     for joint, (_, b) in KAMPER_2002.items():
         j = model.pin.joints[model.joint_id(joint)]
@@ -94,3 +100,25 @@ def test_published_curves_are_restoring_where_fitted():
         c3, c2, c1, c0 = KAMPER_2002[joint][0]
         real = [r.real for r in np.roots([c3, c2, c1, c0]) if abs(r.imag) < 1e-12]
         assert any(-15 < math.degrees(r) < 20 for r in real), (joint, np.degrees(real))
+
+
+@pytest.mark.parametrize("name", ["finger", "index7"])
+def test_published_set_is_no_default_and_reaches_problems(name):
+    """The models' default sets are not the published one (their MCP flexion has the
+    rule's single width), and ``[model] passive = "kamper2002"`` attaches exactly the tables
+    :func:`musclefinger.load_passive` reads."""
+    model = mf.load_model(name)
+    published = mf.load_passive(model, "kamper2002").as_tables()
+    assert mf.load_passive(model, name).as_tables() != published
+    assert "upper_width_rad" not in mf.load_passive(model, name).as_tables()[0]
+    problem = Problem(model=name, muscles=name, passive="kamper2002",
+                      horizon=Horizon(11, 5e-4), terms=(FinalRest(),),
+                      objective={"activations": 1.0})
+    muscles = load_problem_models(problem)[1]
+    assert muscles.passive is not None and muscles.passive.as_tables() == published
+
+
+def test_unknown_passive_set_names_the_valid_ones():
+    with pytest.raises(MuscleFileError) as info:
+        mf.load_passive(mf.load_model("finger"), "kamper2003")
+    assert "kamper2002" in str(info.value) and "kamper2003" in str(info.value)

@@ -38,7 +38,8 @@ def add_parser(sub: argparse._SubParsersAction):
                    help="compile the variational step with the C compiler")
     p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
                    help="passive joint properties: a bundled set (e.g. finger, off by "
-                   "default for the paper's finger), a passive or muscle file, or none")
+                   "default for the paper's finger, or kamper2002), a passive or muscle "
+                   "file, or none")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

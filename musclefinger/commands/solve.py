@@ -38,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction):
                    help="'forward', 'interpolate' or a previous solution.npz")
     p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
                    help="passive joint properties for the problem's muscle set: a bundled "
-                   "set (e.g. finger), a passive or muscle file, or none")
+                   "set (e.g. finger, kamper2002), a passive or muscle file, or none")
     p.add_argument("--max-iter", type=int, default=None)
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default results/<problem name>)")

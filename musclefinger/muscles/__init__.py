@@ -22,6 +22,7 @@ from .hill import (
     trapezoidal_residual,
 )
 from .io import (
+    BUNDLED_PASSIVE_SETS,
     default_muscle_file,
     load_muscles,
     load_passive,
@@ -51,6 +52,7 @@ __all__ = [
     "activation",
     "default_muscle_file",
     "load_passive",
+    "BUNDLED_PASSIVE_SETS",
     "save_passive",
     "evaluate_node",
     "force_balance_residual",

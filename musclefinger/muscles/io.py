@@ -38,7 +38,10 @@ Passive joint properties (:mod:`musclefinger.passive`) of the model as actuated,
     damping_nm_s_rad = 1e-4          # damping [N m s/rad] (0: none)
 
 :func:`load_passive` reads them from a muscle file or from a passive file
-(``format = "musclefinger-passive"``, only ``[[passive]]`` tables).
+(``format = "musclefinger-passive"``, only ``[[passive]]`` tables; its ``model`` line is
+informative, as in a muscle file: the tables are checked against the model they are
+loaded for). Bundled passive sets that are no model's default are named in
+:data:`BUNDLED_PASSIVE_SETS`.
 
 A misspelt or missing field is a :class:`~musclefinger.errors.MuscleFileError` that names
 the file, the field and the closest valid name. Python's ``tomllib`` reads TOML but does not
@@ -425,6 +428,11 @@ def save_muscles(
 # --------------------------------------------------------------------------------------
 PASSIVE_FORMAT = "musclefinger-passive"
 _PASSIVE_TOP = {"format", "version", "model", "description", "passive"}
+#: Bundled passive sets that are no model's default, by name (``models/urdf/<name>_passive
+#: .toml``, see ``models/README.md``): ``"kamper2002"``, MCP flexion, PIP and DIP fitted to
+#: Kamper et al. 2002 (J Biomech 35:1581, Table 2), for the ``finger`` and ``index7``
+#: skeletons (same joints and ranges).
+BUNDLED_PASSIVE_SETS = ("kamper2002",)
 
 
 def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
@@ -433,11 +441,12 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
     ``path_or_bundled_name`` is a passive file (``format = "musclefinger-passive"``: only
     ``[[passive]]`` tables), a muscle file (its ``[[passive]]`` tables), or a bundled name:
     ``"finger"`` (``finger_passive.toml``, off by default for the paper's finger) or
-    ``"index7"`` (the tables of its muscle file). Use them with
-    ``muscles.with_passive(load_passive(model, ...))``.
+    ``"index7"`` (the tables of its muscle file), the models' defaults; or a bundled set of
+    :data:`BUNDLED_PASSIVE_SETS` (``"kamper2002"``: the published set for ``finger`` and
+    ``index7``). Use them with ``muscles.with_passive(load_passive(model, ...))``.
     """
     from ..checks import read_utf8
-    from ..model import BUNDLED, bundled_path
+    from ..model import BUNDLED, bundled_dir, bundled_path
     from ..passive import passive_from_tables
 
     name = os.fspath(path_or_bundled_name) if isinstance(path_or_bundled_name,
@@ -446,13 +455,21 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
         raise MuscleFileError("a passive set is a file path or a bundled name",
                               field="path_or_bundled_name",
                               value=type(path_or_bundled_name).__name__,
-                              valid="a .toml path or " + ", ".join(BUNDLED))
-    if name in BUNDLED:
+                              valid="a .toml path or " + ", ".join(BUNDLED
+                                                                    + BUNDLED_PASSIVE_SETS))
+    if name in BUNDLED_PASSIVE_SETS:
+        path = bundled_dir() / f"{name}_passive.toml"
+    elif name in BUNDLED:
         path = bundled_path(name, "_passive.toml")
         if not path.is_file():
             path = bundled_path(name, "_muscles.toml")
     else:
         path = Path(name)
+        if not path.exists() and path.suffix == "" and os.sep not in name:
+            raise MuscleFileError("neither a bundled passive set nor a file",
+                                  field="path_or_bundled_name", value=name,
+                                  valid="a .toml path or " + ", ".join(BUNDLED
+                                                                       + BUNDLED_PASSIVE_SETS))
     text = read_utf8(path, MuscleFileError, "passive file", "a TOML file encoded as UTF-8")
     try:
         doc = tomllib.loads(text)

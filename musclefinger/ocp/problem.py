@@ -635,7 +635,8 @@ class Problem:
         set's own (the ``[[passive]]`` tables of its file, if any); ``"none"`` removes
         them; otherwise a passive file, a muscle file with ``[[passive]]`` tables, or a
         bundled name (``"finger"``: ``finger_passive.toml``, off by default for the
-        paper's finger), read by :func:`musclefinger.load_passive`.
+        paper's finger; ``"kamper2002"``: the published set for ``finger`` and
+        ``index7``, no model's default), read by :func:`musclefinger.load_passive`.
     torques:
         Joint-torque actuators (alone, for torque-driven models, or beside muscles as
         reserve actuators).

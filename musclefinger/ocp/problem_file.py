@@ -13,7 +13,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     name = "finger"                      # a bundled model name, a URDF path (relative to
     muscles = "finger"                   # this file) or a robot name; the muscle set: a
                                          # bundled name or a muscle-set TOML (optional)
-    passive = "finger"                   # passive joint properties: a bundled name, a
+    passive = "finger"                   # passive joint properties: a bundled name
+                                         # ("finger", "index7", "kamper2002"), a
                                          # passive or muscle file, or "none" (default:
                                          # the muscle set's own [[passive]] tables)
     [horizon]
