@@ -2,13 +2,14 @@
 
 For the forward experiment of section 5 (flexors at A = 1, the extensor at A0, 50 ms,
 variational integrator) and the default grasp (``musclefinger solve grasp``), each without
-and with the bundled passive set (``load_passive(model, "finger")``), prints one JSON
+and with a passive set (default the bundled ``load_passive(model, "finger")``; ``--passive
+kamper2002`` the published one, see models/README.md), prints one JSON
 object with the final joint angles [deg] (MCP flexion in the chart of
 :mod:`musclefinger.passive`), the onset order (the time each joint's angular velocity first
 exceeds 10 % of its peak), the peak velocities and the DIP/PIP ratio of the final angles
 (Nimbarte et al. 2008 measured about 0.70 under FDP loading).
 
-    python scripts/passive_effect.py [--nodes 101] [--skip-grasp]
+    python scripts/passive_effect.py [--nodes 101] [--skip-grasp] [--passive NAME|FILE]
 """
 
 from __future__ import annotations
@@ -49,18 +50,18 @@ def joint_motion(traj: mf.Trajectory, passive: mf.PassiveJoints) -> dict:
     }
 
 
-def prepare(passive_on: bool):
-    """The finger, its muscles (with or without the bundled passive set), the passive set."""
+def prepare(passive_on: bool, name: str = "finger"):
+    """The finger, its muscles (with or without the passive set ``name``), the passive set."""
     model = mf.load_model("finger")
     muscles = mf.load_muscles(model, "finger")
-    passive = mf.load_passive(model, "finger")
+    passive = mf.load_passive(model, name)
     return model, muscles.with_passive(passive if passive_on else None), passive
 
 
-def forward(passive_on: bool) -> dict:
+def forward(passive_on: bool, name: str = "finger") -> dict:
     from musclefinger.experiments import prepare_experiment, simulate
 
-    model, muscles, passive = prepare(passive_on)
+    model, muscles, passive = prepare(passive_on, name)
     exp = dataclasses.replace(prepare_experiment("finger"), model=model, muscles=muscles)
     traj = simulate(exp, "variational")
     b = mf.balance(traj)
@@ -68,8 +69,8 @@ def forward(passive_on: bool) -> dict:
             "momentum_balance_max_rel": b.momentum_max_rel}
 
 
-def grasp(passive_on: bool, nodes: int | None) -> dict:
-    model, muscles, passive = prepare(passive_on)
+def grasp(passive_on: bool, nodes: int | None, name: str = "finger") -> dict:
+    model, muscles, passive = prepare(passive_on, name)
     problem = mf.GraspProblem(print_level=0, **({"nodes": nodes} if nodes else {}))
     sol = mf.solve_grasp(model, muscles, problem)
     s = sol.summary()
@@ -82,11 +83,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=None)
     ap.add_argument("--skip-grasp", action="store_true")
+    ap.add_argument("--passive", default="finger", metavar="NAME|FILE",
+                    help="the passive set of the 'with' runs (default: finger)")
     args = ap.parse_args(argv)
-    out = {"forward": {k: forward(on) for k, on in (("without", False), ("with", True))}}
+    cases = (("without", False), ("with", True))
+    out = {"passive": args.passive,
+           "forward": {k: forward(on, args.passive) for k, on in cases}}
     if not args.skip_grasp:
-        out["grasp"] = {k: grasp(on, args.nodes) for k, on in (("without", False),
-                                                               ("with", True))}
+        out["grasp"] = {k: grasp(on, args.nodes, args.passive) for k, on in cases}
     print(json.dumps(out, indent=1))
     return out
 
