@@ -34,7 +34,7 @@ import os
 import re
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -231,6 +231,12 @@ class Model:
         Name of the fingertip frame, if the model has one.
     free_flyer:
         Whether a free-flyer root joint was added.
+    full:
+        For a model with locked joints (:meth:`lock`): the model without them (None
+        otherwise). Muscle sets and visual geometry are built on it and carried over.
+    locked_joints:
+        Joint name -> its values in the full model's configuration [rad or m], for the
+        joints :meth:`lock` welded (empty otherwise).
     """
 
     pin: pin.Model
@@ -243,6 +249,8 @@ class Model:
     _urdf_xml: str = field(default="", repr=False)
     mjcf: MJCFDocument | None = field(default=None, repr=False)
     _mjcf_xml: str = field(default="", repr=False)
+    full: Model | None = field(default=None, repr=False)
+    locked_joints: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     # -- names ---------------------------------------------------------------------------
     @property
@@ -321,6 +329,51 @@ class Model:
         pm.gravity = pin.Motion(np.concatenate([g, np.zeros(3)]))
         return dataclasses.replace(self, pin=pm)
 
+    # -- locked joints -------------------------------------------------------------------
+    def lock(self, locked: Mapping[str, float | Sequence[float]]) -> Model:
+        """A copy with the joints of ``locked`` (name -> value [rad or m]) welded there.
+
+        Pinocchio's ``buildReducedModel`` does the numerics; see
+        :mod:`musclefinger.locking`. The configuration and tangent vectors of the result
+        hold the free joints only.
+        """
+        from .locking import lock_joints
+
+        return lock_joints(self, locked)
+
+    def full_configuration(self, q: np.ndarray) -> np.ndarray:
+        """The full model's configuration for a configuration ``q`` of this model (the
+        locked joints at their values); ``q`` itself without locked joints."""
+        from .checks import finite_array
+
+        q = finite_array(q, "q", (self.nq,), unit="rad or m")
+        if self.full is None:
+            return q
+        out = self.full.neutral()
+        for i in range(1, self.pin.njoints):
+            j = self.pin.joints[i]
+            jf = self.full.pin.joints[self.full.joint_id(self.pin.names[i])]
+            out[jf.idx_q:jf.idx_q + jf.nq] = q[j.idx_q:j.idx_q + j.nq]
+        for name, vals in self.locked_joints.items():
+            jf = self.full.pin.joints[self.full.joint_id(name)]
+            out[jf.idx_q:jf.idx_q + jf.nq] = vals
+        return out
+
+    def free_configuration(self, q_full: np.ndarray) -> np.ndarray:
+        """The configuration of this model from one of the full model (locked joints
+        dropped)."""
+        from .checks import finite_array
+
+        if self.full is None:
+            return finite_array(q_full, "q_full", (self.nq,), unit="rad or m")
+        q_full = finite_array(q_full, "q_full", (self.full.nq,), unit="rad or m")
+        out = self.neutral()
+        for i in range(1, self.pin.njoints):
+            j = self.pin.joints[i]
+            jf = self.full.pin.joints[self.full.joint_id(self.pin.names[i])]
+            out[j.idx_q:j.idx_q + j.nq] = q_full[jf.idx_q:jf.idx_q + jf.nq]
+        return out
+
     @property
     def gravity(self) -> np.ndarray:
         """The model's gravity vector (world frame) [m/s^2]."""
@@ -330,6 +383,11 @@ class Model:
     @functools.cached_property
     def visual(self) -> pin.GeometryModel | None:
         """Visual geometry from the URDF or MJCF (None if the file has no visuals)."""
+        if self.full is not None:
+            from .locking import reduced_geometry
+
+            geom = self.full.visual
+            return None if geom is None else reduced_geometry(self, geom)
         if self._mjcf_xml:
             return _mjcf_visual(self)
         if not self._urdf_xml or "<visual" not in self._urdf_xml:
@@ -348,6 +406,8 @@ class Model:
     # -- fusion bookkeeping --------------------------------------------------------------
     def fuse_configuration(self, q_unfused: np.ndarray) -> np.ndarray:
         """Map a configuration of :attr:`unfused` (revolute angles) to one of :attr:`pin`."""
+        if self.full is not None:
+            return self.free_configuration(self.full.fuse_configuration(q_unfused))
         if self.unfused is None:
             return np.array(q_unfused, dtype=float)
         q_unfused = np.asarray(q_unfused, dtype=float)
@@ -388,6 +448,7 @@ class Model:
             ],
             "fingertip_frame": self.fingertip_frame,
             "free_flyer": self.free_flyer,
+            "locked_joints": {k: list(v) for k, v in self.locked_joints.items()},
         }
 
 
@@ -565,6 +626,7 @@ def load_model(
     free_flyer: bool = False,
     fingertip_frame: str | None = None,
     check_inertia: bool = True,
+    locked: Mapping[str, float | Sequence[float]] | None = None,
 ) -> Model:
     """Load a skeletal model from URDF into Pinocchio.
 
@@ -588,11 +650,19 @@ def load_model(
         ``False``: accept it with a warning. NaN, infinite, non-numeric or negative
         masses and inertias and zero-length joint axes are always refused
         (:class:`~musclefinger.errors.URDFParseError` naming the link or joint).
+    locked:
+        Joints to weld at given values, name -> value [rad or m] (``nq`` numbers for a
+        joint with more than one coordinate): the model returned is
+        ``load_model(...).lock(locked)`` (:mod:`musclefinger.locking`). None: none.
 
     Returns
     -------
     Model
     """
+    if locked is not None:
+        return load_model(path_or_name, fuse_ball_joints=fuse_ball_joints,
+                          free_flyer=free_flyer, fingertip_frame=fingertip_frame,
+                          check_inertia=check_inertia).lock(locked)
     if fuse_ball_joints not in (True, False, "require"):
         raise ModelError(
             "invalid fuse_ball_joints", field="fuse_ball_joints", value=fuse_ball_joints,

@@ -285,8 +285,17 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
         or None for the file beside the model's URDF. For a model loaded from MJCF: None,
         its MJCF file or its MyoSuite name (``"myohand"``) import its spatial tendons
         and muscle actuators (:mod:`musclefinger.muscles.mjcf_tendons`).
+
+    For a model with locked joints (``Model.lock``) the set is loaded for its full model
+    and carried over (:func:`musclefinger.locking.transfer_muscles`): the same muscles and
+    parameters whichever joints are locked.
     """
     from ..model import BUNDLED, bundled_path
+
+    if getattr(model, "full", None) is not None:
+        from ..locking import transfer_muscles
+
+        return transfer_muscles(load_muscles(model.full, path_or_bundled_name), model)
 
     if _is_mjcf_source(model, path_or_bundled_name):
         from .mjcf_tendons import mjcf_muscles

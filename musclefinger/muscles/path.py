@@ -438,12 +438,19 @@ class MuscleSet:
         (:class:`musclefinger.passive.PassiveJoints`, or a sequence of
         :class:`~musclefinger.passive.PassiveDof`), or None (the default: none). Every
         integrator and the optimal control problem apply them.
+    omitted:
+        Names of muscles of the set this one was made from that were left out (by
+        :func:`musclefinger.locking.acting_muscles`: they cross no free joint); a record
+        for results, empty by default.
     """
 
-    def __init__(self, model: Model, muscles: Sequence[Muscle], *, passive=None) -> None:
+    def __init__(self, model: Model, muscles: Sequence[Muscle], *, passive=None,
+                 omitted: Sequence[str] = ()) -> None:
         from ..passive import PassiveJoints
 
         self.model = model
+        #: names of muscles left out of the set this one was made from (a record)
+        self.omitted: tuple[str, ...] = tuple(str(n) for n in omitted)
         if passive is not None and not isinstance(passive, PassiveJoints):
             passive = PassiveJoints(model, passive)
         elif passive is not None and passive.pin is not model.pin:
@@ -572,7 +579,7 @@ class MuscleSet:
     # -- basic facts --------------------------------------------------------------------
     def with_passive(self, passive) -> MuscleSet:
         """A copy of this set with other passive joint properties (None: without)."""
-        return MuscleSet(self.model, self.muscles, passive=passive)
+        return MuscleSet(self.model, self.muscles, passive=passive, omitted=self.omitted)
 
     def fits(self, model: Model) -> bool:
         """Whether these muscles act on ``model``: the model they were loaded for, or one

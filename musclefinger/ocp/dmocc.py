@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
-from ..errors import ConvergenceError, MuscleFingerError, OCPError
+from ..errors import ConvergenceError, MuscleFingerError, OCPError, ProblemFileError
 from .assembly import NLPFunctions, assemble, parameters
 from .objectives import Objective, get_objective, register_objective
 from .problem import (
@@ -195,6 +195,9 @@ class Solution:
         Each objective term's integral in its own unit, e.g. ``forces`` [N^2 s].
     build_time_s:
         Building the transcription and its functions (compilation included).
+    muscles_omitted:
+        Muscles of the problem's set left out because they cross no free joint (a problem
+        with locked joints, :func:`~musclefinger.locking.acting_muscles`).
     """
 
     problem: Problem
@@ -213,6 +216,7 @@ class Solution:
     build_time_s: float = 0.0
     verify_time_s: float = 0.0
     spiral: dict = field(default_factory=dict)
+    muscles_omitted: tuple[str, ...] = ()
 
     @property
     def iterations(self) -> int:
@@ -243,6 +247,10 @@ class Solution:
             "rest_to_rest": p.final_rest, "smooth_curves": p.muscle.smooth,
             "actuated_dofs": list(self.actuated_dofs),
         }
+        if p.locked:
+            out["locked_joints"] = {k: list(v) if isinstance(v, tuple) else v
+                                    for k, v in p.locked.items()}
+            out["muscles_omitted"] = list(self.muscles_omitted)
         targets = p.terms_of(FrameTarget)
         if targets:
             t = targets[0]
@@ -262,7 +270,11 @@ GraspSolution = Solution
 
 
 def load_problem_models(problem: Problem):
-    """The model and muscle set a problem names (paths relative to its file)."""
+    """The model and muscle set a problem names (paths relative to its file).
+
+    With ``problem.locked`` the model has those joints locked and the muscle set keeps
+    the muscles that cross a free joint (:func:`musclefinger.locking.acting_muscles`;
+    the others are named in its ``omitted``)."""
     from ..model import load_model
     from ..muscles import load_muscles
 
@@ -276,9 +288,21 @@ def load_problem_models(problem: Problem):
         return name
 
     model = load_model(resolve(problem.model))
+    if problem.locked:
+        from ..locking import acting_muscles
+
+        try:
+            model = model.lock(problem.locked)
+        except MuscleFingerError as exc:
+            field = exc.field if isinstance(exc.field, str) and exc.field.startswith("locked") \
+                else "locked"
+            raise ProblemFileError(exc.message, file=problem.source, field=f"model.{field}",
+                                   value=exc.value, valid=exc.valid, hint=exc.hint) from exc
     muscles = None
     if problem.muscles is not None:
         muscles = load_muscles(model, resolve(problem.muscles))
+        if problem.locked:
+            muscles = acting_muscles(muscles)
     return model, muscles
 
 
@@ -507,7 +531,8 @@ class DMOCC:
                         torques=tau, guess_torques=gtau, actuated_dofs=dof_names,
                         objective=obj, initial_objective=j0, objective_terms=terms,
                         build_time_s=self.build_time_s,
-                        verify_time_s=time.perf_counter() - t0, spiral=spiral)
+                        verify_time_s=time.perf_counter() - t0, spiral=spiral,
+                        muscles_omitted=tuple(getattr(self.muscles, "omitted", ()) or ()))
 
     # ----------------------------------------------------------------------------------
     def trajectory(self, x: np.ndarray, p: np.ndarray) -> tuple[Trajectory, np.ndarray]:

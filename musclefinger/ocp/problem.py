@@ -626,6 +626,12 @@ class Problem:
     source:
         The problem file it was read from, if any (relative paths in the problem are
         resolved against its folder).
+    locked:
+        Joints of the model welded at given values, joint name -> value [rad or m] (a
+        tuple of ``nq`` numbers for a joint with more than one coordinate); empty: none.
+        The problem is posed on the model with these joints locked
+        (:mod:`musclefinger.locking`): its configurations (start, final) are the free
+        joints' only, and muscles that cross no free joint are left out of its set.
     """
 
     model: str = "finger"
@@ -640,6 +646,7 @@ class Problem:
     solver: SolverOptions = field(default_factory=SolverOptions)
     name: str = "problem"
     source: str | None = None
+    locked: Mapping[str, float | tuple[float, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if isinstance(self.model, Path):
@@ -697,6 +704,7 @@ class Problem:
                            valid="at least one positive weight")
         object.__setattr__(self, "objective", obj)
         _name(self.name, "name")
+        object.__setattr__(self, "locked", _locked(self.locked))
 
     # -- conveniences ------------------------------------------------------------------
     def terms_of(self, typ: type) -> tuple:
@@ -722,9 +730,36 @@ class Problem:
         return replace(self, **changes)
 
 
+def _locked(value: Any) -> dict[str, float | tuple[float, ...]]:
+    """``Problem.locked`` checked for types (names are checked by the model)."""
+    if not isinstance(value, Mapping):
+        raise OCPError("must be a table joint -> value", field="locked", value=value,
+                       valid="{joint: value [rad or m], ...}")
+    out: dict[str, float | tuple[float, ...]] = {}
+    for k, v in value.items():
+        _name(k, str(k), owner="locked")
+        if isinstance(v, (list, tuple)):
+            if not v:
+                raise OCPError("must be a number or a non-empty list of numbers",
+                               field=f"locked.{k}", value=list(v),
+                               valid="a finite number [rad or m], or nq numbers")
+            out[k] = tuple(_float(x, str(k), owner="locked") for x in v)
+        else:
+            out[k] = _float(v, str(k), owner="locked")
+    return out
+
+
 def check_against_model(problem: Problem, model, muscles) -> None:
     """Check the problem's names and sizes against a loaded model and muscle set."""
     src = problem.source
+    held = {k: tuple(v) if isinstance(v, tuple) else (v,) for k, v in problem.locked.items()}
+    have = {k: tuple(v) for k, v in getattr(model, "locked_joints", {}).items()}
+    if held != have:
+        raise OCPError("the model's locked joints are not the problem's", file=src,
+                       field="model.locked", value=sorted(have),
+                       valid="the model loaded with the problem's locked joints: "
+                       + (", ".join(sorted(held)) or "none"),
+                       hint="load it with load_problem_models(problem)")
     joints = set(model.joint_names)
     frames = set(model.frame_names)
     for i, t in enumerate(problem.torques):

@@ -13,6 +13,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     name = "finger"                      # a bundled model name, a URDF path (relative to
     muscles = "finger"                   # this file) or a robot name; the muscle set: a
                                          # bundled name or a muscle-set TOML (optional)
+    locked = { pip = 0.5 }               # joints welded at values [rad or m] (optional;
+                                         # see musclefinger.locking): q, v and the muscle
+                                         # set are then the free joints' and muscles'
     [horizon]
     nodes = 101                          # time nodes (>= 3)
     dt_s = 5e-4                          # time step h [s]; T = (nodes - 1) h
@@ -134,7 +137,7 @@ MAX_NESTING = 16
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "problem": ("name",),
-    "model": ("name", "muscles"),
+    "model": ("name", "muscles", "locked"),
     "horizon": ("nodes", "dt_s"),
     "start": ("configuration", "velocity"),
     "torque": ("joint", "lower", "upper"),
@@ -432,6 +435,7 @@ class _Reader:
                              valid="[objective] with weights, e.g. forces = 1.0")
 
         model = tables["model"]
+        locked = self.locked(model.get("locked"))
         name = tables.get("problem", {}).get(
             "name", self.path.stem if self.path is not None else "problem")
         muscles = model.get("muscles")
@@ -476,10 +480,26 @@ class _Reader:
                 model=model["name"], muscles=muscles, torques=tuple(torques), horizon=horizon,
                 start=start, terms=tuple(terms), objective=objective, muscle=muscle,
                 guess=guess, solver=solver, name=name,
-                source=None if self.path is None else str(self.path))
+                source=None if self.path is None else str(self.path), locked=locked)
         except MuscleFingerError as exc:
             raise self.error(exc.message, rename.get(exc.field, exc.field), exc.value,
                              exc.valid, exc.hint) from exc
+
+    def locked(self, t: Any) -> dict:
+        """``[model] locked``: joint -> a number, or an array of numbers [rad or m]."""
+        if t is None:
+            return {}
+        valid = "a table joint = value [rad or m], e.g. { pip = 0.5 }"
+        if not isinstance(t, dict) or not t:
+            raise self.error("must be a non-empty table", "model.locked", t, valid)
+        for joint, v in t.items():
+            vals = v if isinstance(v, list) else [v]
+            if not vals or not all(_number(x) and abs(x) < float("inf") for x in vals):
+                raise self.error("must be a finite number, or an array of them",
+                                 f"model.locked.{joint}", v,
+                                 "the joint's value [rad or m] (nq numbers for a joint "
+                                 "with more coordinates)")
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in t.items()}
 
     def target(self, t: dict, i: int) -> FrameTarget:
         where = f"target[{i}]"
@@ -662,6 +682,9 @@ def dump_problem(problem: Problem) -> str:
     model = [("name", p.model, "bundled model name or URDF path")]
     if p.muscles is not None:
         model.append(("muscles", p.muscles, "bundled muscle set or muscle-set TOML"))
+    if p.locked:
+        model.append(("locked", {k: list(v) if isinstance(v, tuple) else v
+                                 for k, v in p.locked.items()}, "joints held [rad or m]"))
     _section(lines, "[model]", "the skeleton and its muscle set", model)
     _section(lines, "[horizon]", f"time grid: T = (nodes - 1) dt_s = {p.horizon.duration_s:g} s",
              [("nodes", p.horizon.nodes, "time nodes"), ("dt_s", p.horizon.dt_s, "step [s]")])
