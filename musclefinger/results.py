@@ -262,6 +262,20 @@ class ResultScene:
 
 
 def _model_of(name: str, directory: Path, summary: Mapping[str, Any]) -> Model:
+    """The model of a result, with the joints ``summary.json`` records as locked."""
+    model = _unlocked_model_of(name, directory, summary)
+    locked = summary.get("locked_joints")
+    if locked:
+        try:
+            return model.lock(locked)
+        except MuscleFingerError as exc:
+            raise ResultError(f"the recorded locked joints do not fit the model: {exc.message}",
+                              file=directory / "summary.json", field="locked_joints",
+                              value=exc.value, valid=exc.valid) from exc
+    return model
+
+
+def _unlocked_model_of(name: str, directory: Path, summary: Mapping[str, Any]) -> Model:
     """The model of a result: the recorded file (if its hash matches), else by name."""
     from .model import bundled_models, load_model
 
@@ -285,7 +299,9 @@ def load_result(directory: str | os.PathLike, *, muscles: str | os.PathLike | bo
 
     The model is the file ``summary.json`` records (``model_file``, checked against
     ``model_sha256`` when given; see :func:`model_identity`), else the trajectory's model
-    name (a bundled model, or a URDF path relative to the directory).
+    name (a bundled model, or a URDF path relative to the directory); with the joints
+    ``summary.json`` records as ``locked_joints`` locked, and the muscles it records as
+    ``muscles_omitted`` left out.
 
     Parameters
     ----------
@@ -334,6 +350,10 @@ def load_result(directory: str | os.PathLike, *, muscles: str | os.PathLike | bo
             mset = load_muscles(model, traj.model)
         elif default_muscle_file(model) is not None:
             mset = load_muscles(model)
+        if mset is not None and summary.get("muscles_omitted"):
+            from .locking import acting_muscles
+
+            mset = acting_muscles(mset)
     box = None
     raw = summary.get("target_box")
     if raw is not None:

@@ -218,6 +218,25 @@ def test_locked_checked_against_the_model(tmp_path, new, fragments):
         assert f in str(info.value), (f, str(info.value))
 
 
+def test_result_of_a_locked_model_loads_locked(tmp_path, finger):
+    """A result folder whose summary records locked joints and omitted muscles is read
+    back on the locked model with the acting muscles (the trajectory fits it)."""
+    import json
+
+    from musclefinger.results import load_result
+
+    model = finger.lock({"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
+    mset = acting_muscles(mf.load_muscles(model, "finger"))
+    sched = mf.ActivationSchedule.constant([0.1, 0.01], mset.hill)
+    traj = mf.simulate_variational(model, mset, sched, t_end_s=2e-3, dt_s=1e-3, compile=False)
+    traj.save(tmp_path / "trajectory.npz")
+    (tmp_path / "summary.json").write_text(json.dumps(
+        {"locked_joints": {"mcp": [0.0, 0.0, 0.0, 1.0], "pip": [PIP]},
+         "muscles_omitted": list(mset.omitted)}))
+    scene = load_result(tmp_path)
+    assert scene.model.joint_names == ("dip",) and scene.muscles.names == ("MFDP", "MED")
+
+
 # --------------------------------------------------------------------------------------
 # the myoHand pinch
 # --------------------------------------------------------------------------------------
