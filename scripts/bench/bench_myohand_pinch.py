@@ -14,7 +14,12 @@ their tips to two boxes about a common pinch point, least activation, 20 nodes. 
   ``--compile`` overrides); ``solve_s``: IPOPT's wall time; ``verify_s``: the
   verification (DEL residual, bounds, re-simulation at the step and at a tenth of it);
 * ``status``, ``iterations``, ``restoration_iterations``, the objective, and the
-  verification numbers of ``summary.json``.
+  verification numbers of ``summary.json``; the machine's load average (the times are
+  wall-clock times).
+
+Compiling the stage functions (``--compile``) is not practical here: with the twelve
+muscles' wraps one stage function's Hessian alone kept gcc busy for more than 14 minutes
+at 9.4 GB (the run was stopped at 15 minutes), so the file uses CasADi's virtual machine.
 
 Usage: ``python scripts/bench/bench_myohand_pinch.py [--compile]``.
 """
@@ -24,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import sys
 import time
@@ -48,6 +54,7 @@ def run(compile_stages: bool) -> dict:
     """Load, build, solve and verify the pinch once; the numbers as a dict."""
     import importlib.metadata as md
 
+    load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # myo-sim's empty attach prefix
@@ -74,6 +81,8 @@ def run(compile_stages: bool) -> dict:
         "objective": s["objective"],
         "load_s": load_s, "build_s": s["build_time_s"], "solve_s": s["wall_time_s"],
         "verify_s": s["verify_time_s"], "function_time_s": s["function_time_s"],
+        # the machine's 1-minute load average before and after (the times scale with it)
+        "load_average": [load_before, os.getloadavg()[0]], "cpus": os.cpu_count(),
     }
     out.update({k: s[k] for k in VERIFICATION if k in s})
     return out
