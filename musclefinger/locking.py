@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from .checks import QUATERNION_NORM_TOL
 from .errors import ModelError, ParameterError, UnknownNameError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -86,6 +87,14 @@ def locked_values(model: Model, locked: Any, *, field: str = "locked"
                 and not lo[0] - _RANGE_TOL <= vals[0] <= hi[0] + _RANGE_TOL:
             raise ParameterError(f"the value is outside joint {joint!r}'s range", field=where,
                                  value=vals[0], valid=f"[{lo[0]:.6g}, {hi[0]:.6g}]")
+        short = j.shortname()
+        if short in ("JointModelSpherical", "JointModelFreeFlyer"):
+            quat = np.array(vals[-4:])
+            if not abs(float(np.linalg.norm(quat)) - 1.0) <= QUATERNION_NORM_TOL:
+                raise ParameterError(f"the quaternion of joint {joint!r} is not of unit norm",
+                                     field=where, value=list(vals),
+                                     valid=f"|quat| = 1 +- {QUATERNION_NORM_TOL:g} "
+                                     "([x, y, z, w])")
         out[joint] = vals
     if len(out) == len(names):
         raise ParameterError("every joint is locked: nothing would move", field=field,

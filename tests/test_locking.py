@@ -141,11 +141,12 @@ def test_muscles_crossing_no_free_joint_are_left_out(finger):
     ({"pip": float("nan")}, ParameterError, ["locked.pip", "nan"]),
     ({"pip": [0.1, 0.2]}, ParameterError, ["locked.pip", "1 configuration coordinate"]),
     ({"mcp": 0.1}, ParameterError, ["locked.mcp", "4 finite numbers"]),
+    ({"mcp": [0.0, 0.0, 0.0, 2.0]}, ParameterError, ["locked.mcp", "unit norm"]),
     ({}, ParameterError, ["locked", "non-empty"]),
     ({"mcp": [0.0, 0.0, 0.0, 1.0], "pip": 0.5, "dip": 0.1}, ParameterError,
      ["every joint is locked"]),
 ], ids=["unknown-joint", "out-of-range", "string", "bool", "nan", "too-many", "ball-one",
-        "empty", "all"])
+        "ball-not-unit", "empty", "all"])
 def test_bad_locks(finger, locked, error, fragments):
     with pytest.raises(error) as info:
         finger.lock(locked)
