@@ -114,6 +114,9 @@ def lock_joints(model: Model, locked: Mapping[str, Any]) -> Model:
     full = model.full if model.full is not None else model
     table = dict(model.locked_joints) if model.full is not None else {}
     table.update(locked_values(full, locked))
+    if len(table) == len(full.joint_names):
+        raise ParameterError("every joint is locked: nothing would move", field="locked",
+                             value=sorted(table), valid="at least one joint left free")
     q_ref = full.neutral()
     for joint, vals in table.items():
         j = full.pin.joints[full.joint_id(joint)]

@@ -89,6 +89,8 @@ def test_load_model_locked_and_relocking(finger, locked):
     assert both.joint_names == ("mcp",) and both.full is finger
     assert both.locked_joints == {"pip": (PIP,), "dip": (0.2,)}
     assert both.summary()["locked_joints"] == {"pip": [PIP], "dip": [0.2]}
+    with pytest.raises(ParameterError, match="every joint is locked"):
+        both.lock({"mcp": [0.0, 0.0, 0.0, 1.0]})
 
 
 def test_locked_visual_geometry_is_placed_as_the_full_models(finger, locked):
