@@ -26,7 +26,7 @@ import numpy as np
 
 from .transcription import Transcription
 
-__all__ = ["NLPFunctions", "assemble", "stage_derivatives"]
+__all__ = ["NLPFunctions", "assemble", "lagrangian_windows", "stage_derivatives"]
 
 
 @dataclass
@@ -77,13 +77,55 @@ def _global_matrix(vals: list, rows: list, cols: list, n_rows: int, n_cols: int)
     return ca.MX(sp, ca.mtimes(scatter, v))
 
 
+def lagrangian_windows(tr: Transcription) -> dict[int, list[tuple]]:
+    """The constraint terms whose Hessians are summed node window by node window.
+
+    Every nonlinear family mapped over the horizon (``Block.over_horizon``) contributes its
+    :meth:`~.transcription.Block.hessian_parts`; the terms of ``s`` nodes make one
+    function per ``s``, the multiplier-weighted sum of all of them over a window of ``s``
+    consecutive nodes, mapped over the ``N + 2 - s`` windows. A term's multipliers in a
+    window are those of the family's stage that places the term there, zero in windows
+    no stage reaches. So the second derivatives of what several families (and the
+    stages of one family: the DEL's D2 L_d and D1 L_d of one step) compute at the same
+    nodes are taken once, of one expression.
+
+    Returns span -> [(block, part), ...] in a fixed order (blocks, then parts).
+    """
+    out: dict[int, list[tuple]] = {}
+    for b in tr.blocks:
+        if b.linear or not b.over_horizon:
+            continue
+        for part in b.hessian_parts():
+            out.setdefault(part.span, []).append((b, part))
+    return dict(sorted(out.items()))
+
+
+def _lagrangian_window(span: int, terms: list[tuple], nw: int, nq: int):
+    """The upper-triangle nonzeros of one window's Lagrangian Hessian, and their indices.
+
+    Inputs ``(w_0.., r_0.., h, lam_1, ..)``, one multiplier vector per term. The sum is
+    reduced to common subexpressions (``casadi.cse``) before it is differentiated: the
+    terms of one window share their kinematics.
+    """
+    w = [ca.SX.sym(f"w{a}", nw) for a in range(span)]
+    r = [ca.SX.sym(f"r{a}", nq) for a in range(span)]
+    h = ca.SX.sym("h")
+    lams = [ca.SX.sym(f"lam{k}", b.m) for k, (b, _) in enumerate(terms)]
+    lag = 0
+    for (_, part), lam in zip(terms, lams, strict=True):
+        lag = lag + ca.dot(lam, part.fn(*w, *r, h))
+    hess = ca.hessian(ca.cse(ca.SX(lag)), ca.vertcat(*w))[0]
+    return _nz_function(f"lagrangian{span}_hess", [*w, *r, h, *lams], hess, upper=True)
+
+
 def stage_derivatives(tr: Transcription) -> tuple[list[ca.Function], dict[str, tuple]]:
     """The stage functions and their sparse derivative functions (SX), in a fixed order.
 
     Returns the functions (each block's values, the structural nonzeros of its Jacobian
-    and, unless linear, of the upper triangle of its Lagrangian Hessian; then the
+    and, unless linear or summed by node windows (:func:`lagrangian_windows`), of the
+    upper triangle of its Lagrangian Hessian; the windows' Lagrangian Hessians; then the
     objective's node integrand, gradient and Hessian) and, per derivative function, the
-    (rows, cols) of its nonzeros within the stage.
+    (rows, cols) of its nonzeros within the stage or window.
     """
     nw, nq = tr.nw, tr.nq
     fns: list[ca.Function] = []
@@ -97,12 +139,16 @@ def stage_derivatives(tr: Transcription) -> tuple[list[ca.Function], dict[str, t
         jf, jr, jc = _nz_function(f"{b.name}_jac", [*w, *r, h], ca.jacobian(out, wv))
         fns += [b.fn, jf]
         idx[jf.name()] = (jr, jc)
-        if not b.linear:
+        if not b.linear and not b.over_horizon:
             lam = ca.SX.sym("lam", b.m)
             hess = ca.hessian(ca.dot(lam, out), wv)[0]
             hf, hr, hc = _nz_function(f"{b.name}_hess", [*w, *r, h, lam], hess, upper=True)
             fns.append(hf)
             idx[hf.name()] = (hr, hc)
+    for span, terms in lagrangian_windows(tr).items():
+        hf, hr, hc = _lagrangian_window(span, terms, nw, nq)
+        fns.append(hf)
+        idx[hf.name()] = (hr, hc)
     w0, r0, h0 = ca.SX.sym("w", nw), ca.SX.sym("r", nq), ca.SX.sym("h")
     sig = ca.SX.sym("sig")
     phi = tr.phi(w0, r0, h0)
@@ -189,13 +235,32 @@ def assemble(tr: Transcription, *, compile_fn: Callable[[list[ca.Function]],
         c = np.arange(b.count)[:, None]
         jac_rows.append((b.row0 + c * b.m + jr[None, :]).ravel())
         jac_cols.append(((b.first + c) * nw + jc[None, :]).ravel())
-        if not b.linear:
+        if not b.linear and not b.over_horizon:
             hr, hc = index[f"{b.name}_hess"]
             lam_stage = ca.reshape(lam_g[b.row0:b.row0 + b.m * b.count], b.m, b.count)
             hv = call(compiled[f"{b.name}_hess"], b.first, b.span, b.count, lam_stage)
             hes_vals.append(ca.vec(hv))
             hes_rows.append(((b.first + c) * nw + hr[None, :]).ravel())
             hes_cols.append(((b.first + c) * nw + hc[None, :]).ravel())
+    # the families mapped over the horizon: one Lagrangian Hessian per window of nodes
+    for span, terms in lagrangian_windows(tr).items():
+        count = N + 2 - span
+        lams = []
+        for b, part in terms:
+            lead = b.first + part.offset  # the window of the family's first stage
+            lam_stage = ca.reshape(lam_g[b.row0:b.row0 + b.m * b.count], b.m, b.count)
+            pieces = [ca.MX.zeros(b.m, lead)] if lead else []
+            pieces.append(lam_stage)
+            if count - lead - b.count:
+                pieces.append(ca.MX.zeros(b.m, count - lead - b.count))
+            lams.append(ca.horzcat(*pieces) if len(pieces) > 1 else lam_stage)
+        name = f"lagrangian{span}_hess"
+        hr, hc = index[name]
+        hv = call(compiled[name], 0, span, count, *lams)
+        c = np.arange(count)[:, None]
+        hes_vals.append(ca.vec(hv))
+        hes_rows.append((c * nw + hr[None, :]).ravel())
+        hes_cols.append((c * nw + hc[None, :]).ravel())
     # objective: h sum_n w_n phi_n
     wq = ca.DM(tr.quadrature).T
     phis = call(compiled["objective_node"], 0, 1, N + 1)

@@ -39,13 +39,16 @@ _CODE = ("musclefinger.ocp.assembly", "musclefinger.ocp.compile")
 def stage_key(tr) -> str:
     """The key of a transcription's stage functions: what defines them (module docstring).
 
-    Each constraint family's name, span, linearity and serialised stage function, the
+    Each constraint family's name, span, linearity, whether it is mapped over the horizon,
+    its serialised stage function and the terms its Hessian is taken of, the
     objective's node integrand, and (through the definition key) the code that
     differentiates them (:mod:`.assembly`, this module) and CasADi's version.
     """
     parts: list = []
     for b in tr.blocks:
-        parts += [b.name, b.span, b.linear, b.fn.serialize()]
+        parts += [b.name, b.span, b.linear, b.over_horizon, b.fn.serialize()]
+        for part in b.parts:  # the terms its second derivatives are taken of
+            parts += ["part", part.offset, part.span, part.fn.serialize()]
     parts.append(tr.phi.serialize())
     for span, fn in sorted(getattr(tr, "windows", {}).items()):
         parts += ["window", span, fn.serialize()]

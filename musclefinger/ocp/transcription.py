@@ -64,7 +64,7 @@ from .problem import (
     check_against_model,
 )
 
-__all__ = ["Transcription", "Block", "ocp_force_scale", "SEC_SCALE_M"]
+__all__ = ["Transcription", "Block", "Part", "ocp_force_scale", "SEC_SCALE_M"]
 
 #: Scale of the SEC elongation variable [m] (the SEC works over about 1 mm).
 SEC_SCALE_M = 1e-3
@@ -84,11 +84,30 @@ def ocp_force_scale(model, muscles, torque_bounds: np.ndarray | None = None) -> 
 
 
 @dataclass(frozen=True)
+class Part:
+    """One term of a constraint family's rows, a function of fewer consecutive nodes.
+
+    ``fn(w_0, ..., w_{span-1}, r_0, ..., r_{span-1}, h)`` (node symbols local to the part)
+    gives ``m`` rows; within a stage of its family the part starts at node ``offset``.
+    """
+
+    offset: int
+    span: int
+    fn: ca.Function
+
+
+@dataclass(frozen=True)
 class Block:
     """A family of constraint rows: one stage function mapped over consecutive nodes.
 
     ``fn(w_first, ..., w_first+span-1, r_first, ..., r_first+span-1, h)`` gives ``m`` rows
     for each of ``count`` stages starting at node ``first``; rows ``row0 ..``.
+
+    ``over_horizon``: the family is mapped over the horizon (its count grows with the
+    nodes), so :mod:`.assembly` sums its multiplier-weighted Hessian with those of the
+    other such families, node window by node window. ``parts``: the rows as a sum of
+    terms of fewer nodes (:class:`Part`), mathematically the same function as ``fn`` and
+    used only for second derivatives (empty: ``fn`` itself, one part of ``span`` nodes).
     """
 
     name: str
@@ -101,6 +120,12 @@ class Block:
     lower: np.ndarray
     upper: np.ndarray
     linear: bool = False
+    over_horizon: bool = False
+    parts: tuple[Part, ...] = ()
+
+    def hessian_parts(self) -> tuple[Part, ...]:
+        """The terms whose second derivatives make the family's (``fn`` if none)."""
+        return self.parts or (Part(0, self.span, self.fn),)
 
 
 class Transcription:
@@ -237,13 +262,17 @@ class Transcription:
         ps = h * self.tau_scale
         rows: list[Block] = []
 
-        def add(name, span, expr, count, first, lo, hi, linear=False):
+        def add(name, span, expr, count, first, lo, hi, linear=False, over_horizon=False,
+                parts=()):
             fn = self._stage(name, span, expr)
             m = fn.size1_out(0)
             lo = np.broadcast_to(np.asarray(lo, dtype=float), (m,)).copy()
             hi = np.broadcast_to(np.asarray(hi, dtype=float), (m,)).copy()
             row0 = sum(x.m * x.count for x in rows)
-            rows.append(Block(name, fn, first, span, count, row0, m, lo, hi, linear))
+            parts = tuple(Part(o, s, self._stage(f"{name}_part{k}", s, e))
+                          for k, (o, s, e) in enumerate(parts))
+            rows.append(Block(name, fn, first, span, count, row0, m, lo, hi, linear,
+                              over_horizon, parts))
 
         # start: p-_0 = M(q_0) v(0)
         p_start = np.zeros(self.nv)
@@ -257,29 +286,44 @@ class Transcription:
         add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
             p_start / (self.h * self.tau_scale))
         r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
-        add("del", 3, r8 / ps, N - 1, 0, 0.0, 0.0)
+        # its second derivatives from three terms: the slot derivatives of one step (in
+        # the parts' local nodes 0, 1), D2 L_d of the step into the node and D1 L_d of the
+        # step out of it, summed by the assembly with the other stages' over each step,
+        # and the muscles' generalised force at the node (with the other node terms)
+        d1_step, d2_step = self._slot_derivatives(a["q"], b["q"])
+        add("del", 3, r8 / ps, N - 1, 0, 0.0, 0.0, over_horizon=True,
+            parts=((0, 2, d2_step / ps), (1, 2, d1_step / ps), (1, 1, h * a["Q"] / ps)))
         if self.nm:
             hills = [m.hill for m in self.muscles.muscles]
             smooth = p.muscle.smooth
+            vs = ca.DM(self.v_scale)
             if p.muscle.rule == "trapezoid":
                 tr = ca.vertcat(*[trapezoidal_residual(a["dl_cc"][k], b["dl_cc"][k],
                                                        a["vcc"][k], b["vcc"][k], h,
                                                        scale_m_s=self.v_scale[k])
                                   for k in range(self.nm)])
+                v_weights = (0.5, 0.5)
             else:  # backward Euler: (dl1 - dl0) / h = v1
-                tr = ((b["dl_cc"] - a["dl_cc"]) / h - b["vcc"]) / ca.DM(self.v_scale)
-            add("trapezoid", 2, tr, N, 0, 0.0, 0.0)
+                tr = ((b["dl_cc"] - a["dl_cc"]) / h - b["vcc"]) / vs
+                v_weights = (0.0, 1.0)
+            # both rules are linear in dl_CC and v_CC: a term of each node
+            # ((dl1 - dl0)/h - c0 v0 - c1 v1) / |v_max|, in the parts' local node 0
+            ends = ((0, (-a["dl_cc"] / h - v_weights[0] * a["vcc"]) / vs),
+                    (1, (a["dl_cc"] / h - v_weights[1] * a["vcc"]) / vs))
+            add("trapezoid", 2, tr, N, 0, 0.0, 0.0, over_horizon=True,
+                parts=tuple((o, 1, e) for o, e in ends))
             fb = ca.vertcat(*[force_balance_residual(a["l_mtc"][k], a["dl_cc"][k], a["vcc"][k],
                                                      a["act"][k], hp, smooth, regularize=True)
                               for k, hp in enumerate(hills)])
-            add("force_balance", 1, fb, N + 1, 0, 0.0, 0.0)
+            add("force_balance", 1, fb, N + 1, 0, 0.0, 0.0, over_horizon=True)
             if p.muscle.rate_limit:
                 # |A(n+1) - A(n)| tau / h <= 1: scaled so that the slack of a constant
                 # activation is 1 (unscaled, a slack of h/tau ~ 3e-3 makes IPOPT's barrier
                 # term dominate the objective by orders of magnitude)
                 lay = self.layout["act"]
                 rate = (self._w[1][lay] - self._w[0][lay]) * ca.DM(self.tau_s) / h
-                add("activation_rate", 2, rate, N, 0, -1.0, 1.0, linear=True)
+                add("activation_rate", 2, rate, N, 0, -1.0, 1.0, linear=True,
+                    over_horizon=True)
         if p.final_rest:
             pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
             add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0)
@@ -294,7 +338,7 @@ class Transcription:
             pos = self.sym.frame_position(t.frame)(a["q"])
             expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
             add(f"path_{k}_{t.frame}", 1, expr, N, 1, np.array(t.lower_m) / scale,
-                np.array(t.upper_m) / scale)
+                np.array(t.upper_m) / scale, over_horizon=True)
         for t in p.terms_of(FinalConfiguration):
             expr, idx = self._final_configuration(t, a["q"])
             tol = t.tolerance
@@ -306,8 +350,22 @@ class Transcription:
             f, lo, hi, names = self._joint_angles(bounds[0])
             if names:
                 self.angle_function, self.bounded_joints = f, names
-                add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi)
+                add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi, over_horizon=True)
         return rows
+
+    def _slot_derivatives(self, q0, q1):
+        """``(D1, D2)`` of ``L_d(q0, q1)`` (with the step's damping forces) to differentiate.
+
+        The same functions as ``dm.d1`` and ``dm.d2``, in the increment form
+        (:attr:`~musclefinger.dynamics.discrete.DiscreteMechanics.d12_increment` at
+        ``u = difference(q0, q1)``, ``|u| <= pi`` per spherical joint) where the model's
+        joints have it: one kinematic pass at the midpoint for both, whose second
+        derivatives cost less than half of the literal forms' (module :mod:`.assembly`).
+        """
+        dm, h = self.dm, self.h_sym
+        if dm.increment_form:
+            return dm.d12_increment(q0, self.sym.difference(q0, q1), h)
+        return dm.d1(q0, q1, h), dm.d2(q0, q1, h)
 
     def _final_configuration(self, t: FinalConfiguration, q):
         target = np.asarray(t.configuration, dtype=float)
