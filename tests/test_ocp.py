@@ -461,6 +461,51 @@ def test_hessian_matches_finite_differences(nlp_parts):
                                atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("rule, passive", [("backward_euler", False), ("trapezoid", True)])
+def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive):
+    """The terms a family's second derivatives are taken of (``Block.parts``: the DEL's
+    slot derivatives of one step in the increment form and the muscles' generalised force
+    at its node, the CC rule's node terms) add up to its rows, and the Hessian assembled
+    from them window by window equals CasADi's automatic Hessian of the Lagrangian of the
+    literal rows to round-off; with the paper's rule (22) and passive joints (whose damping
+    forces are inside the slot derivatives)."""
+    if passive:
+        muscles = muscles.with_passive(mf.load_passive(finger, "finger"))
+        assert muscles.passive.damped
+    problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
+                           joint_bounds="model", muscle_rule=rule, print_level=0,
+                           compile=False)
+    oc = DMOCC(finger, muscles, problem)
+    x0, par = oc.start_point(*oc.initial_guess())
+    rng = np.random.default_rng(314)
+    nw, nq = oc.tr.nw, oc.tr.nq
+    refs = par[:-1].reshape(-1, nq)
+    with_parts = [b for b in oc.tr.blocks if b.parts]
+    assert [b.name for b in with_parts] == ["del", "trapezoid"]
+    for b in with_parts:
+        for _ in range(3):
+            w = [x0[k * nw:(k + 1) * nw] + 1e-2 * rng.standard_normal(nw)
+                 for k in range(b.span)]
+            r = [refs[k] for k in range(b.span)]
+            rows = np.asarray(b.fn(*w, *r, DT)).ravel()
+            total = sum(np.asarray(p.fn(*w[p.offset:p.offset + p.span],
+                                        *r[p.offset:p.offset + p.span], DT)).ravel()
+                        for p in b.parts)
+            np.testing.assert_allclose(total, rows, rtol=0,
+                                       atol=1e-13 * max(1.0, np.max(np.abs(rows))))
+    fns = oc.nlp
+    x, p = fns.x, fns.p
+    lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", fns.ng)
+    lag = lf * fns.f(x, p) + ca.dot(lg, fns.g(x, p))
+    auto_h = ca.Function("Ha", [x, p, lf, lg], [ca.triu(ca.hessian(lag, x)[0])])
+    for _ in range(2):
+        xp = x0 + 1e-3 * rng.standard_normal(x0.size)
+        lam_g = rng.standard_normal(fns.ng)
+        ours = np.asarray(ca.densify(fns.hess_lag(xp, par, 0.7, lam_g)))
+        ref = np.asarray(ca.densify(auto_h(xp, par, 0.7, lam_g)))
+        assert np.max(np.abs(ours - ref)) < 1e-12 * np.max(np.abs(ref))
+
+
 def test_compiled_functions_match_the_virtual_machine(finger, muscles, tiny_box):
     """The compiled stage functions give bit for bit what CasADi's virtual machine gives
     (the default grasp's options: the same libraries the main job and the CLI test load)."""

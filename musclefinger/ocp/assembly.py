@@ -118,6 +118,22 @@ def _lagrangian_window(span: int, terms: list[tuple], nw: int, nq: int):
     return _nz_function(f"lagrangian{span}_hess", [*w, *r, h, *lams], hess, upper=True)
 
 
+def _part_sum(b, w: list, r: list, h) -> ca.SX:
+    """A family's rows at the stage nodes ``w, r`` as the expression to differentiate.
+
+    The sum of its :class:`~.transcription.Part` terms (the same function as ``b.fn``,
+    cheaper to differentiate), reduced to common subexpressions; ``b.fn`` itself if it has
+    none.
+    """
+    if not b.parts:
+        return b.fn(*w, *r, h)
+    out = 0
+    for part in b.parts:
+        nodes = slice(part.offset, part.offset + part.span)
+        out = out + part.fn(*w[nodes], *r[nodes], h)
+    return ca.cse(ca.SX(out))
+
+
 def stage_derivatives(tr: Transcription) -> tuple[list[ca.Function], dict[str, tuple]]:
     """The stage functions and their sparse derivative functions (SX), in a fixed order.
 
@@ -136,7 +152,8 @@ def stage_derivatives(tr: Transcription) -> tuple[list[ca.Function], dict[str, t
         h = ca.SX.sym("h")
         out = b.fn(*w, *r, h)
         wv = ca.vertcat(*w)
-        jf, jr, jc = _nz_function(f"{b.name}_jac", [*w, *r, h], ca.jacobian(out, wv))
+        jf, jr, jc = _nz_function(f"{b.name}_jac", [*w, *r, h],
+                                  ca.jacobian(_part_sum(b, w, r, h), wv))
         fns += [b.fn, jf]
         idx[jf.name()] = (jr, jc)
         if not b.linear and not b.over_horizon:

@@ -6,7 +6,7 @@ the stage functions and the integrator steps (``cold``), the second loads them
 (``warm``). ``--no-compiler`` runs the same pair with no C compiler to be found (an empty
 ``PATH`` and no ``CC``): everything then runs in CasADi's virtual machine, and the second
 run loads the cached serialised functions. Each record holds the wall time of the whole
-command and the phases the summary reports (build, solve, verification) and IPOPT's
+command, its CPU time and the phases the summary reports (build, solve, verification) and IPOPT's
 status and iterations; ``--repeat`` runs the warm command several times and reports the
 median (the machine may be shared).
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -43,12 +44,20 @@ def prepare(folder: Path, *, no_compiler: bool = False) -> tuple[list[str], dict
     return [exe, "solve", "grasp", "--quiet", "--out", str(folder / "grasp")], env
 
 
+def _children_cpu_s() -> float:
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
 def run(cmd: list[str], env: dict[str, str], out: Path) -> dict:
-    t0 = time.perf_counter()
+    """One run: its wall time, the CPU time of the command (user + system, which a
+    machine shared with other work inflates far less than the wall time) and the
+    summary's phases."""
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu_s() - c0
     s = json.loads((out / "summary.json").read_text())
-    return {"wall_s": wall, "returncode": proc.returncode, "status": s["status"],
+    return {"wall_s": wall, "cpu_s": cpu, "returncode": proc.returncode, "status": s["status"],
             "success": s["success"], "iterations": s["iterations"],
             "build_s": s["build_time_s"], "solve_s": s["wall_time_s"],
             "verify_s": s["verify_time_s"]}
@@ -68,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
         cold = run(cmd, env, folder / "grasp")
         warms = [run(cmd, env, folder / "grasp") for _ in range(max(1, args.repeat))]
     warm = dict(warms[0])
-    for key in ("wall_s", "build_s", "solve_s", "verify_s"):
+    for key in ("wall_s", "cpu_s", "build_s", "solve_s", "verify_s"):
         warm[key] = statistics.median(w[key] for w in warms)
     warm["runs"] = len(warms)
     warm["wall_s_all"] = [w["wall_s"] for w in warms]
