@@ -16,11 +16,12 @@ The Lagrangian Hessian of the families mapped over the horizon is taken node win
 node window (:func:`lagrangian_windows`): each family gives its rows as terms of fewer
 nodes (``Block.parts``), and the multiplier-weighted terms of all families over the same
 ``s`` consecutive nodes make one function, differentiated once and mapped over the
-windows. The DEL's three-node stencil so becomes D2 L_d and D1 L_d of each step (the
-multipliers of the two stages that share the step, the slot derivatives in the increment
-form) and the muscles' generalised force at each node, summed there with the force balance
-and the CC rule's node terms, which need the same path kinematics. On the grasp this
-halves the Hessian's instructions (19.6M to 9.4M per evaluation at 101 nodes), which
+windows (the Jacobians are taken of the same terms, summed per stage). The DEL's
+three-node stencil so becomes D2 L_d and D1 L_d of each step (with the multipliers of the
+two stages that share the step; the slot derivatives in the increment form) and the
+muscles' generalised force at each node, summed there with the force balance and the CC
+rule's node terms, which need the same path kinematics. On the grasp this
+halves the Hessian's instructions (19.7M to 9.6M per evaluation at 101 nodes), which
 matters most in CasADi's virtual machine (no C compiler).
 
 The functions returned (``f``, ``g``, ``grad_f``, ``jac_g``, ``hess_lag``) take

@@ -106,8 +106,9 @@ class Block:
     ``over_horizon``: the family is mapped over the horizon (its count grows with the
     nodes), so :mod:`.assembly` sums its multiplier-weighted Hessian with those of the
     other such families, node window by node window. ``parts``: the rows as a sum of
-    terms of fewer nodes (:class:`Part`), mathematically the same function as ``fn`` and
-    used only for second derivatives (empty: ``fn`` itself, one part of ``span`` nodes).
+    terms of fewer nodes (:class:`Part`), mathematically the same function as ``fn``
+    (equal to round-off) and cheaper to differentiate: the Jacobian and Hessian are taken
+    of them, the values are ``fn``'s (empty: ``fn`` itself, one part of ``span`` nodes).
     """
 
     name: str
@@ -286,7 +287,7 @@ class Transcription:
         add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
             p_start / (self.h * self.tau_scale))
         r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
-        # its second derivatives from three terms: the slot derivatives of one step (in
+        # its derivatives from three terms: the slot derivatives of one step (in
         # the parts' local nodes 0, 1), D2 L_d of the step into the node and D1 L_d of the
         # step out of it, summed by the assembly with the other stages' over each step,
         # and the muscles' generalised force at the node (with the other node terms)
