@@ -49,7 +49,7 @@ else:  # pragma: no cover
 
 REPO = Path(__file__).resolve().parents[1]
 BUNDLED = ("arm_lift", "cartpole_swingup", "double_pendulum_swingup", "grasp",
-           "index7_grasp_rest", "index7_reach_radial")
+           "grasp_passive", "index7_grasp_rest", "index7_reach_radial")
 
 
 # --------------------------------------------------------------------------------------
@@ -87,6 +87,20 @@ def test_grasp_file_is_the_grasp():
     assert p.replace(source=None) == GraspProblem().to_problem()
     # the table of activations by muscle name became the set's order (MFDP, MFDS, MED)
     assert p.guess.activation == (1.0, 1.0, 0.01)
+
+
+def test_grasp_passive_file_is_the_grasp_with_passive_properties():
+    """``grasp_passive.toml`` is the grasp with the finger's passive set and the objective
+    scaled at the guess, nothing else changed."""
+    import dataclasses
+
+    p = load_problem("grasp_passive")
+    ref = GraspProblem(passive="finger", objective_scaling="guess",
+                       objective_scaling_target=3.0).to_problem()
+    assert dataclasses.replace(p, source=None, name="grasp") == ref
+    model, muscles = load_problem_models(p)
+    assert muscles.passive is not None
+    assert muscles.passive.as_tables() == mf.load_passive(model, "finger").as_tables()
 
 
 def test_torque_driven_files_match_their_spec():

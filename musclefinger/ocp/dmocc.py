@@ -98,8 +98,10 @@ class GraspProblem:
         the paper's finger without them) or e.g. ``"finger"`` (``finger_passive.toml``).
     max_shortening:
         :attr:`~.problem.MuscleOptions.max_shortening` (None: CC velocities unbounded).
-    max_iter, tol, print_level, hessian, objective_scaling, compile, ipopt_options:
+    max_iter, tol, print_level, hessian, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
+    objective_scaling, objective_scaling_target:
+        IPOPT's objective scaling (:class:`~.problem.SolverOptions`).
     """
 
     nodes: int = 101
@@ -121,6 +123,7 @@ class GraspProblem:
     print_level: int = 0
     hessian: str = "exact"
     objective_scaling: float | str = SolverOptions.objective_scaling
+    objective_scaling_target: float = SolverOptions.objective_scaling_target
     compile: bool | str = "auto"
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
 
@@ -177,6 +180,7 @@ class GraspProblem:
             solver=SolverOptions(max_iter=self.max_iter, tol=self.tol,
                                  print_level=self.print_level, hessian=self.hessian,
                                  objective_scaling=self.objective_scaling,
+                                 objective_scaling_target=self.objective_scaling_target,
                                  compile=self.compile, ipopt=dict(self.ipopt_options)),
             name="grasp")
 

@@ -25,6 +25,11 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     python scripts/bench/bench_ocp.py                       # the whole battery
     python scripts/bench/bench_ocp.py --battery quick       # grasp N = 26, 51; swing-ups
     python scripts/bench/bench_ocp.py --only grasp_N51 --print-level 5
+    # the finger's problems with passive joint properties (the grid's targets then come
+    # from runs with them) and the objective scaled at the guess (grasp_passive.toml's
+    # settings), every problem with the same solver settings:
+    python scripts/bench/bench_ocp.py --passive finger \
+        --solver objective_scaling=guess objective_scaling_target=3
 """
 
 from __future__ import annotations
