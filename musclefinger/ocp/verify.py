@@ -8,13 +8,29 @@ frame target and final configuration, and a forward re-simulation of the optimal
 (the consistency gap: round-off where the solution satisfies the discrete equations), and
 ten times finer with the published, non-smooth curves (the discretisation and smoothing
 error). Every check is a number in :class:`Verification`; ``ok`` says whether all hold.
+
+The same-step re-simulation replays the optimal controls open loop, so it reaches the
+optimum's end only where the forward step map is stable along the trajectory: round-off
+is amplified by the product of the step Jacobians. :func:`forward_step_stability`
+linearises the step ``(q, p, dl_CC, v_CC)(n) -> (n+1)`` at every node of the solution
+(implicit function theorem on the step's equations: the forced DEL (8), the force
+balance (13) and the CC rule) and reports its spectral radii; the verification carries
+them beside the gap (``step_*`` keys of ``resim``), so an open-loop instability is a
+measured number, never a silent failure. A dominant eigenvalue that is real and negative
+(the perturbation alternates in sign from node to node) is the signature of a step too
+long for the stiffest muscle-skeleton mode (the muscle forces enter the DEL as the
+explicit trapezoidal forces ``h/2 Q_n``, stable only for ``omega h < 2``, as for
+Stormer-Verlet); a positive one close to 1 is an instability of the continuous dynamics,
+with the growth rate ``ln(rho)/h`` [1/s] independent of h.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 
@@ -27,7 +43,7 @@ from ..muscles.wrapping import wrap_state_changes
 from .problem import FinalConfiguration, FrameTarget
 from .transcription import Transcription
 
-__all__ = ["Verification", "verify_solution"]
+__all__ = ["Verification", "forward_step_stability", "verify_solution"]
 
 #: Tolerance on targets and bounds (their units: m, rad).
 BOUND_TOL = 1e-8
@@ -161,7 +177,106 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
         regularized_nodes=reg, wrap_state_changes=wraps)
     if resimulate:
         out.resim = resimulate_solution(tr, traj, tau)
+        try:
+            out.resim.update(forward_step_stability(tr, traj))
+        except (np.linalg.LinAlgError, ValueError) as exc:  # e.g. a singular step (a
+            # failed solve's iterate): said, not raised, as the re-simulation's failures
+            out.resim["step_stability_error"] = str(exc)
     return out
+
+
+#: A step's spectral radius above 1 + this counts as unstable (``step_unstable_steps``).
+UNSTABLE_TOL = 1e-6
+
+
+def _step_jacobian_function(tr: Transcription) -> ca.Function:
+    """``(q0, dl0, v0, u, v1, a1, q1) -> (R_z, R_x, O_z, O_x)``: the step's linearisation.
+
+    The step's equations R(x; z) = 0 in the unknowns x = (u, v_CC(n+1)) and the state
+    z = (e, p, dl_CC, v_CC)(n) at q(n) = q0 (+) e: the forced DEL (8) with the trapezoidal
+    forces at node n and the force balance (13) at n+1 with the CC rule; the next state
+    O = (q(n+1) (-) q1, p(n+1), dl_CC(n+1), v_CC(n+1)). Joint torques are given functions
+    of time, so they drop out of the derivatives (and so does the value of p).
+    """
+    dm, sym, h = tr.dm, tr.sym, tr.h
+    nq, nv, nm = tr.model.pin.nq, tr.nv, tr.nm
+    q0, q1b = ca.SX.sym("q0", nq), ca.SX.sym("q1", nq)
+    e, p = ca.SX.sym("e", nv), ca.SX.sym("p", nv)
+    dl0, v0, v1, a1 = (ca.SX.sym(n, nm) for n in ("dl0", "v0", "v1", "a1"))
+    u = ca.SX.sym("u", nv)
+    qa = sym.integrate_sx(q0, e)
+    d1, d2, _, _ = dm.increment_sx(qa, u, h)
+    qb = sym.integrate_sx(qa, u)
+    if tr.problem.muscle.rule == "backward_euler":
+        dl1 = dl0 + h * v1
+    else:
+        dl1 = dl0 + 0.5 * h * (v0 + v1)
+    res = [p + 0.5 * h * dm.generalized_force(qa, dl0) + d1]
+    if nm:
+        res.append(dm.force_balance(qb, dl1, v1, a1))
+    r = ca.vertcat(*res)
+    o = ca.vertcat(sym.difference_sx(q1b, qb), d2 + 0.5 * h * dm.generalized_force(qb, dl1),
+                   dl1, v1)
+    z, x = ca.vertcat(e, p, dl0, v0), ca.vertcat(u, v1)
+    outs = [ca.jacobian(r, z), ca.jacobian(r, x), ca.jacobian(o, z), ca.jacobian(o, x)]
+    outs = [ca.substitute(m, e, ca.DM.zeros(nv)) for m in outs]
+    return ca.Function("step_linearisation", [q0, dl0, v0, u, v1, a1, q1b], outs)
+
+
+def forward_step_stability(tr: Transcription, traj: Trajectory) -> dict:
+    """Spectral radii of the same-step forward map along a solution (module docstring).
+
+    Returns JSON-ready numbers: ``step_spectral_radius_max`` (the largest spectral radius
+    of a step Jacobian J_n) and the step where it occurs (``step_spectral_radius_step``,
+    1-based as :class:`~musclefinger.errors.ConvergenceError`'s step),
+    ``step_dominant_eigenvalue`` ([re, im] of that eigenvalue),
+    ``step_growth_rate_max_1_s`` (``ln(rho)/h`` there [1/s]),
+    ``step_unstable_steps`` (steps with ``rho > 1 + UNSTABLE_TOL``),
+    ``step_first_unstable_step`` (or None), ``step_spectral_radii`` (every step's), and
+    ``horizon_amplification_log10``: log10 of the spectral radius of the product
+    ``J_{N-1} ... J_0``, the growth of the dominant perturbation over the horizon (a
+    round-off perturbation of 1e-16 reaches about ``10**(amplification - 16)``).
+    """
+    mdl = tr.model.pin
+    N = tr.N
+    act = (np.clip(traj.activation, tr.a0[None, :], 1.0) if tr.nm
+           else np.zeros((N + 1, 0)))
+    u = np.array([pin.difference(mdl, traj.q[n], traj.q[n + 1]) for n in range(N)])
+    fn = _step_jacobian_function(tr).map(N)
+    rz, rx, oz, ox = (np.asarray(m) for m in fn(
+        traj.q[:-1].T, traj.dl_cc_m[:-1].T, traj.v_cc_m_s[:-1].T, u.T,
+        traj.v_cc_m_s[1:].T, act[1:].T, traj.q[1:].T))
+    nz, nx = rz.shape[1] // N, rx.shape[1] // N
+    if not all(np.all(np.isfinite(m)) for m in (rz, rx, oz, ox)):
+        raise ValueError("the step's linearisation is not finite along the trajectory")
+    radii, eigs = [], []
+    prod, log_scale = np.eye(nz), 0.0
+    for n in range(N):
+        jz = oz[:, n * nz:(n + 1) * nz] - ox[:, n * nx:(n + 1) * nx] @ np.linalg.solve(
+            rx[:, n * nx:(n + 1) * nx], rz[:, n * nz:(n + 1) * nz])
+        ev = np.linalg.eigvals(jz)
+        k = int(np.argmax(np.abs(ev)))
+        radii.append(float(abs(ev[k])))
+        eigs.append(ev[k])
+        prod = jz @ prod
+        scale = float(np.max(np.abs(prod)))
+        if scale > 0.0:  # keep the product representable: its size goes into log_scale
+            prod /= scale
+            log_scale += math.log10(scale)
+    radii_a = np.array(radii)
+    k = int(np.argmax(radii_a))
+    unstable = np.nonzero(radii_a > 1.0 + UNSTABLE_TOL)[0]
+    rho_prod = float(np.max(np.abs(np.linalg.eigvals(prod))))
+    amp = log_scale + math.log10(rho_prod) if rho_prod > 0.0 else float("-inf")
+    return {
+        "step_spectral_radius_max": radii[k], "step_spectral_radius_step": k + 1,
+        "step_dominant_eigenvalue": [float(eigs[k].real), float(eigs[k].imag)],
+        "step_growth_rate_max_1_s": float(np.log(radii[k]) / tr.h),
+        "step_unstable_steps": int(unstable.size),
+        "step_first_unstable_step": int(unstable[0]) + 1 if unstable.size else None,
+        "step_spectral_radii": [float(x) for x in radii],
+        "horizon_amplification_log10": float(amp),
+    }
 
 
 def _gap(tr: Transcription, a: np.ndarray, b: np.ndarray) -> float:
