@@ -1,12 +1,14 @@
 """Optimal control on the seven-muscle index finger: the bundled problem files.
 
-What is checked: both files load, name only joints, frames and muscles ``index7`` has, and
-carry its passive joint properties (which the transcription applies: tests/test_passive.py);
-the radial target cannot be
-reached without MCP ab/adduction (the fingertip stays in the sagittal plane for any
-flexion); rest to rest solves at 21 nodes with ``Solve_Succeeded``, the final momentum at
-round-off (<= 1e-10 relative), the target met and the DEL residual at round-off, all
-recomputed by the solver's verification from the returned trajectory.
+What is checked: the three files load, name only joints, frames and muscles ``index7``
+has, and carry its passive joint properties (which the transcription applies:
+tests/test_passive.py); the radial and ulnar targets cannot be reached without MCP
+ab/adduction (the fingertip stays in the sagittal plane for any flexion); rest to rest
+solves at 21 nodes with ``Solve_Succeeded``, the final momentum at round-off (<= 1e-10
+relative), the target met and the DEL residual at round-off, all recomputed by the
+solver's verification from the returned trajectory, and that verification reports the
+21-node optimum's step as unstable (h = 2.5 ms: a real eigenvalue below -1). The bundled
+files themselves (201 nodes, 40-50 s each) are solved by scripts/bench/bench_index7.py.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import musclefinger as mf
 from musclefinger.ocp import problem_file as pf
 
 
-@pytest.mark.parametrize("name", ["index7_grasp_rest", "index7_reach_radial"])
+@pytest.mark.parametrize("name", ["index7_grasp_rest", "index7_reach_radial",
+                                  "index7_reach_ulnar"])
 def test_index7_problems_load_with_passive_joints(name):
     problem, model, muscles = pf.load_checked_problem(name)
     assert model.name == "index7" and len(muscles) == 7
@@ -29,11 +32,13 @@ def test_index7_problems_load_with_passive_joints(name):
     assert problem.objective == {"forces": 1.0, "activations": 0.01}
 
 
-def test_radial_target_needs_abduction():
-    problem, model, _ = pf.load_checked_problem("index7_reach_radial")
+@pytest.mark.parametrize("name", ["index7_reach_radial", "index7_reach_ulnar"])
+def test_lateral_targets_need_abduction(name):
+    problem, model, _ = pf.load_checked_problem(name)
     target = problem.terms_of(mf.FrameTarget)[0]
-    y_lo = target.lower_m[target.components.index("y")]
-    assert y_lo >= 0.01
+    i = target.components.index("y")
+    assert min(abs(target.lower_m[i]), abs(target.upper_m[i])) >= 0.01
+    assert target.lower_m[i] * target.upper_m[i] > 0  # the box excludes y = 0
     rng = np.random.default_rng(5)
     data = model.pin.createData()
     fid = model.frame_id("fingertip")
@@ -59,6 +64,9 @@ def test_index7_rest_to_rest_solves():
     assert s["in_target"] is True
     assert s["final_momentum_max_rel"] <= 1e-10
     assert s["del_residual_max"] < 1e-8
+    # h = 2.5 ms is beyond the stability of the forward step on this optimum: the
+    # verification says so (the same-step re-simulation cannot follow it)
+    assert s["step_spectral_radius_max"] > 2.0 and s["step_dominant_eigenvalue"][0] < -2.0
     ang = muscles.passive.angles(sol.trajectory.q[-1])
     lo = [d.lower_rad for d in muscles.passive.dofs]
     hi = [d.upper_rad for d in muscles.passive.dofs]

@@ -49,7 +49,7 @@ else:  # pragma: no cover
 
 REPO = Path(__file__).resolve().parents[1]
 BUNDLED = ("arm_lift", "cartpole_swingup", "double_pendulum_swingup", "grasp",
-           "index7_grasp_rest", "index7_reach_radial")
+           "index7_grasp_rest", "index7_reach_radial", "index7_reach_ulnar")
 
 
 # --------------------------------------------------------------------------------------
