@@ -48,3 +48,21 @@ def test_study_small_configuration(tmp_path):
     assert float(rec["onset_s.pip"]) == pytest.approx(traj.t_s[np.argmax(w >= 0.05 * w.max())])
     row = study.table(c, study.measure(c, [json.loads((folder / "row.json").read_text())]))[0]
     assert row["converged"] == "1/1"
+
+
+def test_index7_preset_holds_the_fingertip_near_the_sagittal_plane(tmp_path):
+    """The index7 preset: its problem files' guess, and |y| bounded in every target box."""
+    study = load_script("study_objectives")
+    preset = study.PRESETS["index7"]
+    c = study.Config(model="index7", muscles="index7", out=tmp_path / "out",
+                     docs=tmp_path / "docs", **preset)
+    path, grid, targets = study.prepare(c)
+    problem = mf.load_problem(path)
+    bundled = mf.load_problem("index7_grasp_rest")
+    assert problem.guess.activation == bundled.guess.activation
+    assert targets and len(grid["target.0.box_m"]) == len(targets)
+    y = preset["lateral_half_width_m"]
+    for box, (x, z) in zip(grid["target.0.box_m"], targets, strict=True):
+        assert box["y"] == [-y, y]
+        assert box["x"] == pytest.approx([x - c.half_width_m, x + c.half_width_m])
+        assert box["z"] == pytest.approx([z - c.half_width_m, z + c.half_width_m])
