@@ -31,6 +31,7 @@ module and checked for many things:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -461,6 +462,51 @@ def test_hessian_matches_finite_differences(nlp_parts):
                                atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("rule, passive", [("backward_euler", False), ("trapezoid", True)])
+def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive):
+    """The terms a family's second derivatives are taken of (``Block.parts``: the DEL's
+    slot derivatives of one step in the increment form and the muscles' generalised force
+    at its node, the CC rule's node terms) add up to its rows, and the Hessian assembled
+    from them window by window equals CasADi's automatic Hessian of the Lagrangian of the
+    literal rows to round-off; with the paper's rule (22) and passive joints (whose damping
+    forces are inside the slot derivatives)."""
+    if passive:
+        muscles = muscles.with_passive(mf.load_passive(finger, "finger"))
+        assert muscles.passive.damped
+    problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
+                           joint_bounds="model", muscle_rule=rule, print_level=0,
+                           compile=False)
+    oc = DMOCC(finger, muscles, problem)
+    x0, par = oc.start_point(*oc.initial_guess())
+    rng = np.random.default_rng(314)
+    nw, nq = oc.tr.nw, oc.tr.nq
+    refs = par[:-1].reshape(-1, nq)
+    with_parts = [b for b in oc.tr.blocks if b.parts]
+    assert [b.name for b in with_parts] == ["del", "trapezoid"]
+    for b in with_parts:
+        for _ in range(3):
+            w = [x0[k * nw:(k + 1) * nw] + 1e-2 * rng.standard_normal(nw)
+                 for k in range(b.span)]
+            r = [refs[k] for k in range(b.span)]
+            rows = np.asarray(b.fn(*w, *r, DT)).ravel()
+            total = sum(np.asarray(p.fn(*w[p.offset:p.offset + p.span],
+                                        *r[p.offset:p.offset + p.span], DT)).ravel()
+                        for p in b.parts)
+            np.testing.assert_allclose(total, rows, rtol=0,
+                                       atol=1e-13 * max(1.0, np.max(np.abs(rows))))
+    fns = oc.nlp
+    x, p = fns.x, fns.p
+    lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", fns.ng)
+    lag = lf * fns.f(x, p) + ca.dot(lg, fns.g(x, p))
+    auto_h = ca.Function("Ha", [x, p, lf, lg], [ca.triu(ca.hessian(lag, x)[0])])
+    for _ in range(2):
+        xp = x0 + 1e-3 * rng.standard_normal(x0.size)
+        lam_g = rng.standard_normal(fns.ng)
+        ours = np.asarray(ca.densify(fns.hess_lag(xp, par, 0.7, lam_g)))
+        ref = np.asarray(ca.densify(auto_h(xp, par, 0.7, lam_g)))
+        assert np.max(np.abs(ours - ref)) < 1e-12 * np.max(np.abs(ref))
+
+
 def test_compiled_functions_match_the_virtual_machine(finger, muscles, tiny_box):
     """The compiled stage functions give bit for bit what CasADi's virtual machine gives
     (the default grasp's options: the same libraries the main job and the CLI test load)."""
@@ -854,6 +900,45 @@ def test_iteration_counts_stay_bounded(swingups, tiny_case):
     assert sol.iterations <= 31
 
 
+def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tiny_box,
+                                                           tiny_case):
+    """IPOPT's objective scaling ("guess": the scaled objective has magnitude 1 at the
+    guess) changes the iterates only: the tiny grasp's optimum is the one found with the
+    objective as it is, to the solver's tolerance. The factor is 1 / |J(x0)| of the
+    assembled objective at the start point, evaluated here on its own; an objective that
+    vanishes at the guess (zero torques) leaves the factor at 1."""
+    from musclefinger.ocp.solver import objective_scaling_factor
+
+    oc, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
+                     ipopt_options={}, objective_scaling="guess")
+    x0, par = oc.start_point(*oc.initial_guess())
+    f0 = float(oc.nlp.f(x0, par))
+    assert f0 > 0
+    assert objective_scaling_factor(oc.nlp, x0, par, oc.problem.solver) == \
+        pytest.approx(1.0 / f0)
+    _, ref = tiny_case
+    assert sol.success and sol.report.objective_scaling_factor == pytest.approx(1.0 / f0)
+    assert ref.report.objective_scaling_factor == 1.0
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
+    assert np.max(np.abs(sol.trajectory.q - ref.trajectory.q)) < 1e-5
+    fixed = dataclasses.replace(oc.problem.solver, objective_scaling=7.0)
+    assert objective_scaling_factor(oc.nlp, x0, par, fixed) == 7.0
+    zero = np.zeros_like(x0)
+    torque_free = dataclasses.replace(oc.problem.solver, objective_scaling="guess")
+    assert objective_scaling_factor(_ZeroObjective(oc.nlp), zero, par, torque_free) == 1.0
+
+
+class _ZeroObjective:
+    """An NLP whose objective is zero everywhere (as a torque objective at a zero-torque
+    guess)."""
+
+    def __init__(self, nlp):
+        self.nlp = nlp
+
+    def f(self, x, p):
+        return 0.0
+
+
 def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box, tiny_case):
     """Reserve actuators at the PIP and DIP beside the muscles. Expensive (weight 10), the
     optimum hardly uses them and is no worse than without them (zero torque is feasible);
@@ -920,6 +1005,9 @@ def test_bad_problem_fields(kw, culprit):
     (lambda P: P.SolverOptions(hessian="exct"), "did you mean 'exact'"),
     (lambda P: P.SolverOptions(print_level=13), "print_level"),
     (lambda P: P.SolverOptions(ipopt={"tol": "small"}), "solver.ipopt.tol"),
+    (lambda P: P.SolverOptions(objective_scaling="gues"), "solver.objective_scaling"),
+    (lambda P: P.SolverOptions(objective_scaling=-2.0), "objective_scaling"),
+    (lambda P: P.SolverOptions(objective_scaling_target=0.0), "objective_scaling_target"),
     (lambda P: P.Guess("forwrd"), "did you mean 'forward'"),
     (lambda P: P.Guess(activation=(0.5, 2.0)), "guess.activation"),
 ])

@@ -513,7 +513,9 @@ IPOPT_OPTION_TYPES: dict[str, type] = {
     "print_level": int, "print_frequency_iter": int, "derivative_test": str,
     "expect_infeasible_problem": str, "start_with_resto": str, "fixed_variable_treatment": str,
     "honor_original_bounds": str, "check_derivatives_for_naninf": str, "mumps_mem_percent": int,
-    "mumps_pivtol": float, "ma57_automatic_scaling": str, "alpha_for_y": str,
+    "mumps_pivtol": float, "mumps_pivtolmax": float, "mumps_pivot_order": int,
+    "mumps_scaling": int, "mumps_permuting_scaling": int, "ma57_automatic_scaling": str,
+    "mu_linear_decrease_factor": float, "mu_superlinear_decrease_power": float, "alpha_for_y": str,
     "recalc_y": str, "max_soc": int, "watchdog_shortened_iter_trigger": int,
     "accept_every_trial_step": str, "limited_memory_initialization": str,
     "nlp_scaling_max_gradient": float, "adaptive_mu_globalization": str,
@@ -539,6 +541,17 @@ class SolverOptions:
         Gauss-Newton phase converges too slowly to pay off (``docs/bench/``).
     hybrid_tol:
         Where ``hybrid`` switches to the exact Hessian (IPOPT's overall tolerance).
+    objective_scaling:
+        How IPOPT sees the objective (its ``obj_scaling_factor``): a positive number (the
+        factor itself; 1 leaves the weighted objective as it is), or ``"guess"``: the
+        factor ``objective_scaling_target / |J(x0)|``, so that the objective IPOPT works
+        on has the magnitude ``objective_scaling_target`` at the initial guess, whatever
+        the terms' nominal scales. The barrier terms of the interior-point method (``mu``
+        times the logarithms of the bound distances) are absolute, so an objective much
+        smaller than they are leaves the first barrier problems dominated by the bounds.
+        An ``obj_scaling_factor`` in ``ipopt`` overrides it.
+    objective_scaling_target:
+        The magnitude of the scaled objective at the guess for ``"guess"``.
     compile:
         Compile the per-iteration functions to C (cached on disk): ``True``, ``False`` or
         ``"auto"`` (when a C compiler is present).
@@ -555,6 +568,8 @@ class SolverOptions:
     print_level: int = 0
     hessian: str = "exact"
     hybrid_tol: float = 1e-3
+    objective_scaling: float | str = 1.0
+    objective_scaling_target: float = 1.0
     compile: bool | str = "auto"
     solver: str = "ipopt"
     ipopt: Mapping[str, Any] = field(default_factory=dict)
@@ -565,6 +580,16 @@ class SolverOptions:
         object.__setattr__(self, "tol", _float(self.tol, "tol", positive=True, owner=o))
         object.__setattr__(self, "hybrid_tol", _float(self.hybrid_tol, "hybrid_tol",
                                                       positive=True, owner=o))
+        if self.objective_scaling != "guess":
+            if isinstance(self.objective_scaling, str):
+                raise OCPError("must be a positive number or 'guess'",
+                               field="solver.objective_scaling", value=self.objective_scaling,
+                               valid="a number > 0 or 'guess'")
+            object.__setattr__(self, "objective_scaling", _float(
+                self.objective_scaling, "objective_scaling", positive=True, owner=o))
+        object.__setattr__(self, "objective_scaling_target", _float(
+            self.objective_scaling_target, "objective_scaling_target", positive=True,
+            owner=o))
         pl = _int(self.print_level, "print_level", lo=0, owner=o)
         if pl > 12:
             raise OCPError("IPOPT's print level is 0 .. 12", field="solver.print_level",
@@ -607,6 +632,13 @@ class Problem:
         A bundled model name (``finger``, ``arm``, ...), a URDF path, or a robot name.
     muscles:
         The muscle set: a bundled name, a muscle-set TOML path, or None for none.
+    passive:
+        Passive joint properties (:mod:`musclefinger.passive`): None keeps the muscle
+        set's own (the ``[[passive]]`` tables of its file, if any); ``"none"`` removes
+        them; otherwise a passive file, a muscle file with ``[[passive]]`` tables, or a
+        bundled name (``"finger"``: ``finger_passive.toml``, off by default for the
+        paper's finger; ``"kamper2002"``: the published set for ``finger`` and
+        ``index7``, no model's default), read by :func:`musclefinger.load_passive`.
     torques:
         Joint-torque actuators (alone, for torque-driven models, or beside muscles as
         reserve actuators).
@@ -626,10 +658,17 @@ class Problem:
     source:
         The problem file it was read from, if any (relative paths in the problem are
         resolved against its folder).
+    locked:
+        Joints of the model welded at given values, joint name -> value [rad or m] (a
+        tuple of ``nq`` numbers for a joint with more than one coordinate); empty: none.
+        The problem is posed on the model with these joints locked
+        (:mod:`musclefinger.locking`): its configurations (start, final) are the free
+        joints' only, and muscles that cross no free joint are left out of its set.
     """
 
     model: str = "finger"
     muscles: str | None = None
+    passive: str | None = None
     torques: tuple[TorqueActuator, ...] = ()
     horizon: Horizon = field(default_factory=Horizon)
     start: Start = field(default_factory=Start)
@@ -640,6 +679,7 @@ class Problem:
     solver: SolverOptions = field(default_factory=SolverOptions)
     name: str = "problem"
     source: str | None = None
+    locked: Mapping[str, float | tuple[float, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if isinstance(self.model, Path):
@@ -649,6 +689,14 @@ class Problem:
             if isinstance(self.muscles, Path):
                 object.__setattr__(self, "muscles", str(self.muscles))
             _name(self.muscles, "muscles")
+        if self.passive is not None:
+            if isinstance(self.passive, Path):
+                object.__setattr__(self, "passive", str(self.passive))
+            _name(self.passive, "passive")
+            if self.muscles is None:
+                raise OCPError("passive joint properties act with a muscle set",
+                               field="passive", value=self.passive,
+                               valid="a muscle set (muscles = ...) or no passive entry")
         for name, typ in (("horizon", Horizon), ("start", Start), ("muscle", MuscleOptions),
                           ("guess", Guess), ("solver", SolverOptions)):
             if not isinstance(getattr(self, name), typ):
@@ -697,6 +745,7 @@ class Problem:
                            valid="at least one positive weight")
         object.__setattr__(self, "objective", obj)
         _name(self.name, "name")
+        object.__setattr__(self, "locked", _locked(self.locked))
 
     # -- conveniences ------------------------------------------------------------------
     def terms_of(self, typ: type) -> tuple:
@@ -722,9 +771,36 @@ class Problem:
         return replace(self, **changes)
 
 
+def _locked(value: Any) -> dict[str, float | tuple[float, ...]]:
+    """``Problem.locked`` checked for types (names are checked by the model)."""
+    if not isinstance(value, Mapping):
+        raise OCPError("must be a table joint -> value", field="locked", value=value,
+                       valid="{joint: value [rad or m], ...}")
+    out: dict[str, float | tuple[float, ...]] = {}
+    for k, v in value.items():
+        _name(k, str(k), owner="locked")
+        if isinstance(v, (list, tuple)):
+            if not v:
+                raise OCPError("must be a number or a non-empty list of numbers",
+                               field=f"locked.{k}", value=list(v),
+                               valid="a finite number [rad or m], or nq numbers")
+            out[k] = tuple(_float(x, str(k), owner="locked") for x in v)
+        else:
+            out[k] = _float(v, str(k), owner="locked")
+    return out
+
+
 def check_against_model(problem: Problem, model, muscles) -> None:
     """Check the problem's names and sizes against a loaded model and muscle set."""
     src = problem.source
+    held = {k: tuple(v) if isinstance(v, tuple) else (v,) for k, v in problem.locked.items()}
+    have = {k: tuple(v) for k, v in getattr(model, "locked_joints", {}).items()}
+    if held != have:
+        raise OCPError("the model's locked joints are not the problem's", file=src,
+                       field="model.locked", value=sorted(have),
+                       valid="the model loaded with the problem's locked joints: "
+                       + (", ".join(sorted(held)) or "none"),
+                       hint="load it with load_problem_models(problem)")
     joints = set(model.joint_names)
     frames = set(model.frame_names)
     for i, t in enumerate(problem.torques):
