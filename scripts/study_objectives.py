@@ -15,10 +15,17 @@ solution and writes the report (``docs/study/``: README.md with the table object
 measure, results.csv with a row per solve, paths.png, coordination.png).
 
     python scripts/study_objectives.py --out results/study --docs docs/study
-    python scripts/study_objectives.py --model index7 --muscles index7   # where it exists
+    python scripts/study_objectives.py --model index7 --docs docs/study/index7
 
 The model is a parameter: the bundled paper finger by default, any model with the joints
-``mcp`` (spherical or revolute), ``pip``, ``dip`` and a ``fingertip`` frame.
+``mcp`` (spherical or revolute), ``pip``, ``dip`` and a ``fingertip`` frame. A model may
+bring its own settings (:data:`PRESETS`, applied by ``--model`` unless overridden): for
+``index7`` the guess of its bundled problem files (flexors at 5 %: its PCSA-scaled 144 N
+flexors fully on throw the finger about) and the fingertip held within 1 mm of the
+sagittal plane (its spherical MCP ab/adducts, and a target in x and z alone leaves the
+lateral position and the axial rotation to a nearly flat objective). Without them, 7
+objectives x 2 targets at 51 nodes ended at the iteration limit; with them they converge
+(``docs/study/index7/``).
 """
 
 from __future__ import annotations
@@ -53,6 +60,12 @@ MEASURED = {"spiral fit RMS [mm]": "2.3 +- 2.5 (Kamper 2003)", "PIP leads": "yes
             "DIP/PIP slope": "-", "single-peaked speed": "yes (rapid, ~90 ms)"}
 
 
+#: Per-model settings of the study (Config fields), applied by ``--model``.
+PRESETS: dict[str, dict] = {
+    "index7": {"guess_activation": {"FDP": 0.05, "FDS": 0.05}, "lateral_half_width_m": 0.001},
+}
+
+
 @dataclass
 class Config:
     """The study's settings (the defaults are the committed run)."""
@@ -66,6 +79,11 @@ class Config:
     centres_m: tuple[tuple[float, float], ...] = tuple(
         (x, z) for z in (-0.049, -0.043, -0.037) for x in (0.067, 0.073, 0.079))
     half_width_m: float = 0.003
+    #: the forward guess's activations (muscle -> A, the others at A0); None: the paper's
+    #: (its flexors fully on, the others at A0)
+    guess_activation: dict[str, float] | None = None
+    #: the fingertip's box in y [m] around the sagittal plane, y = 0; None: y free
+    lateral_half_width_m: float | None = None
     compile: bool | str = "auto"
     max_iter: int = 1000
     workers: int = 2
@@ -128,7 +146,9 @@ def prepare(config: Config | None = None) -> tuple[Path, dict, list[tuple[float,
     c = config or Config()
     base = mf.load_problem("grasp")
     guess = base.guess
-    if c.muscles != "finger":  # the paper's guess on another set: flexors on, the rest at A0
+    if c.guess_activation is not None:
+        guess = replace(guess, activation=dict(c.guess_activation))
+    elif c.muscles != "finger":  # the paper's guess on another set: flexors on, the rest at A0
         from musclefinger.ocp.problem_file import _muscle_set_file
 
         path = _muscle_set_file(c.muscles, None)
@@ -151,10 +171,11 @@ def prepare(config: Config | None = None) -> tuple[Path, dict, list[tuple[float,
     c.out.mkdir(parents=True, exist_ok=True)
     path = save_problem(problem, c.out / "problem.toml")
     h = c.half_width_m
-    grid = {
-        "objective": [OBJECTIVES[k] for k in c.objectives],
-        "target.0.box_m": [{"x": [x - h, x + h], "z": [z - h, z + h]} for x, z in targets],
-    }
+    boxes = [{"x": [x - h, x + h], "z": [z - h, z + h]} for x, z in targets]
+    if c.lateral_half_width_m is not None:
+        y = c.lateral_half_width_m
+        boxes = [{"x": b["x"], "y": [-y, y], "z": b["z"]} for b in boxes]
+    grid = {"objective": [OBJECTIVES[k] for k in c.objectives], "target.0.box_m": boxes}
     return path, grid, targets
 
 
@@ -181,7 +202,10 @@ def measure(config: Config, rows: list[dict]) -> list[dict]:
                "target_x_m": 0.5 * sum(box["x"]), "target_z_m": 0.5 * sum(box["z"]),
                "status": r.get("status"), "success": bool(r.get("success")),
                "iterations": r.get("iterations"), "wall_time_s": r.get("wall_time_s"),
-               "task_time_s": r.get("task_time_s")}
+               "task_time_s": r.get("task_time_s"),
+               "resim_converged": r.get("resim_converged"), "resim_gap_m": r.get("resim_gap_m"),
+               "step_spectral_radius_max": r.get("step_spectral_radius_max"),
+               "horizon_amplification_log10": r.get("horizon_amplification_log10")}
         sol = config.out / TASKS_DIR / r["task"] / "solution.npz"
         if rec["success"] and sol.is_file():
             traj = mf.Trajectory.load(sol)
@@ -307,6 +331,7 @@ def _markdown(rows: list[dict]) -> str:
 
 def report(config: Config, recs: list[dict], targets, docs: Path) -> Path:
     """Write docs: README.md (the table and the set-up), results.csv, the figures."""
+    import musclefinger as mf
     from musclefinger.results import atomic_write_text
 
     docs.mkdir(parents=True, exist_ok=True)
@@ -324,6 +349,27 @@ def report(config: Config, recs: list[dict], targets, docs: Path) -> Path:
         w.writerow({k: r.get(k, "") for k in cols})
     atomic_write_text(docs / "results.csv", buf.getvalue())
     n_ok = sum(r["success"] for r in recs)
+    if config.guess_activation is None:
+        guess = "the paper's forward-simulation guess"
+    else:
+        guess = ("a forward-simulation guess at constant activations (" + ", ".join(
+            f"{k} {v:g}" for k, v in config.guess_activation.items()) + ", the others at A0)")
+    lateral = ("" if config.lateral_half_width_m is None else
+               f", each within {1e3 * config.lateral_half_width_m:g} mm of the sagittal "
+               "plane (|y| bounded)")
+    ok = [r for r in recs if r["success"]]
+    radii = [r["step_spectral_radius_max"] for r in ok
+             if isinstance(r.get("step_spectral_radius_max"), (int, float))]
+    resim = (f"The same-step re-simulation of the optimal activations reaches the end in "
+             f"{sum(bool(r.get('resim_converged')) for r in ok)}/{len(ok)} converged solves"
+             + (f"; the largest spectral radius of a forward step along the optima lies in "
+                f"[{min(radii):.3g}, {max(radii):.3g}] (above 1: open-loop growth, a real "
+                "negative eigenvalue: the step is too long for the stiffest mode; see "
+                "musclefinger.ocp.verify)." if radii else "."))
+    pcsa = {m.hill.pcsa_m2 for m in mf.load_muscles(mf.load_model(config.model),
+                                                   config.muscles).muscles}
+    same_pcsa = (" All muscles of this set have the same cross-section, so squared stress is "
+                 "squared force scaled, and the two rows coincide." if len(pcsa) == 1 else "")
     text = f"""# Cost-function study: predicted finger flexion against measured movements
 
 Generated by `scripts/study_objectives.py` from a sweep of {len(recs)} solves
@@ -331,23 +377,21 @@ Generated by `scripts/study_objectives.py` from a sweep of {len(recs)} solves
 
 Set-up: the grasp of Maas et al. (2011) on the model `{config.model}` with the muscle set
 `{config.muscles}`, {config.nodes} nodes, dt = {config.dt_s:g} s (T = {(config.nodes - 1) *
-config.dt_s * 1e3:g} ms), solved from the paper's forward-simulation guess, for each
+config.dt_s * 1e3:g} ms), solved from {guess}, for each
 objective (the rows) and each of {len(targets)} fingertip target boxes of
 {2e3 * config.half_width_m:g} mm side centred at (x, z) [mm] =
 {", ".join(f"({1e3 * x:g}, {1e3 * z:g})" for x, z in targets)} (the grid points the finger
-reaches within its joint ranges). Terms other than the activation terms carry the grasp's
+reaches within its joint ranges){lateral}. Terms other than the activation terms carry the grasp's
 1 % activation regularisation. Measures are over the converged solves (`converged`); a
 fraction `k/n` counts the solves where the property holds. Solver time, summed over the
-solves: {sum(r["task_time_s"] or 0.0 for r in recs) / 60:.1f} min.
+solves: {sum(r["task_time_s"] or 0.0 for r in recs) / 60:.1f} min. {resim}
 
 {_markdown(rows + [ref])}
 
 Measures (musclefinger.coordination): the RMS distance of the fingertip path from its
 least-squares logarithmic spiral; onsets (speed above 5 % of the joint's peak) and peak
 angular speeds of MCP flexion, PIP and DIP; the DIP/PIP excursion ratio and the slope of
-DIP on PIP flexion; the number of fingertip speed peaks. On the paper's finger all three
-muscles have the same cross-section, so squared stress is squared force scaled, and the
-two rows coincide.
+DIP on PIP flexion; the number of fingertip speed peaks.{same_pcsa}
 
 ![fingertip paths](paths.png)
 
@@ -372,12 +416,20 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--no-compile", action="store_true")
-    ap.add_argument("--out", type=Path, default=Config.out)
-    ap.add_argument("--docs", type=Path, default=Config.docs)
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the sweep's folder (default results/study_objectives, with the "
+                    "model's name appended for another model than finger)")
+    ap.add_argument("--docs", type=Path, default=None,
+                    help="the report's folder (default docs/study, docs/study/MODEL for "
+                    "another model than finger)")
     args = ap.parse_args(argv)
+    sub = "" if args.model == "finger" else Path(args.model).stem
+    out = args.out or (Config.out.with_name(f"{Config.out.name}_{sub}") if sub else Config.out)
+    docs = args.docs or (Config.docs / sub if sub else Config.docs)
     c = Config(model=args.model, muscles=args.muscles or args.model, nodes=args.nodes,
-               dt_s=args.dt, workers=args.workers, out=args.out, docs=args.docs,
-               compile=False if args.no_compile else "auto")
+               dt_s=args.dt, workers=args.workers, out=out, docs=docs,
+               compile=False if args.no_compile else "auto",
+               **PRESETS.get(args.model, {}))
     if args.objectives:
         c.objectives = tuple(s.strip() for s in args.objectives.split(","))
         for s in c.objectives:
