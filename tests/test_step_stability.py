@@ -116,3 +116,24 @@ def test_verification_reports_the_step_stability():
     assert s["step_spectral_radius_max"] > 1.0
     re, im = s["step_dominant_eigenvalue"]
     assert re < -1.0 and abs(im) < 1e-9 * abs(re)
+
+
+def test_stability_only_where_the_replay_departs(finger):
+    """By default the verification linearises the steps only when the same-step replay
+    does not reproduce the solution: a tiny grasp whose replay ends within round-off
+    carries no ``step_*`` keys; asked, it carries the numbers forward_step_stability
+    gives."""
+    from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+
+    muscles = mf.load_muscles(finger, "finger")
+    oc = DMOCC(finger, muscles, GraspProblem(nodes=6, dt_s=5e-4, compile=False))
+    traj, tau = oc.initial_guess()
+    auto = verify_solution(oc.tr, traj, tau)
+    assert auto.resim["resim_converged"] and auto.resim["resim_gap_m"] < 1e-8
+    assert "step_spectral_radius_max" not in auto.resim
+    asked = verify_solution(oc.tr, traj, tau, stability=True)
+    direct = forward_step_stability(oc.tr, traj)
+    assert asked.resim["step_spectral_radius_max"] == pytest.approx(
+        direct["step_spectral_radius_max"], rel=1e-12)
+    assert "step_spectral_radius_max" not in verify_solution(
+        oc.tr, traj, tau, stability=False).resim

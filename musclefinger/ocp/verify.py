@@ -15,8 +15,9 @@ is amplified by the product of the step Jacobians. :func:`forward_step_stability
 linearises the step ``(q, p, dl_CC, v_CC)(n) -> (n+1)`` at every node of the solution
 (implicit function theorem on the step's equations: the forced DEL (8), the force
 balance (13) and the CC rule) and reports its spectral radii; the verification carries
-them beside the gap (``step_*`` keys of ``resim``), so an open-loop instability is a
-measured number, never a silent failure. A dominant eigenvalue that is real and negative
+them beside the gap (``step_*`` keys of ``resim``) wherever the same-step replay does not
+reproduce the solution (or when asked), so an open-loop instability is a measured
+number, never a silent failure. A dominant eigenvalue that is real and negative
 (the perturbation alternates in sign from node to node) is the signature of a step too
 long for the stiffest muscle-skeleton mode (the muscle forces enter the DEL as the
 explicit trapezoidal forces ``h/2 Q_n``, stable only for ``omega h < 2``, as for
@@ -104,8 +105,17 @@ class Verification:
 
 
 def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
-                    *, resimulate: bool = True) -> Verification:
-    """Check a solution trajectory (``tau``: torques (N + 1, nu))."""
+                    *, resimulate: bool = True, stability: bool | None = None
+                    ) -> Verification:
+    """Check a solution trajectory (``tau``: torques (N + 1, nu)).
+
+    ``stability``: add :func:`forward_step_stability` to the re-simulation's numbers
+    (``step_*`` keys): always (True), never (False), or (None, the default) where it
+    explains something: when the same-step re-simulation does not reach the end or its
+    gap exceeds :data:`STABILITY_GAP`. Linearising every step costs about as much as the
+    rest of the verification (0.2 s on the grasp at 101 nodes, 1 s on index7), so a
+    solution whose replay reproduces it is not linearised by default.
+    """
     dm, h, N = tr.dm, tr.h, tr.N
     Q, L = traj.q.T, traj.dl_cc_m.T
     S = tr.selection
@@ -177,6 +187,11 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
         regularized_nodes=reg, wrap_state_changes=wraps)
     if resimulate:
         out.resim = resimulate_solution(tr, traj, tau)
+        if stability is None:
+            gap = out.resim.get("resim_gap_m")
+            stability = not out.resim.get("resim_converged") or gap is None \
+                or gap > STABILITY_GAP
+    if resimulate and stability:
         try:
             out.resim.update(forward_step_stability(tr, traj))
         except (np.linalg.LinAlgError, ValueError) as exc:  # e.g. a singular step (a
@@ -184,6 +199,10 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
             out.resim["step_stability_error"] = str(exc)
     return out
 
+
+#: A same-step re-simulation gap above this [m, or rad without a target] has the
+#: verification linearise the steps (:func:`verify_solution`'s ``stability``).
+STABILITY_GAP = 1e-8
 
 #: A step's spectral radius above 1 + this counts as unstable (``step_unstable_steps``).
 UNSTABLE_TOL = 1e-6

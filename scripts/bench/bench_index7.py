@@ -38,6 +38,7 @@ import numpy as np
 
 import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.verify import forward_step_stability
 
 KEYS = ("final_momentum_max_rel", "del_residual_max", "in_target", "joint_bounds_ok",
         "resim_converged", "resim_gap_m", "resim_message", "resim_fine_converged",
@@ -100,6 +101,8 @@ def run(problem: mf.Problem, print_level: int = 0) -> dict:
     build = time.perf_counter() - t0
     sol = oc.solve()
     s = sol.summary()
+    if "step_spectral_radius_max" not in s:  # the verification linearises only where the
+        s.update(forward_step_stability(oc.tr, sol.trajectory))  # replay departs
     row = {"problem": problem.name, "nodes": problem.horizon.nodes,
            "dt_s": problem.horizon.dt_s, "status": sol.status, "success": bool(sol.success),
            "iterations": sol.iterations,
