@@ -105,7 +105,8 @@ def test_conservative_pendulum_at_rest_has_unit_spectral_radius():
 
 def test_verification_reports_the_step_stability():
     _, tr, _, _, traj = _index7_case("unstable")
-    ver = verify_solution(tr, traj, np.zeros((traj.t_s.size, 0)))
+    # a forward run's trajectory: its replay reproduces it, so the linearisation is asked
+    ver = verify_solution(tr, traj, np.zeros((traj.t_s.size, 0)), stability=True)
     s = ver.summary()
     direct = forward_step_stability(tr, traj)
     for key in ("step_spectral_radius_max", "step_unstable_steps",
