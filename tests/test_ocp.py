@@ -920,9 +920,14 @@ def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tin
     assert sol.success and sol.report.objective_scaling_factor == pytest.approx(1.0 / f0)
     assert ref.report.objective_scaling_factor == 1.0
     assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
+    # IPOPT is deterministic: had the factor not reached it, the final iterate would be
+    # bit for bit the unscaled solve's
+    assert not np.array_equal(sol.report.x, ref.report.x)
     assert np.max(np.abs(sol.trajectory.q - ref.trajectory.q)) < 1e-5
     fixed = dataclasses.replace(oc.problem.solver, objective_scaling=7.0)
     assert objective_scaling_factor(oc.nlp, x0, par, fixed) == 7.0
+    over = dataclasses.replace(oc.problem.solver, ipopt={"obj_scaling_factor": 5.0})
+    assert objective_scaling_factor(oc.nlp, x0, par, over) == 5.0  # IPOPT's own key wins
     zero = np.zeros_like(x0)
     torque_free = dataclasses.replace(oc.problem.solver, objective_scaling="guess")
     assert objective_scaling_factor(_ZeroObjective(oc.nlp), zero, par, torque_free) == 1.0

@@ -136,7 +136,10 @@ def objective_scaling_factor(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray,
                              opts: SolverOptions) -> float:
     """IPOPT's ``obj_scaling_factor`` for :attr:`~.problem.SolverOptions.objective_scaling`:
     the number given, or for ``"guess"`` the target magnitude over ``|J(x0)|`` (1 when the
-    objective vanishes at the guess or is not finite there)."""
+    objective vanishes at the guess or is not finite there); an ``obj_scaling_factor`` in
+    ``opts.ipopt`` wins."""
+    if "obj_scaling_factor" in opts.ipopt:
+        return float(opts.ipopt["obj_scaling_factor"])
     if opts.objective_scaling != "guess":
         return float(opts.objective_scaling)
     f0 = abs(float(fns.f(x0, p)))
@@ -286,5 +289,4 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
                        restoration_iterations=total_resto, solve_time_s=wall,
                        function_time_s=ftime, x=np.asarray(x), lam_g=np.asarray(lam_g),
                        lam_x=np.asarray(lam_x), objective_scaled=fval, phases=phases,
-                       objective_scaling_factor=float(opts.ipopt.get("obj_scaling_factor",
-                                                                     obj_scale)))
+                       objective_scaling_factor=obj_scale)
