@@ -251,6 +251,7 @@ class Solution:
             "objective_terms": self.objective_terms,
             "iterations": self.report.iterations,
             "restoration_iterations": self.report.restoration_iterations,
+            "inertia_corrections": self.report.inertia_corrections,
             "objective_scaling_factor": self.report.objective_scaling_factor,
             "wall_time_s": self.report.solve_time_s, "build_time_s": self.build_time_s,
             "verify_time_s": self.verify_time_s,

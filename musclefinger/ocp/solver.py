@@ -32,7 +32,7 @@ from ..errors import OCPError
 from .assembly import NLPFunctions
 from .problem import SolverOptions
 
-__all__ = ["SolveReport", "solve_nlp", "objective_scaling_factor"]
+__all__ = ["SolveReport", "solve_nlp", "objective_scaling_factor", "log_counts"]
 
 
 @dataclass
@@ -50,6 +50,8 @@ class SolveReport:
         Iterations in all (both phases of ``hybrid``).
     restoration_iterations:
         Iterations spent in IPOPT's restoration phase.
+    inertia_corrections:
+        Iterations at which IPOPT regularised the Lagrangian Hessian (:func:`log_counts`).
     phases:
         Per phase: hessian, status, iterations, restoration iterations.
     solve_time_s, function_time_s:
@@ -75,11 +77,13 @@ class SolveReport:
     objective_scaled: float
     phases: list[dict] = field(default_factory=list)
     objective_scaling_factor: float = 1.0
+    inertia_corrections: int = 0
 
     def summary(self) -> dict:
         """JSON-ready numbers."""
         return {"status": self.status, "solved": self.solved, "iterations": self.iterations,
                 "restoration_iterations": self.restoration_iterations,
+                "inertia_corrections": self.inertia_corrections,
                 "solve_time_s": self.solve_time_s, "function_time_s": self.function_time_s,
                 "linear_algebra_time_s": max(self.solve_time_s - self.function_time_s, 0.0),
                 "objective_scaled": self.objective_scaled,
@@ -129,7 +133,26 @@ class _IterationCallback(ca.Callback):
         return [1 if self.stop else 0]
 
 
-_RESTO = re.compile(r"^\s*\d+r\s", re.MULTILINE)
+#: An iteration line of IPOPT's log: the iteration (``r`` in the restoration phase), the
+#: objective, inf_pr, inf_du, lg(mu), ||d||, lg(rg) (``-`` when the Hessian was not
+#: regularised), alpha_du, alpha_pr, ls.
+_ITERATION = re.compile(r"^\s*\d+(r?)\s+(?:\S+\s+){5}(\S+)\s+\S+\s+\S+\s+\d+\s*$",
+                        re.MULTILINE)
+
+
+def log_counts(text: str) -> tuple[int, int]:
+    """(restoration-phase iterations, inertia-corrected iterations) in an IPOPT log.
+
+    An iteration is inertia-corrected where IPOPT had to add ``delta_w I`` to the
+    Lagrangian Hessian (its ``lg(rg)`` column is a number): the KKT matrix had the wrong
+    inertia, so the Hessian was not positive definite on the constraints' null space, and
+    each such iteration costs two or more factorisations.
+    """
+    resto = corrected = 0
+    for m in _ITERATION.finditer(text):
+        resto += m.group(1) == "r"
+        corrected += m.group(2) != "-"
+    return resto, corrected
 
 
 def objective_scaling_factor(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray,
@@ -218,10 +241,10 @@ def _run_phase(solver, args: dict, cb, log: str) -> tuple[dict, dict, float, int
     try:
         with open(log, encoding="utf-8", errors="replace") as fh:
             text = fh.read()
-        resto = len(_RESTO.findall(text))
+        resto, corrected = log_counts(text)
     except OSError:
-        resto = -1
-    return out, stats, wall, resto
+        resto = corrected = -1
+    return out, stats, wall, resto, corrected
 
 
 def _function_time(stats: dict) -> float:
@@ -245,7 +268,7 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
     else:
         plan = [("exact", opts.tol, False)]
     x, lam_g, lam_x = np.asarray(x0, dtype=float), None, None
-    total_iter = total_resto = 0
+    total_iter = total_resto = total_corrected = 0
     wall = ftime = 0.0
     status = "Not_Started"
     fval = float("nan")
@@ -259,14 +282,16 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
             args = {"x0": x, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
             if warm and lam_g is not None:
                 args.update(lam_g0=lam_g, lam_x0=lam_x)
-            out, stats, w, resto = _run_phase(solver, args, cb, log)
+            out, stats, w, resto, corrected = _run_phase(solver, args, cb, log)
             status = str(stats.get("return_status", "unknown"))
             it = int(stats.get("iter_count", 0))
             phases.append({"hessian": hessian.replace("-phase", ""), "status": status,
                            "iterations": it, "restoration_iterations": resto,
+                           "inertia_corrections": corrected,
                            "solve_time_s": w})
             total_iter += it
             total_resto += max(resto, 0)
+            total_corrected += max(corrected, 0)
             wall += w
             ftime += _function_time(stats)
             x, lam_g, lam_x = out["x"], out.get("lam_g"), out.get("lam_x")
@@ -286,7 +311,8 @@ def solve_nlp(fns: NLPFunctions, x0: np.ndarray, p: np.ndarray, lbx, ubx, lbg, u
             pass
     solved = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and not cb.stop
     return SolveReport(status=status, solved=solved, iterations=total_iter,
-                       restoration_iterations=total_resto, solve_time_s=wall,
+                       restoration_iterations=total_resto,
+                       inertia_corrections=total_corrected, solve_time_s=wall,
                        function_time_s=ftime, x=np.asarray(x), lam_g=np.asarray(lam_g),
                        lam_x=np.asarray(lam_x), objective_scaled=fval, phases=phases,
                        objective_scaling_factor=obj_scale)

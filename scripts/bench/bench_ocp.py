@@ -2,7 +2,9 @@
 
 Prints one JSON object (and writes it with ``--out``). Each problem of the battery is
 built, solved and verified; per problem the record holds the solver's status, IPOPT
-iterations, restoration-phase iterations, build / solve / verification wall times, the
+iterations, restoration-phase iterations, the iterations at which IPOPT had to regularise
+the Lagrangian Hessian (``inertia_corrections``: it was not positive definite on the
+constraints' null space), build / solve / verification wall times, the
 time in function evaluations against the rest (linear algebra), the objective and the
 verification numbers. Build times are measured cold (first build in this process, which
 compiles the stage functions unless they are cached) and warm (a second build).
@@ -223,6 +225,7 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
         "problem": problem.name, "nodes": problem.horizon.nodes, "dt_s": problem.horizon.dt_s,
         "status": sol.status, "success": sol.success, "iterations": sol.iterations,
         "restoration_iterations": sol.report.restoration_iterations,
+        "inertia_corrections": sol.report.inertia_corrections,
         "objective_scaling_factor": sol.report.objective_scaling_factor,
         "build_cold_s": cold, "build_warm_s": warm, "compiled": oc.compiled,
         "guess_s": guess_time, "solve_s": sol.report.solve_time_s,
@@ -282,7 +285,8 @@ def main(argv: list[str] | None = None) -> dict:
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
-                                              "restoration_iterations", "solve_s")}),
+                                              "restoration_iterations", "inertia_corrections",
+                                              "solve_s")}),
               flush=True)
     grasp_rows = [r for r in rows if r["problem"].startswith("grasp_N")]
     out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
