@@ -30,6 +30,7 @@ few hundred nodes.
 
     python scripts/diagnose_curvature.py                      # the grasp at 51 nodes
     python scripts/diagnose_curvature.py --problem grasp.toml --nodes 26 --iterations 5 40
+    python scripts/diagnose_curvature.py --without-joint-bounds   # the bounds left out
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ import numpy as np
 import musclefinger as mf
 from musclefinger.muscles.hill import regularization_active
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.problem import JointBounds
 from musclefinger.ocp.solver import solve_nlp
 
 #: Eigenvalues counted as negative: below this share of the largest magnitude.
@@ -54,10 +56,15 @@ BOUND_RELAX = 1e-8
 DESCRIBED = 3
 
 
-def prepare(problem: str = "grasp", nodes: int | None = 51) -> DMOCC:
+def prepare(problem: str = "grasp", nodes: int | None = 51,
+            without_joint_bounds: bool = False) -> DMOCC:
     """The built DMOCC of a problem file or bundled name, at ``nodes`` nodes over the same
-    duration (None: as the file says)."""
+    duration (None: as the file says), optionally with its joint bounds left out."""
     prob = mf.load_problem(problem)
+    if without_joint_bounds:
+        prob = replace(prob, terms=tuple(t for t in prob.terms
+                                         if not isinstance(t, JointBounds)),
+                       name=f"{prob.name}_without_joint_bounds")
     if nodes is not None:
         T = prob.horizon.duration_s
         prob = replace(prob, horizon=mf.Horizon(int(nodes), T / (int(nodes) - 1)),
@@ -152,9 +159,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--problem", default="grasp", help="a problem file or bundled name")
     ap.add_argument("--nodes", type=int, default=51)
     ap.add_argument("--iterations", type=int, nargs="+", default=[5, 30, 80, 120])
+    ap.add_argument("--without-joint-bounds", action="store_true",
+                    help="leave the problem's joint bounds out (is a bound the cause?)")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
-    oc = prepare(args.problem, args.nodes)
+    oc = prepare(args.problem, args.nodes, args.without_joint_bounds)
     x0, par = start(oc)
     opts = oc.problem.solver
     full = solve_nlp(oc.nlp, x0, par, oc.lbx, oc.ubx, oc.lbg, oc.ubg, opts)
