@@ -116,6 +116,15 @@ def test_arm_lift_quick_numbers(arm_quick):
     assert vi["f_mtc_max_dev_n"] < 0.1 * rk45["f_mtc_max_dev_n"]
 
 
+def _radial_rms_mm(xz: np.ndarray, spiral: dict) -> float:
+    """RMS of r - a exp(b theta) [mm] about a spiral's centre (angles unwrapped along the
+    path, as the fits take them)."""
+    d = xz - np.asarray(spiral["centre_m"])
+    r = np.hypot(d[:, 0], d[:, 1])
+    th = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    return float(1e3 * np.sqrt(np.mean((r - spiral["a_m"] * np.exp(spiral["b"] * th)) ** 2)))
+
+
 def test_finger_forward_quick(finger_quick):
     out, s = finger_quick
     on_disk = json.loads((out / "summary.json").read_text())
@@ -134,7 +143,14 @@ def test_finger_forward_quick(finger_quick):
         assert row["converged"] and row["steps"] == 500
         sp = row["spiral"]["through_endpoints"]
         assert _finite(sp["rms_mm"]) and 0 < sp["rms_mm"] <= sp["max_mm"] < 5.0
-        assert row["spiral"]["least_squares"]["rms_mm"] <= sp["rms_mm"] + 1e-9
+    # the free fit minimises the radial residuals r - a exp(b theta) and starts from the
+    # spiral through the end points, so its radial residuals are no larger (the distance
+    # to the curve, rms_mm, is another measure: either spiral may be the closer by it)
+    for name, row in (("variational", vi), ("rk45", rk45)):
+        tip = Trajectory.load(out / f"trajectory_{name}.npz").fingertip_m[:, [0, 2]]
+        radial = {k: _radial_rms_mm(tip, row["spiral"][k])
+                  for k in ("least_squares", "through_endpoints")}
+        assert radial["least_squares"] <= radial["through_endpoints"] + 1e-9
     # the paper's claim (Fig. 6 right): the balance (4) holds to round-off for the
     # variational integrator, not for ode45
     assert vi["momentum_balance_max_rel"] <= 1e-10

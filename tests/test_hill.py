@@ -623,3 +623,26 @@ def test_parameter_validation(field: str, value: object) -> None:
         HillParameters(**{field: value})
     assert ei.value.field == field
     assert field in str(ei.value)
+
+
+@pytest.mark.parametrize("act", [0.01, 0.3, 1.0])
+def test_regularised_branch_is_activation_independent_damping(act):
+    """Beyond v_max the regularised force balance adds the damping
+    ``REG_FV_DAMPING F_im (v_max - v) / |v_max|``: with the SEC slack and the PEC pulling
+    with F_PEC, the balance (13) then holds at ``v = v_max (1 + F_PEC / (REG_FV_DAMPING
+    F_im))`` whatever the activation (published curves: f_v = 0 beyond v_max)."""
+    from scipy.optimize import brentq
+
+    dl_cc = 2e-3  # PEC stretched (l_mslack = l_m)
+    l_mtc = P.l_m_m + dl_cc - 0.5e-3  # SEC 0.5 mm short of slack
+    assert float(hill.sec_force(hill.sec_elongation(l_mtc, dl_cc, P), P)) == 0.0
+    f_pec = float(hill.pec_force(hill.pec_elongation(dl_cc, P), P)) / P.f_im_n
+    assert f_pec > 0
+    expected = P.v_max_m_s * (1.0 + f_pec / hill.REG_FV_DAMPING)
+    res = lambda v: float(hill.force_balance_residual(l_mtc, dl_cc, v, act, P,  # noqa: E731
+                                                      regularize=True))
+    root = brentq(res, 1.0001 * P.v_max_m_s, 100.0 * P.v_max_m_s, xtol=1e-15, rtol=1e-14)
+    assert root == pytest.approx(expected, rel=1e-10)
+    # and the balance is unchanged inside the physiological range (v > v_max)
+    v_in = 0.5 * P.v_max_m_s
+    assert res(v_in) == float(hill.force_balance_residual(l_mtc, dl_cc, v_in, act, P))

@@ -184,9 +184,12 @@ def rest_case(finger, rest_muscles):
     # extensors at 0.2 in the guess: IPOPT converges robustly from there (from 0.05 the
     # outcome flips between success and a locally infeasible point on changes of 1e-8 m
     # in the muscle's tendon length)
+    # 8 ms: in 4 ms (21 nodes) the finger cannot stop within the box unless its CCs
+    # shorten past v_max with the force balance's regularised branch pushing (the branch
+    # once scaled with the activation; IPOPT now reports 4 ms and 6 ms infeasible)
     ga = (0.3, 0.3, 0.2, 0.2)
-    box = _box(_guess(finger, rest_muscles, 21, ga).fingertip_m[10])
-    return _solve(finger, rest_muscles, nodes=21, guess_activation=ga, target_box_m=box,
+    box = _box(_guess(finger, rest_muscles, 41, ga).fingertip_m[20])
+    return _solve(finger, rest_muscles, nodes=41, guess_activation=ga, target_box_m=box,
                   rest_to_rest=True)
 
 
@@ -1109,7 +1112,7 @@ def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
 
     The guess is run at h / k with k = ceil(h omega / 2) and sampled on the nodes: it stays
     a finger movement (every joint within a quarter turn of its range), where the run at
-    the problem's own step ends with the DIP turned several times around.
+    the problem's own step throws the DIP past its range.
     """
     from musclefinger.dynamics import tendon_frequency
 
@@ -1124,15 +1127,18 @@ def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
     direct = mf.VariationalIntegrator(finger, muscles, 0.002, smooth=True, compile=False,
                                       muscle_rule="backward_euler").run(
         mf.ActivationSchedule.constant(list(PAPER_GUESS_ACTIVATION), muscles.hill), 0.05)
-    assert np.max(np.abs(direct.q[:, -1])) > math.pi
+    # the run at the problem's own step throws the DIP past its range (1.5 rad) and far
+    # from the sub-stepped run on the same nodes
+    assert np.max(direct.q[:, -1]) > hi[-1]
+    assert np.max(np.abs(direct.q[:, -1] - guess.q[:, -1])) > 0.5
 
 
 def test_shortening_speed_reported_and_bounded(finger, muscles, paper_case):
     """The verification's v_CC / v_max against the trajectory; the optional bound holds.
 
     The paper's instance is solved without the bound; the same problem with
-    ``max_shortening = 1.05`` keeps every CC velocity after the first node at or above
-    1.05 v_max, and the regularised branch's use is counted from the trajectory.
+    ``max_shortening = 2`` keeps every CC velocity after the first node at or above
+    2 v_max, and the regularised branch's use is counted from the trajectory.
     """
     from dataclasses import replace
 
@@ -1147,9 +1153,12 @@ def test_shortening_speed_reported_and_bounded(finger, muscles, paper_case):
                                                          traj.v_cc_m_s[1:, k], m.hill)))
               for k, m in enumerate(muscles.muscles))
     assert sol.verification.regularized_nodes == reg
-    bounded = replace(oc.problem, muscle=replace(oc.problem.muscle, max_shortening=1.05))
+    # the unbounded optimum shortens a CC at just over 2 v_max (in these 4 ms the finger
+    # cannot reach the box at 1.5 v_max: IPOPT reports that bound infeasible)
+    assert ratio > 2.0
+    bounded = replace(oc.problem, muscle=replace(oc.problem.muscle, max_shortening=2.0))
     sol_b = DMOCC(finger, muscles, bounded).solve()
     assert sol_b.status == "Solve_Succeeded" and sol_b.verification.in_target
-    assert np.all(sol_b.trajectory.v_cc_m_s[1:] >= 1.05 * v_max[None, :] - 1e-9)
-    assert sol_b.verification.shortening_speed_ratio_max <= 1.05 + 1e-8
-    assert sol_b.summary()["shortening_speed_ratio_max"] <= 1.05 + 1e-8
+    assert np.all(sol_b.trajectory.v_cc_m_s[1:] >= 2.0 * v_max[None, :] - 1e-9)
+    assert sol_b.verification.shortening_speed_ratio_max <= 2.0 + 1e-8
+    assert sol_b.summary()["shortening_speed_ratio_max"] <= 2.0 + 1e-8

@@ -151,7 +151,7 @@ __all__ = [
     "trapezoidal_residual",
     "isometric_cc_state",
     "regularization_active",
-    "REG_FV_SLOPE",
+    "REG_FV_DAMPING",
     "REG_FL_FLOOR",
 ]
 
@@ -1153,13 +1153,24 @@ def force_balance_residual(
         ``f_l = 0`` (``dl_CC`` outside ``(l1, l4)``): e.g. a slack muscle shortening faster
         than ``v_max`` leaves ``v_CC`` undetermined and Newton's Jacobian singular, and a
         slack SEC beside a stretched PEC asks the CC for a negative force. With
-        ``regularize=True``, ``f_v`` continues below ``v_max`` with the steep slope
-        ``-REG_FV_SLOPE / |v_max|`` (a slack CC shortens at exactly ``v_max``; a CC asked
-        for a negative force -f shortens at ``v_max (1 + f / REG_FV_SLOPE)``, about 1 %
-        faster than ``v_max`` per 0.1 of f) and
-        ``f_l`` is floored at ``REG_FL_FLOOR`` (0.1 % of F_im). Inside the physiological
-        domain the residual is unchanged; :func:`regularization_active` tells where it
-        acted, and the integrators count such nodes in their output.
+        ``regularize=True``, a CC shortening faster than ``v_max`` is resisted by a linear
+        damping force ``REG_FV_DAMPING F_im (v_max - v_CC) / |v_max|`` (``v_max < 0``:
+        shortening), whatever its activation, added to the CE force (a slack CC shortens
+        at exactly ``v_max``; one whose PEC pulls with f F_im against a slack SEC shortens
+        at ``v_max (1 + f / REG_FV_DAMPING)``), and ``f_l`` is floored at
+        ``REG_FL_FLOOR`` (0.1 % of F_im). Inside the physiological domain the residual is
+        unchanged; :func:`regularization_active` tells where it acted, and the integrators
+        count such nodes in their output.
+
+        The damping is added, not multiplied into ``A f_l f_v``: continuing ``f_v`` itself
+        (the earlier rule, slope ``-10 / |v_max|`` times ``A f_l``) makes the branch
+        bilinear in the CC length and velocity, and a DMOCC optimum uses the branch
+        wherever a flexor's tendon goes slack. There that product made the Lagrangian
+        Hessian indefinite in the muscle variables, so IPOPT regularised it at most
+        iterations (``scripts/diagnose_curvature.py``). At ``A = A0 = 0.01`` with
+        ``f_l = 1`` the two rules coincide. Millard et al. (2013, J Biomech Eng 135:021005)
+        damp the fibre with the same coefficient, 0.1 F_im per v_max, over its whole
+        range.
 
     Returns
     -------
@@ -1170,30 +1181,33 @@ def force_balance_residual(
     f_pec = pec_force(pec_elongation(dl_cc_m, p), p, smooth)
     f_l = force_length(dl_cc_m, p, smooth)
     f_v = force_velocity(v_cc_m_s, p, smooth)
+    damping = 0.0
     if regularize:
-        f_l, f_v = _regularize(f_l, f_v, v_cc_m_s, p, smooth)
-    o, (fs, fp, fl, fv, a) = _prepare(f_sec, f_pec, f_l, f_v, act)
-    return o.finish((fs - fp) / p.f_im_n - a * fl * fv)
+        f_l, damping = _regularize(f_l, v_cc_m_s, p, smooth)
+    o, (fs, fp, fl, fv, a, d) = _prepare(f_sec, f_pec, f_l, f_v, act, damping)
+    return o.finish((fs - fp) / p.f_im_n - a * fl * fv + d)
 
 
 #: Regularisation of eq. (13) for implicit solvers (see :func:`force_balance_residual`):
-#: slope of f_v below v_max, per |v_max| [-], and the floor of f_l [-].
-REG_FV_SLOPE = 10.0
+#: the damping of a CC shortening faster than v_max, in F_im per |v_max| of excess speed
+#: [-], and the floor of f_l [-].
+REG_FV_DAMPING = 0.1
 REG_FL_FLOOR = 1e-3
 
 
-def _regularize(f_l: Value, f_v: Value, v: Value, p: HillParameters,
+def _regularize(f_l: Value, v: Value, p: HillParameters,
                 smooth: bool | HillSmoothing) -> tuple[Value, Value]:
-    o, (fl, fv, vv) = _prepare(f_l, f_v, v)
+    """(floored f_l, the damping force beyond v_max in units of F_im)."""
+    o, (fl, vv) = _prepare(f_l, v)
     sm = _smoothing(smooth)
     x = (p.v_max_m_s - vv) / abs(p.v_max_m_s)  # > 0 where the CC would shorten past v_max
     if sm is None:
-        fv = fv - REG_FV_SLOPE * _ramp(o, x)
+        damping = REG_FV_DAMPING * _ramp(o, x)
         fl = REG_FL_FLOOR + _ramp(o, fl - REG_FL_FLOOR)
     else:
-        fv = fv - REG_FV_SLOPE * _smooth_ramp(o, x, sm.fv_vmax_width_m_s / abs(p.v_max_m_s))
+        damping = REG_FV_DAMPING * _smooth_ramp(o, x, sm.fv_vmax_width_m_s / abs(p.v_max_m_s))
         fl = REG_FL_FLOOR + _smooth_ramp(o, fl - REG_FL_FLOOR, REG_FL_FLOOR / 2)
-    return o.finish(fl), o.finish(fv)
+    return o.finish(fl), o.finish(damping)
 
 
 def regularization_active(dl_cc_m: Value, v_cc_m_s: Value, p: HillParameters) -> Value:

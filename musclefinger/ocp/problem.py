@@ -419,10 +419,11 @@ class MuscleOptions:
         whose parallel element pulls harder than its tendon shortens faster than
         ``v_max``), and an optimum may use that branch: the verification reports how far
         (``shortening_speed_ratio_max``, ``regularized_nodes``). The bundled grasp does,
-        up to a few times ``v_max`` while a flexor's tendon is slack; with ``c = 1.05``
-        its optimum stays within 5 % of ``v_max`` at a higher effort. ``c = 1`` exactly
-        leaves a slack muscle no interior point (it shortens at ``v_max`` exactly) and
-        the grasp is reported infeasible.
+        up to about twice ``v_max`` while a flexor's tendon is slack and its PEC pulls
+        (the branch's damping is then all that balances the PEC); with ``c = 1.5`` its
+        optimum stays within 1.5 ``v_max`` at a higher effort, and with ``c = 1.05`` IPOPT
+        reports it infeasible, as it does at ``c = 1`` exactly (which leaves a slack
+        muscle no interior point).
     """
 
     smooth: bool = True
@@ -439,7 +440,7 @@ class MuscleOptions:
             if c < 1.0:
                 raise OCPError("must be at least 1 (a multiple of v_max)",
                                field="muscle.max_shortening", value=self.max_shortening,
-                               valid="a number >= 1, e.g. 1.05, or no entry for no bound")
+                               valid="a number >= 1, e.g. 1.5, or no entry for no bound")
             object.__setattr__(self, "max_shortening", c)
 
 

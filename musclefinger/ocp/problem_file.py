@@ -63,7 +63,7 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     smooth = true
     rate_limit = true
     rule = "backward_euler"              # or "trapezoid"
-    max_shortening = 1.05                # v_CC >= 1.05 v_max (no entry: no bound)
+    max_shortening = 1.5                 # v_CC >= 1.5 v_max (no entry: no bound)
 
     [guess]
     kind = "forward"                     # "interpolate", "auto" or a solution.npz

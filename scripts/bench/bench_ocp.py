@@ -14,7 +14,7 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
 * the grasp (the bundled ``grasp.toml``, T = 0.05 s) at N = 26, 51, 101, 201, 501 nodes
   (``--battery large`` adds N = 1001; the time per iteration against N: its growth
   exponent is reported), and at N = 51 and 101 with the paper's trapezoidal rule (22) for
-  the CC state and with the CC velocities bounded by 1.05 v_max
+  the CC state and with the CC velocities bounded by 1.5 v_max
   (``MuscleOptions.max_shortening``);
 * a 5 x 5 grid of fingertip targets (2 mm boxes) across the finger's reachable workspace
   at N = 51 (:func:`target_grid`);
@@ -124,9 +124,11 @@ def four_muscle_finger(folder: Path) -> Path:
                         model_name="finger")
 
 
-def rest_to_rest(folder: Path, nodes: int = 21) -> Problem:
+def rest_to_rest(folder: Path, nodes: int = 41) -> Problem:
     """Rest-to-rest on the four-muscle finger: a 4 mm box about where a forward run at
-    activations (0.3, 0.3, 0.2, 0.2) is at mid-horizon, T = 4 ms, ending at rest."""
+    activations (0.3, 0.3, 0.2, 0.2) is at mid-horizon, T = 8 ms, ending at rest (in 4 and
+    6 ms IPOPT reports it infeasible: stopping that fast would need CCs shortening past
+    v_max against the regularised branch's damping)."""
     path = four_muscle_finger(folder)
     dt = 2e-4
     model = mf.load_model("finger")
@@ -178,9 +180,9 @@ def battery(kind: str = "full", folder: Path | None = None,
         for n in (51, 101):  # the paper's rule (22) beside the default backward Euler
             out.append(replace(grasp(n, muscle_rule="trapezoid", **pk),
                                name=f"grasp_N{n}_trapezoid"))
-        for n in (51, 101):  # CC velocities bounded to 1.05 v_max (MuscleOptions)
+        for n in (51, 101):  # CC velocities bounded to 1.5 v_max (MuscleOptions)
             p = grasp(n, **pk)
-            out.append(replace(p, muscle=replace(p.muscle, max_shortening=1.05),
+            out.append(replace(p, muscle=replace(p.muscle, max_shortening=1.5),
                                name=f"grasp_N{n}_max_shortening"))
         for k, (x, z) in enumerate(target_grid(passive=passive)):
             p = GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, passive=passive,
