@@ -521,6 +521,8 @@ IPOPT_OPTION_TYPES: dict[str, type] = {
     "nlp_scaling_max_gradient": float, "adaptive_mu_globalization": str,
     "hessian_constant": str, "jac_c_constant": str, "jac_d_constant": str,
     "least_square_init_primal": str, "least_square_init_duals": str,
+    "perturb_always_cd": str, "jacobian_regularization_value": float,
+    "jacobian_regularization_exponent": float, "constr_mult_init_max": float,
 }
 
 
