@@ -10,8 +10,9 @@ compiles the stage functions unless they are cached) and warm (a second build).
 The battery (``--battery full``, the default; ``--battery quick`` for a short run):
 
 * the grasp (the bundled ``grasp.toml``, T = 0.05 s) at N = 26, 51, 101, 201, 501 nodes
-  (``--battery large`` adds N = 1001; the time per iteration against N: its growth
-  exponent is reported), and at N = 51 and 101 with the paper's trapezoidal rule (22) for
+  (``--battery large`` adds N = 1001, started with zero constraint multipliers, see
+  :data:`LARGE_GRASP_IPOPT`; the time per iteration against N: its growth exponent is
+  reported), and at N = 51 and 101 with the paper's trapezoidal rule (22) for
   the CC state and with the CC velocities bounded by 1.05 v_max
   (``MuscleOptions.max_shortening``);
 * a 5 x 5 grid of fingertip targets (2 mm boxes) across the finger's reachable workspace
@@ -58,6 +59,18 @@ from musclefinger.ocp.problem import (
 )
 
 GRASP_T_S = 0.05
+
+#: IPOPT options of the grasp at N = 1001 (``--battery large``): constraint multipliers
+#: start at zero instead of IPOPT's least-squares estimate. That estimate factors
+#: ``[[I, J^T], [J, 0]]``, whose Schur complement ``J J^T`` has the condition number of
+#: J squared; the DEL rows make J's condition grow as N^2 (their derivatives in the
+#: configurations are ``M / (h^2 tau_scale)``, their slowest mode is h-independent;
+#: scripts/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling, so ``J J^T``
+#: reaches 1e15, and the estimate's factorisation reallocates MUMPS's workspace again and
+#: again and leaves a first KKT matrix no regularisation makes factor. At N <= 501 the
+#: estimate is kept (zero multipliers there change the iterates and at N = 26 the local
+#: optimum found).
+LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
 def grasp(nodes: int, **changes) -> Problem:
@@ -172,7 +185,9 @@ def battery(kind: str = "full", folder: Path | None = None,
     if kind in ("full", "large"):
         out += [grasp(101, **pk), grasp(201, **pk), grasp(501, **pk)]
         if kind == "large":
-            out.append(grasp(1001, **pk))
+            p = grasp(1001, **pk)
+            out.append(replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt,
+                                                                  **LARGE_GRASP_IPOPT})))
         for n in (51, 101):  # the paper's rule (22) beside the default backward Euler
             out.append(replace(grasp(n, muscle_rule="trapezoid", **pk),
                                name=f"grasp_N{n}_trapezoid"))
