@@ -60,16 +60,17 @@ from musclefinger.ocp.problem import (
 
 GRASP_T_S = 0.05
 
-#: IPOPT options of the grasp at N = 1001 (``--battery large``): constraint multipliers
-#: start at zero instead of IPOPT's least-squares estimate. That estimate factors
-#: ``[[I, J^T], [J, 0]]``, whose Schur complement ``J J^T`` has the condition number of
-#: J squared; the DEL rows make J's condition grow as N^2 (their derivatives in the
-#: configurations are ``M / (h^2 tau_scale)``, their slowest mode is h-independent;
-#: scripts/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling, so ``J J^T``
-#: reaches 1e15, and the estimate's factorisation reallocates MUMPS's workspace again and
-#: again and leaves a first KKT matrix no regularisation makes factor. At N <= 501 the
-#: estimate is kept (zero multipliers there change the iterates and at N = 26 the local
-#: optimum found).
+#: IPOPT options of the grasp at N = 1001 (``--battery large``): skip IPOPT's
+#: least-squares estimate of the constraint multipliers (they start at zero). That
+#: estimate factors ``[[I, J^T], [J, 0]]``, whose Schur complement ``J J^T`` has the
+#: condition number of J squared; the DEL rows make J's condition grow as N^2 (their
+#: derivatives in the configurations are ``M / (h^2 tau_scale)``, their slowest mode is
+#: h-independent; scripts/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling.
+#: There MUMPS reallocates three times, reports the matrix singular, IPOPT falls back to
+#: zero multipliers, and the first KKT matrix then factors at no regularisation; skipped,
+#: the same start and the same KKT matrix factor at once. At N <= 501 the estimate
+#: succeeds and is kept (zero multipliers there change the iterates and, at N = 26, the
+#: local optimum found).
 LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
