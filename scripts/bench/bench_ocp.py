@@ -67,10 +67,10 @@ GRASP_T_S = 0.05
 #: derivatives in the configurations are ``M / (h^2 tau_scale)``, their slowest mode is
 #: h-independent; scripts/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling.
 #: There MUMPS reallocates three times, reports the matrix singular, IPOPT falls back to
-#: zero multipliers, and the first KKT matrix then factors at no regularisation; skipped,
-#: the same start and the same KKT matrix factor at once. At N <= 501 the estimate
-#: succeeds and is kept (zero multipliers there change the iterates and, at N = 26, the
-#: local optimum found).
+#: zero multipliers, and no regularisation of the first KKT matrix then gives a usable
+#: factorisation; skipped, the same start and the same KKT matrix factor at once. At
+#: N <= 501 the estimate succeeds and is kept (zero multipliers there change the
+#: iterates and, at N = 26, the local optimum found).
 LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
