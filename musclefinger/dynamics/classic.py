@@ -104,7 +104,6 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import DOP853, RK45
 
 from ..checks import (
     QUATERNION_NORM_TOL,
@@ -626,6 +625,8 @@ def _guarded(name: str, t_s: float, action: Callable[[], Any]) -> tuple[Any, str
 def _run_rk45(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, rtol: float, atol: float,
               report: _Progress) -> _Run:
     """Adaptive RK45, the solution interpolated at the grid (``solve_ivp``'s t_eval loop)."""
+    from scipy.integrate import RK45  # here: scipy.integrate takes ~0.7 s to import
+
     run = _Run(np.empty((grid.size, y0.size)))
     run.ys[0] = y0
     solver, run.failure = _guarded(
@@ -655,6 +656,8 @@ def _run_rk45(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, rtol: float, at
 def _run_rk8(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, dt: float,
              report: _Progress) -> _Run:
     """Fixed-step DOP853 (8th order): every step is dt and none is rejected (checked)."""
+    from scipy.integrate import DOP853  # here: scipy.integrate takes ~0.7 s to import
+
     run = _Run(np.empty((grid.size, y0.size)))
     run.ys[0] = y0
     # t_bound half a step beyond t_end, so the last step is never clipped to a sliver.

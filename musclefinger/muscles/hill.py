@@ -127,7 +127,6 @@ from typing import Any, TypeAlias
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import brentq
 
 from musclefinger.errors import DomainError, ParameterError, SolverError, UnknownNameError
 
@@ -1339,6 +1338,8 @@ def isometric_cc_state(
             valid=f"residual/F_im at [{lo!r}, {hi!r}] m = "
             f"[{r_lo / p.f_im_n!r}, {r_hi / p.f_im_n!r}] (needs opposite signs)",
         )
+    from scipy.optimize import brentq  # here: scipy.optimize takes ~0.5 s to import
+
     root, info = brentq(
         resid,
         lo,

@@ -12,16 +12,18 @@ A logarithmic spiral about a centre c is ``r(theta) = a exp(b theta)`` in polar 
 
 Deviations are reported as geometric distances from each path point to the spiral curve
 (the arc between the path's first and last polar angle, with a margin), RMS and maximum,
-in millimetres. Fits use :func:`scipy.optimize.least_squares` (with the residuals'
-analytic Jacobians); only the spiral model and the distance evaluation are written here.
+in millimetres. Fits are Levenberg-Marquardt least squares (Marquardt 1963; Nocedal and
+Wright 2006, sec. 10.3) with the residuals' analytic Jacobians, from several starting
+points, written here in NumPy: the problems have 2 and 4 unknowns, and this is faster
+than SciPy's general solver, whose import alone takes longer than the fits.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import ParameterError
 
@@ -68,6 +70,13 @@ class Spiral:
         return {"centre_m": list(self.centre_m), "a_m": self.a_m, "b": self.b,
                 "theta_range_rad": list(self.theta_range_rad), "rms_mm": self.rms_mm,
                 "max_mm": self.max_mm}
+
+
+#: A start whose centre runs off farther than this many path spans is stopped there: it
+#: is heading for the degenerate limit of a centre at infinity (the spiral straight over
+#: the path), which it approaches without end and slowly. Stopped starts are run on to
+#: the end only when one of them fits better than every start that stayed near the path.
+_FAR_SPANS = 20.0
 
 
 def _xz(path_m: np.ndarray) -> np.ndarray:
@@ -162,12 +171,104 @@ def _centre_guesses(xz: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _best(results: list) -> object:
+@dataclass(frozen=True)
+class _Fit:
+    """A least-squares result: the point ``x``, its cost ``0.5 |res(x)|^2`` and whether
+    the run was stopped for having escaped (see :func:`_least_squares`)."""
+
+    x: np.ndarray
+    cost: float
+    escaped: bool = False
+
+
+def _least_squares(res: Callable[[np.ndarray], np.ndarray],
+                   jac: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
+                   x_scale: np.ndarray, *, tol: float = 1e-12, max_nfev: int = 400,
+                   escaped: Callable[[np.ndarray], bool] | None = None) -> _Fit | None:
+    """Minimise ``0.5 |res(x)|^2`` from ``x0`` by Levenberg-Marquardt.
+
+    The unknowns are scaled by ``x_scale`` (their typical sizes): the damped Gauss-Newton
+    step solves ``(J_s^T J_s + lam I) dz = -J_s^T r`` in ``z = x / x_scale``; a step
+    that lowers the cost is taken and ``lam`` decreased (Nielsen's rule), one that does
+    not raises ``lam``. Stops when a step is below ``tol`` relative to ``x`` (or absolute,
+    in scaled units, near 0), when an accepted step lowers the cost by less than ``tol``
+    of it, when the gradient is zero, after ``max_nfev`` residual
+    evaluations, or when ``escaped(x)`` is true of an accepted point (a start running off
+    to a degenerate limit, kept as it is there). None when no finite point is reached.
+    """
+    x = np.array(x0, dtype=float)
+    scale = np.asarray(x_scale, dtype=float) * np.ones_like(x)
+    f = res(x)
+    cost = 0.5 * float(f @ f)
+    if not np.isfinite(cost):
+        return None
+    lam, nu, nfev, fresh = -1.0, 2.0, 1, True
+    while nfev < max_nfev:
+        if fresh:
+            js = jac(x) * scale
+            if not np.all(np.isfinite(js)):
+                break
+            g = js.T @ f
+            a = js.T @ js
+            if not np.any(g):
+                break
+            if lam < 0:
+                lam = 1e-3 * max(float(np.max(np.diag(a))), 1e-300)
+        try:
+            dz = np.linalg.solve(a + lam * np.eye(x.size), -g)
+        except np.linalg.LinAlgError:
+            lam, fresh = lam * nu, False
+            nu *= 2.0
+            continue
+        dx = dz * scale
+        xn = x + dx
+        fn = res(xn)
+        nfev += 1
+        cn = 0.5 * float(fn @ fn)
+        if np.isfinite(cn) and cn < cost:
+            # gain ratio: the actual decrease against the damped model's
+            pred = 0.5 * float(dz @ (lam * dz - g))
+            rho = (cost - cn) / pred if pred > 0 else 1.0
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu, fresh = 2.0, True
+            small_step = np.all(np.abs(dx) <= tol * (np.abs(x) + tol * scale))
+            small_gain = cost - cn <= tol * cost
+            x, f, cost = xn, fn, cn
+            if escaped is not None and escaped(x):
+                return _Fit(x, cost, True) if np.all(np.isfinite(x)) else None
+            if small_step or small_gain:
+                break
+        else:
+            if np.all(np.abs(dx) <= tol * (np.abs(x) + tol * scale)):
+                break
+            lam, fresh = lam * nu, False
+            nu *= 2.0
+    return _Fit(x, cost) if np.all(np.isfinite(x)) else None
+
+
+def _far_centre(xz: np.ndarray) -> Callable[[np.ndarray], bool]:
+    """True of a point whose centre (its first two entries) lies more than
+    ``_FAR_SPANS`` path spans from the middle of the path's bounding box."""
+    lo, hi = xz.min(axis=0), xz.max(axis=0)
+    mid, span = 0.5 * (lo + hi), max(float(np.max(hi - lo)), 1e-3)
+
+    def far(x: np.ndarray) -> bool:
+        return bool(np.hypot(x[0] - mid[0], x[1] - mid[1]) > _FAR_SPANS * span)
+
+    return far
+
+
+def _best(results: list[_Fit | None], rerun: Callable[[np.ndarray], _Fit | None]) -> _Fit:
+    """The fit of least cost; starts stopped for escaping are first run on to the end
+    (``rerun`` from where they stopped) if one of them is that fit."""
     ok = [r for r in results
           if r is not None and np.all(np.isfinite(r.x)) and np.isfinite(r.cost)]
     if not ok:
         raise ParameterError("no logarithmic spiral could be fitted to the path", field="path")
-    return min(ok, key=lambda r: r.cost)
+    best = min(ok, key=lambda r: r.cost)
+    if best.escaped:
+        return _best([rerun(r.x) if r.escaped else r for r in ok], rerun)
+    return best
 
 
 def spiral_through_endpoints(path_m: np.ndarray) -> Spiral:
@@ -199,15 +300,12 @@ def spiral_through_endpoints(path_m: np.ndarray) -> Spiral:
         return dr - de
 
     results = []
+    far, scale = _far_centre(xz), np.array([span, span])
     # far-off centres overflow exp() on the way; those trials are dropped, not reported
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for c0 in _centre_guesses(xz):
-            try:
-                results.append(least_squares(res, c0, jac=jac, x_scale=span, xtol=1e-12,
-                                             ftol=1e-12, gtol=1e-12, max_nfev=300))
-            except ValueError:
-                results.append(None)
-    best = _best(results)
+            results.append(_least_squares(res, jac, c0, scale, max_nfev=300, escaped=far))
+        best = _best(results, lambda x: _least_squares(res, jac, x, scale, max_nfev=300))
     c = best.x
     r, th = _polar(xz, c)
     a, b = _ab_through(r, th)
@@ -242,6 +340,7 @@ def fit_spiral(path_m: np.ndarray, start: Spiral | None = None) -> Spiral:
         return np.column_stack([dr - (e * b)[:, None] * dth, -e, -e * th])
 
     results = []
+    far, scale = _far_centre(xz), np.array([span, span, 1.0, 1.0])
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         guesses = [np.array([*start.centre_m, np.log(start.a_m), start.b])]
         for c0 in _centre_guesses(xz):
@@ -252,12 +351,8 @@ def fit_spiral(path_m: np.ndarray, start: Spiral | None = None) -> Spiral:
         for g in guesses:
             if not np.all(np.isfinite(g)):
                 continue
-            try:
-                results.append(least_squares(res, g, jac=jac, x_scale=[span, span, 1.0, 1.0],
-                                             xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400))
-            except ValueError:
-                results.append(None)
-    best = _best(results)
+            results.append(_least_squares(res, jac, g, scale, max_nfev=400, escaped=far))
+        best = _best(results, lambda x: _least_squares(res, jac, x, scale, max_nfev=400))
     c, log_a, b = best.x[:2], best.x[2], best.x[3]
     with np.errstate(over="ignore"):
         a_fit = float(np.exp(log_a))
