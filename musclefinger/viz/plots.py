@@ -34,9 +34,11 @@ _COLORS = ("tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:
 
 
 def _save(fig, path: Path) -> Path:
+    # the whole figure, not cropped to its drawn content (bbox_inches="tight"), which
+    # draws it twice: a third of the time of a figure
     buf = io.BytesIO()
     FigureCanvasAgg(fig)
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=110)
     return atomic_write_bytes(Path(path), buf.getvalue())
 
 
