@@ -243,12 +243,13 @@ def animate_scene(
         for k, (nodes, (xyz, poly)) in enumerate(
                 zip(scene.muscle_nodes, scene.muscle_geometry(q[i]), strict=True)):
             for node, p in zip(nodes.spheres, xyz, strict=True):
-                frame[node].set_property("position", "vector3", [float(x) for x in p])
+                frame[node].set_property("position", "vector3", p.tolist())
             for j, node in enumerate(nodes.segments):
                 mid, quat, length = segment_pose(poly[j], poly[j + 1])
-                frame[node].set_property("position", "vector3", [float(x) for x in mid])
-                frame[node].set_property("quaternion", "quaternion", [float(x) for x in quat])
-                frame[node].set_property("scale", "vector3", [1.0, length, 1.0])
+                seg = frame[node]
+                seg.set_property("position", "vector3", mid.tolist())
+                seg.set_property("quaternion", "quaternion", quat.tolist())
+                seg.set_property("scale", "vector3", [1.0, length, 1.0])
             if levels is not None and i in color_at:
                 rgb = [float(c) for c in level_color(levels[i, k])]
                 for leaf in nodes.leaves:

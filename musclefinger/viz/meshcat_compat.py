@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import os
 import signal
 import subprocess
@@ -71,6 +72,22 @@ def _float32(values: Any) -> umsgpack.Ext:
     return umsgpack.Ext(0x17, np.asarray(values, dtype=np.float32).tobytes())
 
 
+def _is_number_type(t: type) -> bool:
+    return issubclass(t, (int, float)) and not issubclass(t, bool)
+
+
+def _all_numbers(values: list) -> bool:
+    """Whether every value is a number, or a list or tuple of numbers (bools are not).
+
+    Decided on the set of types present, not value by value (tracks hold thousands)."""
+    kinds = set(map(type, values))
+    if all(_is_number_type(t) for t in kinds):
+        return True
+    if not all(issubclass(t, (list, tuple)) for t in kinds):
+        return False
+    return all(_is_number_type(t) for t in set(map(type, itertools.chain.from_iterable(values))))
+
+
 def _compact_animation(data: dict) -> dict:
     """Rewrite a lowered ``set_animation`` with each track's keys as two Float32Arrays.
 
@@ -85,11 +102,7 @@ def _compact_animation(data: dict) -> dict:
         for track in clip["tracks"]:
             keys = track.get("keys") or []
             values = [k["value"] for k in keys]
-            numeric = all(
-                not isinstance(v, bool) and (isinstance(v, (int, float)) or (
-                    isinstance(v, (list, tuple))
-                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)))
-                for v in values)
+            numeric = _all_numbers(values)
             if not keys or not numeric:
                 tracks.append(track)
                 continue
