@@ -12,14 +12,15 @@ A logarithmic spiral about a centre c is ``r(theta) = a exp(b theta)`` in polar 
 
 Deviations are reported as geometric distances from each path point to the spiral curve
 (the arc between the path's first and last polar angle, with a margin), RMS and maximum,
-in millimetres. Fits are Levenberg-Marquardt least squares (Marquardt 1963; Nocedal and
-Wright 2006, sec. 10.3) with the residuals' analytic Jacobians, from several starting
-points, written here in NumPy: the problems have 2 and 4 unknowns, and this is faster
-than SciPy's general solver, whose import alone takes longer than the fits.
+in millimetres. Fits use :func:`scipy.optimize.least_squares` (with the residuals'
+analytic Jacobians); only the spiral model and the distance evaluation are written here.
+Starts whose centre runs off towards infinity (where the spiral becomes a straight line
+over the path) are stopped early: see :data:`_FAR_SPANS`.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -28,7 +29,7 @@ import numpy as np
 from ..errors import ParameterError
 
 __all__ = ["Spiral", "spiral_through_endpoints", "fit_spiral", "path_deviation_mm",
-           "path_distances_mm"]
+           "path_distances_mm", "import_solver_in_background"]
 
 
 @dataclass(frozen=True)
@@ -72,11 +73,29 @@ class Spiral:
                 "max_mm": self.max_mm}
 
 
-#: A start whose centre runs off farther than this many path spans is stopped there: it
-#: is heading for the degenerate limit of a centre at infinity (the spiral straight over
-#: the path), which it approaches without end and slowly. Stopped starts are run on to
-#: the end only when one of them fits better than every start that stayed near the path.
+#: A start whose centre runs farther than this many path spans from the path is stopped
+#: there (checked at the accepted iterates, where the Jacobian is evaluated): it heads for
+#: a centre at infinity, where the spiral is a straight line over the path, and would use
+#: up its evaluations getting there slowly. Its cost then stays above that of the best
+#: straight line's (the residuals are along the radius, at least the distances to the
+#: line); only if no other start fits better than such a line are the stopped starts run
+#: again to the end, so the fit is the one found without stopping them.
 _FAR_SPANS = 20.0
+
+
+def import_solver_in_background() -> threading.Thread:
+    """Start importing the fits' solver (``scipy.optimize``, about half a second) in a
+    daemon thread, e.g. while an optimal control problem is solved (CasADi lets other
+    threads run meanwhile); the fits then find it imported, or wait for it."""
+    def run() -> None:
+        try:
+            import scipy.optimize  # noqa: F401
+        except Exception:  # noqa: BLE001 - the fit's own import raises it again
+            pass
+
+    thread = threading.Thread(target=run, name="musclefinger-import-scipy", daemon=True)
+    thread.start()
+    return thread
 
 
 def _xz(path_m: np.ndarray) -> np.ndarray:
@@ -173,82 +192,46 @@ def _centre_guesses(xz: np.ndarray) -> list[np.ndarray]:
 
 @dataclass(frozen=True)
 class _Fit:
-    """A least-squares result: the point ``x``, its cost ``0.5 |res(x)|^2`` and whether
-    the run was stopped for having escaped (see :func:`_least_squares`)."""
+    """A least-squares run from ``x0``: its point ``x`` and cost ``0.5 |res(x)|^2``, and
+    whether it was stopped for running off (:data:`_FAR_SPANS`)."""
 
+    x0: np.ndarray
     x: np.ndarray
     cost: float
     escaped: bool = False
 
 
-def _least_squares(res: Callable[[np.ndarray], np.ndarray],
-                   jac: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
-                   x_scale: np.ndarray, *, tol: float = 1e-12, max_nfev: int = 400,
-                   escaped: Callable[[np.ndarray], bool] | None = None) -> _Fit | None:
-    """Minimise ``0.5 |res(x)|^2`` from ``x0`` by Levenberg-Marquardt.
+class _Escaped(Exception):
+    def __init__(self, x: np.ndarray) -> None:
+        super().__init__("the centre ran off")
+        self.x = x
 
-    The unknowns are scaled by ``x_scale`` (their typical sizes): the damped Gauss-Newton
-    step solves ``(J_s^T J_s + lam I) dz = -J_s^T r`` in ``z = x / x_scale``; a step
-    that lowers the cost is taken and ``lam`` decreased (Nielsen's rule), one that does
-    not raises ``lam``. Stops when a step is below ``tol`` relative to ``x`` (or absolute,
-    in scaled units, near 0), when an accepted step lowers the cost by less than ``tol``
-    of it, when the gradient is zero, after ``max_nfev`` residual
-    evaluations, or when ``escaped(x)`` is true of an accepted point (a start running off
-    to a degenerate limit, kept as it is there). None when no finite point is reached.
-    """
-    x = np.array(x0, dtype=float)
-    scale = np.asarray(x_scale, dtype=float) * np.ones_like(x)
-    f = res(x)
-    cost = 0.5 * float(f @ f)
-    if not np.isfinite(cost):
+
+def _least_squares(res: Callable, jac: Callable, x0: np.ndarray, x_scale, max_nfev: int,
+                   far: Callable[[np.ndarray], bool] | None = None) -> _Fit | None:
+    """``scipy.optimize.least_squares`` from ``x0`` (tolerances 1e-12), stopped when an
+    accepted iterate is ``far``; None if it cannot start."""
+    from scipy.optimize import least_squares  # here: it takes ~0.5 s to import
+
+    def guarded_jac(x: np.ndarray) -> np.ndarray:
+        if far is not None and far(x):
+            raise _Escaped(np.array(x, dtype=float))
+        return jac(x)
+
+    try:
+        r = least_squares(res, x0, jac=guarded_jac, x_scale=x_scale, xtol=1e-12, ftol=1e-12,
+                          gtol=1e-12, max_nfev=max_nfev)
+    except _Escaped as stop:
+        f = res(stop.x)
+        return _Fit(np.asarray(x0), stop.x, 0.5 * float(f @ f), True)
+    except ValueError:
         return None
-    lam, nu, nfev, fresh = -1.0, 2.0, 1, True
-    while nfev < max_nfev:
-        if fresh:
-            js = jac(x) * scale
-            if not np.all(np.isfinite(js)):
-                break
-            g = js.T @ f
-            a = js.T @ js
-            if not np.any(g):
-                break
-            if lam < 0:
-                lam = 1e-3 * max(float(np.max(np.diag(a))), 1e-300)
-        try:
-            dz = np.linalg.solve(a + lam * np.eye(x.size), -g)
-        except np.linalg.LinAlgError:
-            lam, fresh = lam * nu, False
-            nu *= 2.0
-            continue
-        dx = dz * scale
-        xn = x + dx
-        fn = res(xn)
-        nfev += 1
-        cn = 0.5 * float(fn @ fn)
-        if np.isfinite(cn) and cn < cost:
-            # gain ratio: the actual decrease against the damped model's
-            pred = 0.5 * float(dz @ (lam * dz - g))
-            rho = (cost - cn) / pred if pred > 0 else 1.0
-            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu, fresh = 2.0, True
-            small_step = np.all(np.abs(dx) <= tol * (np.abs(x) + tol * scale))
-            small_gain = cost - cn <= tol * cost
-            x, f, cost = xn, fn, cn
-            if escaped is not None and escaped(x):
-                return _Fit(x, cost, True) if np.all(np.isfinite(x)) else None
-            if small_step or small_gain:
-                break
-        else:
-            if np.all(np.abs(dx) <= tol * (np.abs(x) + tol * scale)):
-                break
-            lam, fresh = lam * nu, False
-            nu *= 2.0
-    return _Fit(x, cost) if np.all(np.isfinite(x)) else None
+    return _Fit(np.asarray(x0), r.x, float(r.cost))
 
 
 def _far_centre(xz: np.ndarray) -> Callable[[np.ndarray], bool]:
     """True of a point whose centre (its first two entries) lies more than
-    ``_FAR_SPANS`` path spans from the middle of the path's bounding box."""
+    :data:`_FAR_SPANS` path spans from the middle of the path's bounding box."""
     lo, hi = xz.min(axis=0), xz.max(axis=0)
     mid, span = 0.5 * (lo + hi), max(float(np.max(hi - lo)), 1e-3)
 
@@ -258,17 +241,31 @@ def _far_centre(xz: np.ndarray) -> Callable[[np.ndarray], bool]:
     return far
 
 
-def _best(results: list[_Fit | None], rerun: Callable[[np.ndarray], _Fit | None]) -> _Fit:
-    """The fit of least cost; starts stopped for escaping are first run on to the end
-    (``rerun`` from where they stopped) if one of them is that fit."""
+def _line_cost(xz: np.ndarray, through_ends: bool) -> float:
+    """``0.5 sum d_i^2``, d_i the distances of the points to the chord from the first to
+    the last point (``through_ends``) or to the best straight line (total least squares)."""
+    if through_ends:
+        u = xz[-1] - xz[0]
+        n = np.array([-u[1], u[0]]) / max(float(np.hypot(*u)), 1e-300)
+        return 0.5 * float(np.sum(((xz - xz[0]) @ n) ** 2))
+    d = xz - xz.mean(axis=0)
+    return 0.5 * float(np.linalg.eigvalsh(d.T @ d)[0])
+
+
+def _best(results: list[_Fit | None], rerun: Callable[[np.ndarray], _Fit | None],
+          line_cost: float) -> _Fit:
+    """The run of least cost. Stopped runs are run again to the end (``rerun`` from their
+    start) unless a run that was not stopped fits better than a straight line."""
     ok = [r for r in results
           if r is not None and np.all(np.isfinite(r.x)) and np.isfinite(r.cost)]
-    if not ok:
+    near = [r for r in ok if not r.escaped]
+    if len(near) < len(ok) and not (near and min(r.cost for r in near) < line_cost):
+        ok = [r for r in (rerun(r.x0) if r.escaped else r for r in ok)
+              if r is not None and np.all(np.isfinite(r.x)) and np.isfinite(r.cost)]
+        near = ok
+    if not near:
         raise ParameterError("no logarithmic spiral could be fitted to the path", field="path")
-    best = min(ok, key=lambda r: r.cost)
-    if best.escaped:
-        return _best([rerun(r.x) if r.escaped else r for r in ok], rerun)
-    return best
+    return min(near, key=lambda r: r.cost)
 
 
 def spiral_through_endpoints(path_m: np.ndarray) -> Spiral:
@@ -299,13 +296,12 @@ def spiral_through_endpoints(path_m: np.ndarray) -> Spiral:
         de = e[:, None] * (dr[0] / r[0] + np.outer(th - th[0], db) + b * (dth - dth[0]))
         return dr - de
 
-    results = []
-    far, scale = _far_centre(xz), np.array([span, span])
+    far = _far_centre(xz)
     # far-off centres overflow exp() on the way; those trials are dropped, not reported
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for c0 in _centre_guesses(xz):
-            results.append(_least_squares(res, jac, c0, scale, max_nfev=300, escaped=far))
-        best = _best(results, lambda x: _least_squares(res, jac, x, scale, max_nfev=300))
+        results = [_least_squares(res, jac, c0, span, 300, far) for c0 in _centre_guesses(xz)]
+        best = _best(results, lambda x0: _least_squares(res, jac, x0, span, 300),
+                     _line_cost(xz, through_ends=True))
     c = best.x
     r, th = _polar(xz, c)
     a, b = _ab_through(r, th)
@@ -339,8 +335,6 @@ def fit_spiral(path_m: np.ndarray, start: Spiral | None = None) -> Spiral:
         e = np.exp(log_a + b * th)
         return np.column_stack([dr - (e * b)[:, None] * dth, -e, -e * th])
 
-    results = []
-    far, scale = _far_centre(xz), np.array([span, span, 1.0, 1.0])
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         guesses = [np.array([*start.centre_m, np.log(start.a_m), start.b])]
         for c0 in _centre_guesses(xz):
@@ -348,11 +342,12 @@ def fit_spiral(path_m: np.ndarray, start: Spiral | None = None) -> Spiral:
             if np.all(r > 1e-9):
                 a, b = _ab_through(r, th)
                 guesses.append(np.array([*c0, np.log(a), b]))
-        for g in guesses:
-            if not np.all(np.isfinite(g)):
-                continue
-            results.append(_least_squares(res, jac, g, scale, max_nfev=400, escaped=far))
-        best = _best(results, lambda x: _least_squares(res, jac, x, scale, max_nfev=400))
+        scale = [span, span, 1.0, 1.0]
+        far = _far_centre(xz)
+        results = [_least_squares(res, jac, g, scale, 400, far) for g in guesses
+                   if np.all(np.isfinite(g))]
+        best = _best(results, lambda x0: _least_squares(res, jac, x0, scale, 400),
+                     _line_cost(xz, through_ends=False))
     c, log_a, b = best.x[:2], best.x[2], best.x[3]
     with np.errstate(over="ignore"):
         a_fit = float(np.exp(log_a))
