@@ -189,3 +189,29 @@ def test_deviation_bad_path():
         path_deviation_mm(np.zeros((2, 2)), sp)
     with pytest.raises(ParameterError):
         path_deviation_mm(np.array([[0.05, 0.0], [np.nan, 0.01], [0.04, 0.03]]), sp)
+
+
+def _arc_path(seed: int) -> np.ndarray:
+    """A fingertip-like path (x, z): an arc about a joint with a wobbling radius, noisy."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(30, 100))
+    th = np.linspace(rng.uniform(-0.5, 0.0), rng.uniform(-1.5, -0.6), n)
+    r = 0.09 * (1 + 0.1 * np.sin(rng.uniform(1, 5) * th))
+    return np.column_stack([r * np.cos(th), r * np.sin(th)]) + 1e-4 * rng.standard_normal((n, 2))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_stopping_runaway_starts_keeps_the_fits(seed, monkeypatch):
+    # starts whose centre runs off are stopped early; the fits are those found when every
+    # start runs to its end (no stopping: an infinite limit)
+    from musclefinger.ocp import spiral
+
+    xz = _arc_path(seed) if seed % 2 else _spiral_path(seed + 20, n=50, noise_m=1e-4)[0]
+    through, free = spiral_through_endpoints(xz), fit_spiral(xz)
+    monkeypatch.setattr(spiral, "_FAR_SPANS", np.inf)
+    through_all = spiral_through_endpoints(xz)
+    free_all = fit_spiral(xz, start=through_all)
+    for a, b in ((through, through_all), (free, free_all)):
+        np.testing.assert_allclose(a.centre_m, b.centre_m, rtol=0, atol=1e-9)
+        assert a.rms_mm == pytest.approx(b.rms_mm, abs=1e-9)
+        assert a.b == pytest.approx(b.b, abs=1e-9)
