@@ -19,12 +19,22 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 
 The output folder is checked before the solve starts; every file is written atomically
 and the summary last, after the files it lists, so an interrupted run (Ctrl-C) still
-writes its last iterate with ``status`` saying so.
+writes its last iterate with ``status`` saying so. On Linux, in a process with one
+thread, :func:`run_problem` forks two child processes before the solve: one imports
+matplotlib and then draws the figures, the other builds the viewer's scene and then
+writes the page (both about a second of work, on the other core while this process
+solves, and side by side after it); :func:`write_solution` alone forks the first. Should
+a child fail, this process does its work, and raises what it would raise without it.
 """
 
 from __future__ import annotations
 
+import signal
+import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,10 +63,195 @@ def _fingertip_box(problem: Problem) -> tuple[float, float, float, float] | None
     return None
 
 
+def _can_fork() -> bool:
+    """Whether work can go to a forked child: Linux, and no other Python thread (a fork
+    copies only the calling thread, and locks another thread holds stay held)."""
+    return (sys.platform.startswith("linux")
+            and threading.current_thread() is threading.main_thread()
+            and threading.active_count() == 1)
+
+
+def _worker_main(conn: Any, other_end: Any, prepare: Callable[[], Any],
+                 work: Callable[[Any, Any], Any]) -> None:
+    """The child of :class:`_Worker`: ``prepare()``, then ``work`` on the one job sent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    other_end.close()  # so that the parent's exit ends the recv below
+    try:
+        prepared, ready = prepare(), True
+    except Exception:  # noqa: BLE001 - reported below; the parent redoes it and raises
+        prepared, ready = None, False
+    try:
+        job = conn.recv()
+        if job is None:
+            return
+        try:
+            if not ready:
+                raise RuntimeError("not prepared")
+            value = work(prepared, job)
+        except Exception:  # noqa: BLE001 - reported; the parent redoes it and raises
+            conn.send((False, None))
+        else:
+            conn.send((True, value))
+    except (EOFError, OSError):  # the parent is gone
+        pass
+    finally:
+        conn.close()
+
+
+class _Worker:
+    """A forked child process that does one job of writing results.
+
+    Started before the solve, it runs ``prepare()`` at once (imports, a viewer's scene:
+    on the other core while this process solves); sent the job after the solve, it
+    returns ``work(prepared, job)`` while this process does other work. :meth:`result`
+    says whether it succeeded: if not (or if the child died) the caller does the work
+    itself, so that errors are raised as without a worker.
+    """
+
+    def __init__(self, prepare: Callable[[], Any], work: Callable[[Any, Any], Any]) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self._conn, end = ctx.Pipe()
+        self._proc = ctx.Process(target=_worker_main, args=(end, self._conn, prepare, work),
+                                 daemon=True)
+        self._proc.start()
+        end.close()
+        self._sent = False
+
+    def send(self, job: Any) -> bool:
+        """Send the job; False if the child is gone."""
+        if self._proc is None:
+            return False
+        try:
+            self._conn.send(job)
+        except (OSError, ValueError):
+            return False
+        self._sent = True
+        return True
+
+    def result(self) -> tuple[bool, Any]:
+        """(True, the job's value), or (False, None) if it failed; ends the child."""
+        try:
+            ok, value = self._conn.recv() if self._sent else (False, None)
+        except (EOFError, OSError):
+            ok, value = False, None
+        self.close()
+        return ok, value
+
+    def close(self) -> None:
+        """End the child: it stops when told there is no job, or after its job (waited
+        for up to 5 s), else it is terminated."""
+        if self._proc is None:
+            return
+        if not self._sent:
+            try:
+                self._conn.send(None)
+            except (OSError, ValueError):
+                pass
+        self._proc.join(timeout=5.0)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+        self._conn.close()
+        self._proc = None
+
+
+def _import_plots() -> None:
+    from ..viz import plots  # noqa: F401 - matplotlib, imported ahead of the figures
+
+
+def _figure_worker() -> _Worker:
+    """A worker that draws the figures of a :func:`_figure_job`."""
+    return _Worker(_import_plots, lambda _, job: _draw_plots(**job))
+
+
+def _page_worker(model, muscles) -> _Worker:
+    """A worker that writes the page of ``{"traj", "box", "path"}``; its value is the
+    page's error message (None: written)."""
+    def prepare():
+        from ..viz import MuscleViewer
+
+        return MuscleViewer(model, muscles)
+
+    def work(viewer, job: dict) -> str | None:
+        try:
+            viewer.animate(job["traj"], target_box=job["box"])
+            viewer.save_html(job["path"])
+        except ViewerError as exc:
+            return str(exc)
+        finally:
+            viewer.close()
+        return None
+
+    return _Worker(prepare, work)
+
+
+def _write_page(model, muscles, traj, path: Path, box) -> str | None:
+    """Write the page here; its error message (None: written)."""
+    from ..viz import write_animation_html
+
+    try:
+        write_animation_html(model, muscles, traj, path, target_box=box)
+    except ViewerError as exc:
+        return str(exc)
+    return None
+
+
+def _figure_job(sol: Solution, summary: dict, box, out: Path) -> dict:
+    """What :func:`_draw_plots` needs of a solution (plain data, for a child process)."""
+    spirals = {}
+    for key, label in (("spiral", "log spiral through start and end"),
+                       ("spiral_fit", "log spiral, least squares")):
+        pts = _spiral_points(summary.get(key))
+        if pts is not None:
+            spirals[f"{label} ({summary[key]['rms_mm']:.2f} mm RMS)"] = pts
+    return {"traj": sol.trajectory, "guess": sol.guess, "torques": sol.torques,
+            "guess_torques": sol.guess_torques, "dof_names": tuple(sol.actuated_dofs),
+            "name": sol.problem.name, "status": sol.status,
+            "objective": dict(sol.problem.objective), "spirals": spirals, "box": box,
+            "out": Path(out)}
+
+
+def _draw_plots(*, traj, guess, torques, guess_torques, dof_names, name, status, objective,
+                spirals, box, out: Path) -> list[str]:
+    """The figures of a solution (:func:`_figure_job`) in ``out``; the files written."""
+    from ..viz import plots as pl
+
+    files = []
+    if box is not None and traj.fingertip_m is not None:
+        pl.plot_fingertip({"optimal": traj, "initial guess": guess},
+                          out / "fingertip.png", spirals=spirals, target_box=box,
+                          title=f"DMOCC {name}: fingertip ({status})")
+        files.append("fingertip.png")
+    if traj.activation.shape[1]:
+        pl.plot_muscles({"optimal": traj, "guess": guess}, out / "muscles.png",
+                        title=f"DMOCC {name}, objective "
+                        + ", ".join(f"{k} x {w:g}" for k, w in objective.items()))
+        files.append("muscles.png")
+    if torques.shape[1]:
+        pl.plot_joints({"optimal": traj, "guess": guess}, out / "joints.png",
+                       torques={"optimal": torques, "guess": guess_torques},
+                       dof_names=dof_names, title=f"DMOCC {name} ({status})")
+        files.append("joints.png")
+    return files
+
+
 def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = True,
                    plots: bool = True) -> dict:
     """Write the files of a solved (or failed, or interrupted) problem into ``out``."""
-    from ..viz import plots as pl
+    figures = _figure_worker() if plots and html and _can_fork() else None
+    try:
+        return _write_solution(sol, model, muscles, out, html=html, plots=plots,
+                               figures=figures, page=None)
+    finally:
+        if figures is not None:
+            figures.close()
+
+
+def _write_solution(sol: Solution, model, muscles, out: Path, *, html: bool, plots: bool,
+                    figures: _Worker | None, page: _Worker | None) -> dict:
+    """:func:`write_solution`, the figures and the page by these workers if given."""
     from .problem_file import dump_problem
 
     out = check_output_dir(out)
@@ -79,37 +274,27 @@ def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = Tru
     except OCPError as exc:  # a problem that has no file form (e.g. a Python objective)
         summary["problem_file_error"] = str(exc)
     box = _fingertip_box(sol.problem)
-    if plots:
-        if box is not None and traj.fingertip_m is not None:
-            spirals = {}
-            for key, label in (("spiral", "log spiral through start and end"),
-                               ("spiral_fit", "log spiral, least squares")):
-                pts = _spiral_points(summary.get(key))
-                if pts is not None:
-                    spirals[f"{label} ({summary[key]['rms_mm']:.2f} mm RMS)"] = pts
-            pl.plot_fingertip({"optimal": traj, "initial guess": sol.guess},
-                              out / "fingertip.png", spirals=spirals, target_box=box,
-                              title=f"DMOCC {sol.problem.name}: fingertip ({sol.status})")
-            files.append("fingertip.png")
-        if traj.activation.shape[1]:
-            pl.plot_muscles({"optimal": traj, "guess": sol.guess}, out / "muscles.png",
-                            title=f"DMOCC {sol.problem.name}, objective "
-                            + ", ".join(f"{k} x {w:g}" for k, w in sol.problem.objective.items()))
-            files.append("muscles.png")
-        if sol.torques.shape[1]:
-            pl.plot_joints({"optimal": traj, "guess": sol.guess}, out / "joints.png",
-                           torques={"optimal": sol.torques, "guess": sol.guess_torques},
-                           dof_names=sol.actuated_dofs,
-                           title=f"DMOCC {sol.problem.name} ({sol.status})")
-            files.append("joints.png")
+    page_path = out / "animation.html"
+    page_in_child = html and page is not None and page.send(
+        {"traj": traj, "box": box, "path": page_path})
+    job = _figure_job(sol, summary, box, out) if plots else None
+    # the figures in a child while the page is written (here or by another child)
+    figures_in_child = job is not None and html and figures is not None and figures.send(job)
+    if job is not None and not figures_in_child:
+        files += _draw_plots(**job)
     if html:
-        from ..viz import write_animation_html
-
-        try:
-            write_animation_html(model, muscles, traj, out / "animation.html", target_box=box)
+        error = None if page_in_child else _write_page(model, muscles, traj, page_path, box)
+        if page_in_child:
+            ok, error = page.result()
+            if not ok:
+                error = _write_page(model, muscles, traj, page_path, box)
+        if figures_in_child:
+            ok, drawn = figures.result()
+            files += drawn if ok else _draw_plots(**job)
+        if error is None:
             files.append("animation.html")
-        except ViewerError as exc:
-            summary["animation_error"] = str(exc)
+        else:
+            summary["animation_error"] = error
     files.append("summary.json")
     summary["files"] = files
     atomic_write_json(out / "summary.json", summary)
@@ -121,12 +306,24 @@ def run_problem(problem: Problem, out: Path | None = None, *, html: bool = True,
     """Build, solve and verify a problem; write its results to ``out`` (if given)."""
     if out is not None:
         check_output_dir(out)
-    if model is None:
-        model, loaded = load_problem_models(problem)
-        muscles = loaded if muscles is None else muscles
-    sol = DMOCC(model, muscles, problem).solve()
-    summary = sol.summary() if out is None else write_solution(sol, model, muscles, out,
-                                                               html=html, plots=plots)
+    # started before the solve: the children import matplotlib and meshcat and build the
+    # viewer's scene while this process solves
+    fork = out is not None and html and _can_fork()
+    workers: list[_Worker] = []
+    try:
+        figures = _figure_worker() if fork and plots else None
+        workers += [figures] if figures is not None else []
+        if model is None:
+            model, loaded = load_problem_models(problem)
+            muscles = loaded if muscles is None else muscles
+        page = _page_worker(model, muscles) if fork else None
+        workers += [page] if page is not None else []
+        sol = DMOCC(model, muscles, problem).solve()
+        summary = sol.summary() if out is None else _write_solution(
+            sol, model, muscles, out, html=html, plots=plots, figures=figures, page=page)
+    finally:
+        for w in workers:
+            w.close()
     return sol, summary
 
 
