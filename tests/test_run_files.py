@@ -8,57 +8,37 @@ process with one thread). What is checked, on a small grasp solved once:
   are the same images (pixel for pixel: the same code draws them);
 * a figure that fails raises its error from ``write_solution`` as it does without the
   child (the child reports the failure, this process draws and raises), and the child
-  is gone afterwards;
-* ``run_problem``, whose second child writes the page: the page holds the same scene
-  commands as the one ``write_animation_html`` writes here (meshcat's random object
-  ids aside), and a page that fails with a ViewerError is reported in the summary, as
-  without the child.
+  is gone afterwards.
 """
 
 from __future__ import annotations
 
-import base64
 import io
 import json
 import multiprocessing as mp
 import os
-import re
 import sys
 import threading
 
 import numpy as np
 import pytest
 
-from musclefinger.errors import ViewerError
-from musclefinger.ocp import DMOCC, GraspProblem, run_problem, write_solution
-from musclefinger.viz import MuscleViewer, plots, write_animation_html
+from musclefinger.ocp import DMOCC, GraspProblem, write_solution
+from musclefinger.viz import plots
 
 PIL = pytest.importorskip("PIL.Image")
 
 
 @pytest.fixture(scope="module")
-def problem(finger, finger_muscles):
+def solved(finger, finger_muscles):
     tip = DMOCC(finger, finger_muscles, GraspProblem(
         nodes=6, dt_s=2e-4, guess_activation=(0.3, 0.3, 0.05), compile=False,
         print_level=0)).initial_guess()[0].fingertip_m[-1]
     box = (tip[0] - 2e-3, tip[0] + 2e-3, tip[2] - 2e-3, tip[2] + 2e-3)
-    return GraspProblem(nodes=6, dt_s=2e-4, guess_activation=(0.3, 0.3, 0.05),
-                        target_box_m=box, compile=False, print_level=0)
-
-
-@pytest.fixture(scope="module")
-def solved(finger, finger_muscles, problem):
-    return DMOCC(finger, finger_muscles, problem).solve()
-
-
-_UUID = re.compile(rb"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
-
-
-def _page_commands(path) -> list[bytes]:
-    """The page's msgpack commands (base64 strings), meshcat's uuid1 object ids masked."""
-    text = path.read_text()
-    blobs = [base64.b64decode(m) for m in re.findall(r'"([A-Za-z0-9+/=]{40,})"', text)]
-    return [_UUID.sub(b"-", b) for b in blobs]
+    oc = DMOCC(finger, finger_muscles, GraspProblem(
+        nodes=6, dt_s=2e-4, guess_activation=(0.3, 0.3, 0.05), target_box_m=box,
+        compile=False, print_level=0))
+    return oc.solve()
 
 
 def _pixels(path) -> np.ndarray:
@@ -106,31 +86,4 @@ def test_a_failing_figure_raises_as_without_the_child(solved, finger, finger_mus
             write_solution(solved, finger, finger_muscles, tmp_path / f"out{html}",
                            html=html)
         assert not (tmp_path / f"out{html}" / "summary.json").exists()
-    assert not mp.active_children()
-
-
-def test_run_problem_page_from_the_child(problem, finger, finger_muscles, tmp_path):
-    sol, summary = run_problem(problem.to_problem(), tmp_path / "run", model=finger,
-                               muscles=finger_muscles)
-    assert "animation_error" not in summary
-    assert summary["files"][-2:] == ["animation.html", "summary.json"]
-    assert {"fingertip.png", "muscles.png"} <= set(summary["files"])
-    here = write_animation_html(finger, finger_muscles, sol.trajectory, tmp_path / "here.html",
-                                target_box=problem.target_box_m)
-    child = _page_commands(tmp_path / "run" / "animation.html")
-    assert len(child) > 100 and child == _page_commands(here)
-    assert not mp.active_children()
-
-
-def test_run_problem_page_error_in_the_summary(problem, finger, finger_muscles, tmp_path,
-                                               monkeypatch):
-    def broken(self, *args, **kwargs):
-        raise ViewerError("no page today", field="traj")
-
-    monkeypatch.setattr(MuscleViewer, "animate", broken)
-    _, summary = run_problem(problem.to_problem(), tmp_path / "run", model=finger,
-                             muscles=finger_muscles)
-    assert "no page today" in summary["animation_error"]
-    assert "animation.html" not in summary["files"]
-    assert not (tmp_path / "run" / "animation.html").exists()
     assert not mp.active_children()

@@ -20,11 +20,10 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 The output folder is checked before the solve starts; every file is written atomically
 and the summary last, after the files it lists, so an interrupted run (Ctrl-C) still
 writes its last iterate with ``status`` saying so. On Linux, in a process with one
-thread, :func:`run_problem` forks two child processes before the solve: one imports
-matplotlib and then draws the figures, the other builds the viewer's scene and then
-writes the page (both about a second of work, on the other core while this process
-solves, and side by side after it); :func:`write_solution` alone forks the first. Should
-a child fail, this process does its work, and raises what it would raise without it.
+thread, the figures are drawn by a forked child process: :func:`run_problem` starts it
+before the solve (it imports matplotlib meanwhile, on the other core) and it draws while
+this process writes the page. Should the child fail, the figures are drawn here, and
+raise what they would raise without it.
 """
 
 from __future__ import annotations
@@ -32,7 +31,6 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -71,58 +69,51 @@ def _can_fork() -> bool:
             and threading.active_count() == 1)
 
 
-def _worker_main(conn: Any, other_end: Any, prepare: Callable[[], Any],
-                 work: Callable[[Any, Any], Any]) -> None:
-    """The child of :class:`_Worker`: ``prepare()``, then ``work`` on the one job sent."""
+def _figure_worker(conn: Any, other_end: Any) -> None:
+    """The child of :class:`_FigureWorker`: import matplotlib, then draw the one job sent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     other_end.close()  # so that the parent's exit ends the recv below
     try:
-        prepared, ready = prepare(), True
-    except Exception:  # noqa: BLE001 - reported below; the parent redoes it and raises
-        prepared, ready = None, False
+        from ..viz import plots  # noqa: F401 - imported now, while the parent solves
+    except Exception:  # noqa: BLE001 - the parent draws the figures itself and raises
+        pass
     try:
         job = conn.recv()
         if job is None:
             return
         try:
-            if not ready:
-                raise RuntimeError("not prepared")
-            value = work(prepared, job)
-        except Exception:  # noqa: BLE001 - reported; the parent redoes it and raises
+            files = _draw_plots(**job)
+        except Exception:  # noqa: BLE001 - reported; the parent draws them and raises
             conn.send((False, None))
         else:
-            conn.send((True, value))
+            conn.send((True, files))
     except (EOFError, OSError):  # the parent is gone
         pass
     finally:
         conn.close()
 
 
-class _Worker:
-    """A forked child process that does one job of writing results.
+class _FigureWorker:
+    """A forked child process that draws a solution's figures (:func:`_draw_plots`).
 
-    Started before the solve, it runs ``prepare()`` at once (imports, a viewer's scene:
-    on the other core while this process solves); sent the job after the solve, it
-    returns ``work(prepared, job)`` while this process does other work. :meth:`result`
-    says whether it succeeded: if not (or if the child died) the caller does the work
-    itself, so that errors are raised as without a worker.
+    Started before the solve, it imports matplotlib (about half a second) on the other
+    core meanwhile; sent the figures' data after the solve, it draws them while this
+    process writes the page. :meth:`result` is None if the child failed or died (the
+    caller then draws the figures itself, so errors are raised as without a worker).
     """
 
-    def __init__(self, prepare: Callable[[], Any], work: Callable[[Any, Any], Any]) -> None:
+    def __init__(self) -> None:
         import multiprocessing as mp
 
         ctx = mp.get_context("fork")
         self._conn, end = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker_main, args=(end, self._conn, prepare, work),
-                                 daemon=True)
+        self._proc = ctx.Process(target=_figure_worker, args=(end, self._conn), daemon=True)
         self._proc.start()
         end.close()
         self._sent = False
 
-    def send(self, job: Any) -> bool:
-        """Send the job; False if the child is gone."""
-        if self._proc is None:
-            return False
+    def draw(self, job: dict) -> bool:
+        """Send the job (:func:`_draw_plots` arguments); False if the child is gone."""
         try:
             self._conn.send(job)
         except (OSError, ValueError):
@@ -130,14 +121,14 @@ class _Worker:
         self._sent = True
         return True
 
-    def result(self) -> tuple[bool, Any]:
-        """(True, the job's value), or (False, None) if it failed; ends the child."""
+    def result(self) -> list[str] | None:
+        """The files the child wrote, or None if it failed; ends the child."""
         try:
-            ok, value = self._conn.recv() if self._sent else (False, None)
+            ok, files = self._conn.recv() if self._sent else (False, None)
         except (EOFError, OSError):
-            ok, value = False, None
+            ok, files = False, None
         self.close()
-        return ok, value
+        return files if ok else None
 
     def close(self) -> None:
         """End the child: it stops when told there is no job, or after its job (waited
@@ -155,47 +146,6 @@ class _Worker:
             self._proc.join()
         self._conn.close()
         self._proc = None
-
-
-def _import_plots() -> None:
-    from ..viz import plots  # noqa: F401 - matplotlib, imported ahead of the figures
-
-
-def _figure_worker() -> _Worker:
-    """A worker that draws the figures of a :func:`_figure_job`."""
-    return _Worker(_import_plots, lambda _, job: _draw_plots(**job))
-
-
-def _page_worker(model, muscles) -> _Worker:
-    """A worker that writes the page of ``{"traj", "box", "path"}``; its value is the
-    page's error message (None: written)."""
-    def prepare():
-        from ..viz import MuscleViewer
-
-        return MuscleViewer(model, muscles)
-
-    def work(viewer, job: dict) -> str | None:
-        try:
-            viewer.animate(job["traj"], target_box=job["box"])
-            viewer.save_html(job["path"])
-        except ViewerError as exc:
-            return str(exc)
-        finally:
-            viewer.close()
-        return None
-
-    return _Worker(prepare, work)
-
-
-def _write_page(model, muscles, traj, path: Path, box) -> str | None:
-    """Write the page here; its error message (None: written)."""
-    from ..viz import write_animation_html
-
-    try:
-        write_animation_html(model, muscles, traj, path, target_box=box)
-    except ViewerError as exc:
-        return str(exc)
-    return None
 
 
 def _figure_job(sol: Solution, summary: dict, box, out: Path) -> dict:
@@ -240,18 +190,17 @@ def _draw_plots(*, traj, guess, torques, guess_torques, dof_names, name, status,
 def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = True,
                    plots: bool = True) -> dict:
     """Write the files of a solved (or failed, or interrupted) problem into ``out``."""
-    figures = _figure_worker() if plots and html and _can_fork() else None
+    worker = _FigureWorker() if plots and html and _can_fork() else None
     try:
         return _write_solution(sol, model, muscles, out, html=html, plots=plots,
-                               figures=figures, page=None)
+                               worker=worker)
     finally:
-        if figures is not None:
-            figures.close()
+        if worker is not None:
+            worker.close()
 
 
 def _write_solution(sol: Solution, model, muscles, out: Path, *, html: bool, plots: bool,
-                    figures: _Worker | None, page: _Worker | None) -> dict:
-    """:func:`write_solution`, the figures and the page by these workers if given."""
+                    worker: _FigureWorker | None) -> dict:
     from .problem_file import dump_problem
 
     out = check_output_dir(out)
@@ -274,27 +223,24 @@ def _write_solution(sol: Solution, model, muscles, out: Path, *, html: bool, plo
     except OCPError as exc:  # a problem that has no file form (e.g. a Python objective)
         summary["problem_file_error"] = str(exc)
     box = _fingertip_box(sol.problem)
-    page_path = out / "animation.html"
-    page_in_child = html and page is not None and page.send(
-        {"traj": traj, "box": box, "path": page_path})
     job = _figure_job(sol, summary, box, out) if plots else None
-    # the figures in a child while the page is written (here or by another child)
-    figures_in_child = job is not None and html and figures is not None and figures.send(job)
-    if job is not None and not figures_in_child:
+    # the figures in the child while this process writes the page
+    in_child = job is not None and html and worker is not None and worker.draw(job)
+    if job is not None and not in_child:
         files += _draw_plots(**job)
     if html:
-        error = None if page_in_child else _write_page(model, muscles, traj, page_path, box)
-        if page_in_child:
-            ok, error = page.result()
-            if not ok:
-                error = _write_page(model, muscles, traj, page_path, box)
-        if figures_in_child:
-            ok, drawn = figures.result()
-            files += drawn if ok else _draw_plots(**job)
-        if error is None:
-            files.append("animation.html")
-        else:
-            summary["animation_error"] = error
+        from ..viz import write_animation_html
+
+        try:
+            write_animation_html(model, muscles, traj, out / "animation.html", target_box=box)
+            page = ["animation.html"]
+        except ViewerError as exc:
+            summary["animation_error"] = str(exc)
+            page = []
+        if in_child:
+            drawn = worker.result()
+            files += _draw_plots(**job) if drawn is None else drawn
+        files += page
     files.append("summary.json")
     summary["files"] = files
     atomic_write_json(out / "summary.json", summary)
@@ -306,24 +252,18 @@ def run_problem(problem: Problem, out: Path | None = None, *, html: bool = True,
     """Build, solve and verify a problem; write its results to ``out`` (if given)."""
     if out is not None:
         check_output_dir(out)
-    # started before the solve: the children import matplotlib and meshcat and build the
-    # viewer's scene while this process solves
-    fork = out is not None and html and _can_fork()
-    workers: list[_Worker] = []
+    # started first: the child imports matplotlib while this process solves
+    worker = _FigureWorker() if out is not None and plots and html and _can_fork() else None
     try:
-        figures = _figure_worker() if fork and plots else None
-        workers += [figures] if figures is not None else []
         if model is None:
             model, loaded = load_problem_models(problem)
             muscles = loaded if muscles is None else muscles
-        page = _page_worker(model, muscles) if fork else None
-        workers += [page] if page is not None else []
         sol = DMOCC(model, muscles, problem).solve()
         summary = sol.summary() if out is None else _write_solution(
-            sol, model, muscles, out, html=html, plots=plots, figures=figures, page=page)
+            sol, model, muscles, out, html=html, plots=plots, worker=worker)
     finally:
-        for w in workers:
-            w.close()
+        if worker is not None:
+            worker.close()
     return sol, summary
 
 
