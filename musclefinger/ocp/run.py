@@ -19,20 +19,12 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 
 The output folder is checked before the solve starts; every file is written atomically
 and the summary last, after the files it lists, so an interrupted run (Ctrl-C) still
-writes its last iterate with ``status`` saying so. On Linux, in a process with one
-thread, the figures are drawn by a forked child process: :func:`run_problem` starts it
-before the solve (it imports matplotlib meanwhile, on the other core) and it draws while
-this process writes the page. Should the child fail, the figures are drawn here, and
-raise what they would raise without it.
+writes its last iterate with ``status`` saying so.
 """
 
 from __future__ import annotations
 
-import signal
-import sys
-import threading
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -61,146 +53,10 @@ def _fingertip_box(problem: Problem) -> tuple[float, float, float, float] | None
     return None
 
 
-def _can_fork() -> bool:
-    """Whether work can go to a forked child: Linux, and no other Python thread (a fork
-    copies only the calling thread, and locks another thread holds stay held)."""
-    return (sys.platform.startswith("linux")
-            and threading.current_thread() is threading.main_thread()
-            and threading.active_count() == 1)
-
-
-def _figure_worker(conn: Any, other_end: Any) -> None:
-    """The child of :class:`_FigureWorker`: import matplotlib, then draw the one job sent."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    other_end.close()  # so that the parent's exit ends the recv below
-    try:
-        from ..viz import plots  # noqa: F401 - imported now, while the parent solves
-    except Exception:  # noqa: BLE001 - the parent draws the figures itself and raises
-        pass
-    try:
-        job = conn.recv()
-        if job is None:
-            return
-        try:
-            files = _draw_plots(**job)
-        except Exception:  # noqa: BLE001 - reported; the parent draws them and raises
-            conn.send((False, None))
-        else:
-            conn.send((True, files))
-    except (EOFError, OSError):  # the parent is gone
-        pass
-    finally:
-        conn.close()
-
-
-class _FigureWorker:
-    """A forked child process that draws a solution's figures (:func:`_draw_plots`).
-
-    Started before the solve, it imports matplotlib (about half a second) on the other
-    core meanwhile; sent the figures' data after the solve, it draws them while this
-    process writes the page. :meth:`result` is None if the child failed or died (the
-    caller then draws the figures itself, so errors are raised as without a worker).
-    """
-
-    def __init__(self) -> None:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork")
-        self._conn, end = ctx.Pipe()
-        self._proc = ctx.Process(target=_figure_worker, args=(end, self._conn), daemon=True)
-        self._proc.start()
-        end.close()
-        self._sent = False
-
-    def draw(self, job: dict) -> bool:
-        """Send the job (:func:`_draw_plots` arguments); False if the child is gone."""
-        try:
-            self._conn.send(job)
-        except (OSError, ValueError):
-            return False
-        self._sent = True
-        return True
-
-    def result(self) -> list[str] | None:
-        """The files the child wrote, or None if it failed; ends the child."""
-        try:
-            ok, files = self._conn.recv() if self._sent else (False, None)
-        except (EOFError, OSError):
-            ok, files = False, None
-        self.close()
-        return files if ok else None
-
-    def close(self) -> None:
-        """End the child: it stops when told there is no job, or after its job (waited
-        for up to 5 s), else it is terminated."""
-        if self._proc is None:
-            return
-        if not self._sent:
-            try:
-                self._conn.send(None)
-            except (OSError, ValueError):
-                pass
-        self._proc.join(timeout=5.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join()
-        self._conn.close()
-        self._proc = None
-
-
-def _figure_job(sol: Solution, summary: dict, box, out: Path) -> dict:
-    """What :func:`_draw_plots` needs of a solution (plain data, for a child process)."""
-    spirals = {}
-    for key, label in (("spiral", "log spiral through start and end"),
-                       ("spiral_fit", "log spiral, least squares")):
-        pts = _spiral_points(summary.get(key))
-        if pts is not None:
-            spirals[f"{label} ({summary[key]['rms_mm']:.2f} mm RMS)"] = pts
-    return {"traj": sol.trajectory, "guess": sol.guess, "torques": sol.torques,
-            "guess_torques": sol.guess_torques, "dof_names": tuple(sol.actuated_dofs),
-            "name": sol.problem.name, "status": sol.status,
-            "objective": dict(sol.problem.objective), "spirals": spirals, "box": box,
-            "out": Path(out)}
-
-
-def _draw_plots(*, traj, guess, torques, guess_torques, dof_names, name, status, objective,
-                spirals, box, out: Path) -> list[str]:
-    """The figures of a solution (:func:`_figure_job`) in ``out``; the files written."""
-    from ..viz import plots as pl
-
-    files = []
-    if box is not None and traj.fingertip_m is not None:
-        pl.plot_fingertip({"optimal": traj, "initial guess": guess},
-                          out / "fingertip.png", spirals=spirals, target_box=box,
-                          title=f"DMOCC {name}: fingertip ({status})")
-        files.append("fingertip.png")
-    if traj.activation.shape[1]:
-        pl.plot_muscles({"optimal": traj, "guess": guess}, out / "muscles.png",
-                        title=f"DMOCC {name}, objective "
-                        + ", ".join(f"{k} x {w:g}" for k, w in objective.items()))
-        files.append("muscles.png")
-    if torques.shape[1]:
-        pl.plot_joints({"optimal": traj, "guess": guess}, out / "joints.png",
-                       torques={"optimal": torques, "guess": guess_torques},
-                       dof_names=dof_names, title=f"DMOCC {name} ({status})")
-        files.append("joints.png")
-    return files
-
-
 def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = True,
                    plots: bool = True) -> dict:
     """Write the files of a solved (or failed, or interrupted) problem into ``out``."""
-    worker = _FigureWorker() if plots and html and _can_fork() else None
-    try:
-        return _write_solution(sol, model, muscles, out, html=html, plots=plots,
-                               worker=worker)
-    finally:
-        if worker is not None:
-            worker.close()
-
-
-def _write_solution(sol: Solution, model, muscles, out: Path, *, html: bool, plots: bool,
-                    worker: _FigureWorker | None) -> dict:
+    from ..viz import plots as pl
     from .problem_file import dump_problem
 
     out = check_output_dir(out)
@@ -223,24 +79,37 @@ def _write_solution(sol: Solution, model, muscles, out: Path, *, html: bool, plo
     except OCPError as exc:  # a problem that has no file form (e.g. a Python objective)
         summary["problem_file_error"] = str(exc)
     box = _fingertip_box(sol.problem)
-    job = _figure_job(sol, summary, box, out) if plots else None
-    # the figures in the child while this process writes the page
-    in_child = job is not None and html and worker is not None and worker.draw(job)
-    if job is not None and not in_child:
-        files += _draw_plots(**job)
+    if plots:
+        if box is not None and traj.fingertip_m is not None:
+            spirals = {}
+            for key, label in (("spiral", "log spiral through start and end"),
+                               ("spiral_fit", "log spiral, least squares")):
+                pts = _spiral_points(summary.get(key))
+                if pts is not None:
+                    spirals[f"{label} ({summary[key]['rms_mm']:.2f} mm RMS)"] = pts
+            pl.plot_fingertip({"optimal": traj, "initial guess": sol.guess},
+                              out / "fingertip.png", spirals=spirals, target_box=box,
+                              title=f"DMOCC {sol.problem.name}: fingertip ({sol.status})")
+            files.append("fingertip.png")
+        if traj.activation.shape[1]:
+            pl.plot_muscles({"optimal": traj, "guess": sol.guess}, out / "muscles.png",
+                            title=f"DMOCC {sol.problem.name}, objective "
+                            + ", ".join(f"{k} x {w:g}" for k, w in sol.problem.objective.items()))
+            files.append("muscles.png")
+        if sol.torques.shape[1]:
+            pl.plot_joints({"optimal": traj, "guess": sol.guess}, out / "joints.png",
+                           torques={"optimal": sol.torques, "guess": sol.guess_torques},
+                           dof_names=sol.actuated_dofs,
+                           title=f"DMOCC {sol.problem.name} ({sol.status})")
+            files.append("joints.png")
     if html:
         from ..viz import write_animation_html
 
         try:
             write_animation_html(model, muscles, traj, out / "animation.html", target_box=box)
-            page = ["animation.html"]
+            files.append("animation.html")
         except ViewerError as exc:
             summary["animation_error"] = str(exc)
-            page = []
-        if in_child:
-            drawn = worker.result()
-            files += _draw_plots(**job) if drawn is None else drawn
-        files += page
     files.append("summary.json")
     summary["files"] = files
     atomic_write_json(out / "summary.json", summary)
@@ -252,18 +121,12 @@ def run_problem(problem: Problem, out: Path | None = None, *, html: bool = True,
     """Build, solve and verify a problem; write its results to ``out`` (if given)."""
     if out is not None:
         check_output_dir(out)
-    # started first: the child imports matplotlib while this process solves
-    worker = _FigureWorker() if out is not None and plots and html and _can_fork() else None
-    try:
-        if model is None:
-            model, loaded = load_problem_models(problem)
-            muscles = loaded if muscles is None else muscles
-        sol = DMOCC(model, muscles, problem).solve()
-        summary = sol.summary() if out is None else _write_solution(
-            sol, model, muscles, out, html=html, plots=plots, worker=worker)
-    finally:
-        if worker is not None:
-            worker.close()
+    if model is None:
+        model, loaded = load_problem_models(problem)
+        muscles = loaded if muscles is None else muscles
+    sol = DMOCC(model, muscles, problem).solve()
+    summary = sol.summary() if out is None else write_solution(sol, model, muscles, out,
+                                                               html=html, plots=plots)
     return sol, summary
 
 
