@@ -476,24 +476,6 @@ def test_isometric_cc_state(smooth: bool, act: float, extra_mm: float) -> None:
     assert node.f_mtc_n == node.f_sec_n > 0.0
 
 
-@pytest.mark.parametrize("smooth", [False, True])
-def test_isometric_cc_state_is_scipys_root(smooth: bool) -> None:
-    # the module's own Brent iteration against SciPy's brentq on the same balance
-    # (eq. 13 at v_CC = 0, from the public residual), seeded lengths and activations
-    from scipy.optimize import brentq
-
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        l_mtc, act = P.l_m_m + rng.uniform(0.2e-3, 12e-3), rng.uniform(P.a0, 1.0)
-        dl = isometric_cc_state(l_mtc, act, P, smooth)
-
-        def res(x: float, l_mtc=l_mtc, act=act) -> float:
-            return float(force_balance_residual(l_mtc, x, 0.0, act, P, smooth))
-
-        ref = brentq(res, dl - 1e-4, dl + 1e-4, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-        assert dl == pytest.approx(ref, abs=1e-14)
-
-
 def test_isometric_cc_state_finger_and_errors() -> None:
     dl = isometric_cc_state(PF.l_m_m + 1e-3, 1.0, PF)
     assert abs(force_balance_residual(PF.l_m_m + 1e-3, dl, 0.0, 1.0, PF)) < 1e-10

@@ -1270,61 +1270,6 @@ def trapezoidal_residual(
     return o.finish(((x1 - x0) / h - 0.5 * (v0 + v1)) / s)
 
 
-def _brentq(f: Any, xa: float, xb: float, *, xtol: float, rtol: float,
-            maxiter: int) -> tuple[float, bool, int]:
-    """A root of ``f`` in the bracket [xa, xb] by Brent's method (Brent 1973, ch. 4).
-
-    The same steps as SciPy's ``brentq`` (its C routine, operation for operation, so the
-    roots are the same to the last bit), written here so that importing
-    ``scipy.optimize`` (about half a second) is not needed for it. Stops when the
-    bracket is below ``xtol + rtol |x|``. Returns the root, whether it converged and the
-    iterations taken; a bracket whose ends have the same sign, or a NaN value, does not
-    converge.
-    """
-    xpre, xcur = float(xa), float(xb)
-    xblk = fblk = spre = scur = 0.0
-    fpre, fcur = float(f(xpre)), float(f(xcur))
-    if fpre == 0.0:
-        return xpre, True, 0
-    if fcur == 0.0:
-        return xcur, True, 0
-    if math.isnan(fpre) or math.isnan(fcur) or \
-            (math.copysign(1.0, fpre) < 0) == (math.copysign(1.0, fcur) < 0):
-        return xcur, False, 0
-    for i in range(1, maxiter + 1):
-        if fpre != 0.0 and fcur != 0.0 and \
-                (math.copysign(1.0, fpre) < 0) != (math.copysign(1.0, fcur) < 0):
-            xblk, fblk = xpre, fpre
-            spre = scur = xcur - xpre
-        if abs(fblk) < abs(fcur):
-            xpre, xcur, xblk = xcur, xblk, xcur
-            fpre, fcur, fblk = fcur, fblk, fcur
-        delta = (xtol + rtol * abs(xcur)) / 2
-        sbis = (xblk - xcur) / 2
-        if fcur == 0.0 or abs(sbis) < delta:
-            return xcur, True, i
-        if abs(spre) > delta and abs(fcur) < abs(fpre):
-            if xpre == xblk:  # interpolate (secant)
-                stry = -fcur * (xcur - xpre) / (fcur - fpre)
-            else:  # extrapolate (inverse quadratic)
-                dpre = (fpre - fcur) / (xpre - xcur)
-                dblk = (fblk - fcur) / (xblk - xcur)
-                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
-            bound = abs(spre) if abs(spre) < 3 * abs(sbis) - delta else 3 * abs(sbis) - delta
-            if 2 * abs(stry) < bound:  # a good short step
-                spre, scur = scur, stry
-            else:
-                spre = scur = sbis
-        else:
-            spre = scur = sbis
-        xpre, fpre = xcur, fcur
-        xcur += scur if abs(scur) > delta else (delta if sbis > 0 else -delta)
-        fcur = float(f(xcur))
-        if math.isnan(fcur):
-            return xcur, False, i
-    return xcur, False, maxiter
-
-
 def isometric_cc_state(
     l_mtc_m: float,
     act: float,
@@ -1407,13 +1352,23 @@ def isometric_cc_state(
             valid=f"residual/F_im at [{lo!r}, {hi!r}] m = "
             f"[{r_lo / p.f_im_n!r}, {r_hi / p.f_im_n!r}] (needs opposite signs)",
         )
-    root, converged, iterations = _brentq(resid, lo, hi, xtol=1e-15,
-                                          rtol=4.0 * np.finfo(float).eps, maxiter=500)
+    from scipy.optimize import brentq  # here: scipy.optimize takes ~0.5 s to import
+
+    root, info = brentq(
+        resid,
+        lo,
+        hi,
+        xtol=1e-15,
+        rtol=4.0 * np.finfo(float).eps,
+        maxiter=500,
+        full_output=True,
+        disp=False,
+    )
     r = resid(root) / p.f_im_n
-    if not converged or not abs(r) <= 1e-9:
+    if not info.converged or not abs(r) <= 1e-9:
         raise SolverError(
-            "isometric force balance not solved ("
-            f"{'converged' if converged else 'no convergence'} in {iterations} iterations)",
+            f"isometric force balance not solved (flag {info.flag!r}, "
+            f"{info.iterations} iterations)",
             field="dl_cc_m",
             value=float(root),
             valid=f"|residual/F_im| <= 1e-9, got {r!r}",
