@@ -913,13 +913,16 @@ def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tin
     from musclefinger.ocp.solver import objective_scaling_factor
 
     oc, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
-                     ipopt_options={}, objective_scaling="guess")
+                     ipopt_options={}, objective_scaling="guess", objective_scaling_target=1.0)
     x0, par = oc.start_point(*oc.initial_guess())
     f0 = float(oc.nlp.f(x0, par))
     assert f0 > 0
     assert objective_scaling_factor(oc.nlp, x0, par, oc.problem.solver) == \
         pytest.approx(1.0 / f0)
-    _, ref = tiny_case
+    # the grasp's default scales to 3 at the guess
+    assert tiny_case[1].report.objective_scaling_factor == pytest.approx(3.0 / f0)
+    _, ref = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
+                    objective_scaling=1.0)
     assert sol.success and sol.report.objective_scaling_factor == pytest.approx(1.0 / f0)
     assert ref.report.objective_scaling_factor == 1.0
     assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
