@@ -919,10 +919,7 @@ def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tin
     assert f0 > 0
     assert objective_scaling_factor(oc.nlp, x0, par, oc.problem.solver) == \
         pytest.approx(1.0 / f0)
-    # the grasp's default scales to 3 at the guess
-    assert tiny_case[1].report.objective_scaling_factor == pytest.approx(3.0 / f0)
-    _, ref = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
-                    objective_scaling=1.0)
+    _, ref = tiny_case
     assert sol.success and sol.report.objective_scaling_factor == pytest.approx(1.0 / f0)
     assert ref.report.objective_scaling_factor == 1.0
     assert sol.objective == pytest.approx(ref.objective, rel=1e-6)

@@ -101,12 +101,13 @@ class GraspProblem:
     max_iter, tol, print_level, hessian, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
     objective_scaling, objective_scaling_target:
-        IPOPT's objective scaling (:class:`~.problem.SolverOptions`). The grasp's default
-        scales the objective to magnitude 3 at the initial guess (its unscaled value is
-        about 0.01): measured on the benchmark battery, 34 of its 44 problems then
-        converge within 80 iterations without restoration against 30 unscaled, in 3025
-        iterations against 3470 in all, the default grasp in 43 against 70
-        (``docs/bench/ocp.json``); ``objective_scaling=1`` leaves the objective as it is.
+        IPOPT's objective scaling (:class:`~.problem.SolverOptions`); unscaled by default.
+        Scaled to 3 at the guess (``"guess"``, 3.0) the benchmark battery needs fewer
+        iterations (3025 against 3470 in all, the default grasp 43 against 70,
+        ``docs/bench/ocp_scaled.json``), but one of the eight targets of the sweep
+        benchmark (x 70-76 mm, z -44 to -38 mm, 51 nodes) then ends in
+        ``Infeasible_Problem_Detected`` where the unscaled solve succeeds; a false
+        infeasibility weighs more than the iterations.
     """
 
     nodes: int = 101
@@ -127,8 +128,8 @@ class GraspProblem:
     tol: float = 1e-9
     print_level: int = 0
     hessian: str = "exact"
-    objective_scaling: float | str = "guess"
-    objective_scaling_target: float = 3.0
+    objective_scaling: float | str = SolverOptions.objective_scaling
+    objective_scaling_target: float = SolverOptions.objective_scaling_target
     compile: bool | str = "auto"
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
 
