@@ -13,7 +13,9 @@ iterate of the full solve), and at that iterate forms
   approximated (the problems here have no such variable); an inequality row whose value
   lies outside its bounds (early iterates: its slack, which CasADi does not return, is
   inside) gets the central-path value ``lam_g^2 / mu``, with ``mu`` estimated as the
-  median of ``|multiplier| x distance`` over the bounds the iterate is inside;
+  median of ``|multiplier| x distance`` over the bounds the iterate is inside (a rough
+  estimate far from the central path: such iterates are flagged ``approximate``, their
+  eigenvalues indicative only);
 * ``Z``: an orthonormal basis of the null space of the free variables' equality-row
   Jacobian (dense SVD);
 * the eigenvalues of ``Z^T W Z`` (and of ``Z^T H Z``, the Lagrangian's alone), and for the
@@ -145,7 +147,8 @@ def reduced_curvature(oc: DMOCC, x: np.ndarray, par: np.ndarray, lam_g: np.ndarr
         })
     return {"null_space_dimension": int(Z.shape[1]), "equality_rank": rank,
             "equality_rows": int(eq.sum()), "barrier_parameter_estimate": mu,
-            "inequality_rows_outside_bounds": int(outside.sum()), "null_space_residual": float(
+            "inequality_rows_outside_bounds": int(outside.sum()),
+            "approximate": bool(outside.any()), "null_space_residual": float(
                 np.abs(J[eq][:, free] @ Z).max()) if Z.size else 0.0,
             "reduced_eigenvalue_min": float(ev[0]), "reduced_eigenvalue_max": float(ev[-1]),
             "negative_eigenvalues": int(neg.sum()),
@@ -191,6 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
            "iterations": full.iterations,
            "restoration_iterations": full.restoration_iterations,
            "inertia_corrections": full.inertia_corrections,
+           "objective_scaling_factor": full.objective_scaling_factor,
            "iterates": iterates, "solution": final, "regularised_branch": branch}
     text = json.dumps(out, indent=2)
     print(text)

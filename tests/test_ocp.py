@@ -1108,7 +1108,8 @@ def test_tendon_frequency_against_finite_differences(finger, muscles):
 
 
 def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
-    """At h = 2 ms (h omega / 2 = 3.1) the paper's forward run blows up; the guess does not.
+    """At h = 2 ms (h omega / 2 = 3.1) the paper's forward run leaves the finger's range;
+    the guess does not.
 
     The guess is run at h / k with k = ceil(h omega / 2) and sampled on the nodes: it stays
     a finger movement (every joint within a quarter turn of its range), where the run at

@@ -52,6 +52,24 @@ def test_negative_curvature_is_corrected():
     assert 1 <= corrected < stats["iter_count"]
 
 
+def test_info_string_changes_no_count():
+    # IPOPT appends an info string to each iteration line when asked; the counts stay
+    plain = _ipopt_log(lambda x: (x ** 2 - 1) ** 2)[1]
+    x = ca.SX.sym("x")
+    fd, log = tempfile.mkstemp(suffix=".log")
+    os.close(fd)
+    try:
+        ca.nlpsol("s", "ipopt", {"x": x, "f": (x ** 2 - 1) ** 2}, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.output_file": log, "ipopt.file_print_level": 5,
+            "ipopt.print_info_string": "yes"})(x0=0.01)
+        with open(log, encoding="utf-8") as fh:
+            tagged = fh.read()
+    finally:
+        os.unlink(log)
+    assert log_counts(tagged) == log_counts(plain)
+
+
 def test_infeasible_equality_enters_restoration():
     stats, text = _ipopt_log(lambda x: x ** 2, lambda x: x ** 2 + 1.0, x0=0.5)
     assert stats["return_status"] == "Infeasible_Problem_Detected"
@@ -63,6 +81,9 @@ def test_infeasible_equality_enters_restoration():
     ("   0  2.09e-02 2.05e+00 6.12e-04  -3.0 0.00e+00    -  0.00e+00 0.00e+00   0", (0, 0)),
     ("  17  1.1e-02 1.65e-01 1.71e+03  -3.0 7.58e-01   1.7 3.26e-01 3.29e-01h  1", (0, 1)),
     ("  23r 2.9e+00 1.0e+00 9.9e+02  -0.3 0.00e+00  20.0 0.00e+00 0.00e+00R  1", (1, 1)),
+    # with IPOPT's info string (print_info_string = yes)
+    ("   1  1.1e-02 1.65e-01 1.71e+03  -3.0 7.58e-01   1.7 3.26e-01 3.29e-01h  1 Nhj", (0, 1)),
+    ("   4r 1.1e-02 1.65e-01 1.71e+03  -3.0 7.58e-01    -  3.26e-01 3.29e-01h  1 q", (1, 0)),
 ])
 def test_iteration_lines(line, expected):
     assert log_counts("header\n" + line + "\n") == expected

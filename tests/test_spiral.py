@@ -215,3 +215,17 @@ def test_stopping_runaway_starts_keeps_the_fits(seed, monkeypatch):
         np.testing.assert_allclose(a.centre_m, b.centre_m, rtol=0, atol=1e-9)
         assert a.rms_mm == pytest.approx(b.rms_mm, abs=1e-9)
         assert a.b == pytest.approx(b.b, abs=1e-9)
+
+
+@pytest.mark.parametrize("radius_m", [1.0, 0.5])
+def test_gently_curved_path_fit_is_not_cut_short(radius_m):
+    """A 2 cm arc of a circle of radius 0.5-1 m (a spiral with b = 0) has its centre far
+    beyond the span limit at which starts heading off are stopped: the fit still finds
+    that centre, as it does with no limit."""
+    import musclefinger.ocp.spiral as S
+
+    th = np.linspace(-np.pi / 2, -np.pi / 2 + 0.02 / radius_m, 60)
+    xz = np.column_stack([radius_m * np.cos(th), radius_m * (1.0 + np.sin(th))])
+    fit = S.fit_spiral(xz)
+    assert fit.centre_m == pytest.approx((0.0, radius_m), abs=1e-6)
+    assert fit.rms_mm < 1e-6

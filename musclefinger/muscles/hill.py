@@ -1153,13 +1153,16 @@ def force_balance_residual(
         than ``v_max`` leaves ``v_CC`` undetermined and Newton's Jacobian singular, and a
         slack SEC beside a stretched PEC asks the CC for a negative force. With
         ``regularize=True``, a CC shortening faster than ``v_max`` is resisted by a linear
-        damping force ``REG_FV_DAMPING F_im (v_max - v_CC) / |v_max|`` (``v_max < 0``:
-        shortening), whatever its activation, added to the CE force (a slack CC shortens
-        at exactly ``v_max``; one whose PEC pulls with f F_im against a slack SEC shortens
-        at ``v_max (1 + f / REG_FV_DAMPING)``), and ``f_l`` is floored at
-        ``REG_FL_FLOOR`` (0.1 % of F_im). Inside the physiological domain the residual is
-        unchanged; :func:`regularization_active` tells where it acted, and the integrators
-        count such nodes in their output.
+        damping force of ``REG_FV_DAMPING F_im (v_max - v_CC) / |v_max|`` (``v_max < 0``:
+        shortening), whatever its activation: a compressive force that the CE tension
+        loses, so that a PEC pulling with f F_im against a slack SEC shortens the CC at
+        ``v_max (1 + f / REG_FV_DAMPING)`` and a slack CC shortens at exactly ``v_max``
+        (non-smooth curves); ``f_l`` is floored at ``REG_FL_FLOOR`` (0.1 % of F_im).
+        With the non-smooth curves the residual is unchanged inside the physiological
+        domain; with ``smooth`` the damping's C2 ramp already starts within
+        ``fv_vmax_width_m_s`` of ``v_max`` (about 1e-3 F_im at ``v_max``).
+        :func:`regularization_active` tells where the non-smooth branch acts, and the
+        integrators count such nodes in their output.
 
         The damping is added, not multiplied into ``A f_l f_v``: continuing ``f_v`` itself
         (the earlier rule, slope ``-10 / |v_max|`` times ``A f_l``) makes the branch

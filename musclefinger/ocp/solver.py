@@ -135,9 +135,9 @@ class _IterationCallback(ca.Callback):
 
 #: An iteration line of IPOPT's log: the iteration (``r`` in the restoration phase), the
 #: objective, inf_pr, inf_du, lg(mu), ||d||, lg(rg) (``-`` when the Hessian was not
-#: regularised), alpha_du, alpha_pr, ls.
-_ITERATION = re.compile(r"^\s*\d+(r?)\s+(?:\S+\s+){5}(\S+)\s+\S+\s+\S+\s+\d+\s*$",
-                        re.MULTILINE)
+#: regularised), alpha_du, alpha_pr, ls, and IPOPT's info string where it prints one.
+_ITERATION = re.compile(
+    r"^\s*\d+(r?)\s+(?:\S+\s+){5}(\S+)\s+\S+\s+\S+\s+\d+(?:\s+\S+)?\s*$", re.MULTILINE)
 
 
 def log_counts(text: str) -> tuple[int, int]:
@@ -215,7 +215,7 @@ def _ipopt(fns: NLPFunctions, hessian: str, opts: SolverOptions, cb, log: str,
                        value=dict(opts.ipopt)) from exc
 
 
-def _run_phase(solver, args: dict, cb, log: str) -> tuple[dict, dict, float, int]:
+def _run_phase(solver, args: dict, cb, log: str) -> tuple[dict, dict, float, int, int]:
     handler_set = False
     old = None
     if threading.current_thread() is threading.main_thread():

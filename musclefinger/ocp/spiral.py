@@ -255,14 +255,24 @@ def _line_cost(xz: np.ndarray, through_ends: bool) -> float:
 def _best(results: list[_Fit | None], rerun: Callable[[np.ndarray], _Fit | None],
           line_cost: float) -> _Fit:
     """The run of least cost. Stopped runs are run again to the end (``rerun`` from their
-    start) unless a run that was not stopped fits better than a straight line."""
+    start) unless a run that was not stopped fits better than a straight line; a stopped
+    run whose cost where it stopped is already below a straight line's or the best
+    finished run's is run to the end in any case (a gently curved path's centre may lie
+    beyond the span limit)."""
     ok = [r for r in results
           if r is not None and np.all(np.isfinite(r.x)) and np.isfinite(r.cost)]
     near = [r for r in ok if not r.escaped]
-    if len(near) < len(ok) and not (near and min(r.cost for r in near) < line_cost):
-        ok = [r for r in (rerun(r.x0) if r.escaped else r for r in ok)
+    best_near = min((r.cost for r in near), default=np.inf)
+    if len(near) < len(ok) and not best_near < line_cost:
+        again = [r for r in ok if r.escaped]
+    else:  # a stopped run already below a straight line or the best run is not heading
+        # for a centre at infinity: its centre lies beyond the span limit, so finish it
+        again = [r for r in ok if r.escaped and (r.cost < line_cost or r.cost < best_near)]
+    if again:
+        ok = [r for r in (rerun(r.x0) if (r.escaped and any(r is a for a in again)) else r
+                          for r in ok)
               if r is not None and np.all(np.isfinite(r.x)) and np.isfinite(r.cost)]
-        near = ok
+        near = [r for r in ok if not r.escaped]
     if not near:
         raise ParameterError("no logarithmic spiral could be fitted to the path", field="path")
     return min(near, key=lambda r: r.cost)
