@@ -49,6 +49,7 @@ from musclefinger.muscles.hill import regularization_active
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.problem import JointBounds
 from musclefinger.ocp.solver import solve_nlp
+from musclefinger.results import atomic_write_json
 
 #: Eigenvalues counted as negative: below this share of the largest magnitude.
 NEGATIVE_TOL = 1e-12
@@ -78,10 +79,7 @@ def prepare(problem: str = "grasp", nodes: int | None = 51,
 
 def start(oc: DMOCC) -> tuple[np.ndarray, np.ndarray]:
     """(x0, parameters) of the problem's own initial guess."""
-    guess = oc.initial_guess()
-    if isinstance(guess, tuple):
-        return oc.start_point(*guess)
-    return oc.start_point(guess, np.zeros((guess.t_s.size, oc.tr.nu)))
+    return oc.start_point(*oc.initial_guess())
 
 
 def _sym(a) -> np.ndarray:
@@ -196,13 +194,9 @@ def main(argv: list[str] | None = None) -> dict:
            "inertia_corrections": full.inertia_corrections,
            "objective_scaling_factor": full.objective_scaling_factor,
            "iterates": iterates, "solution": final, "regularised_branch": branch}
-    text = json.dumps(out, indent=2)
-    print(text)
+    print(json.dumps(out, indent=2))
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(text + "\n", encoding="utf-8")
-        tmp.replace(args.out)
+        atomic_write_json(args.out, out)
     return out
 
 

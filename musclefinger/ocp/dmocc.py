@@ -41,7 +41,7 @@ from .problem import (
     SolverOptions,
 )
 from .solver import SolveReport, solve_nlp
-from .spiral import fit_spiral, import_solver_in_background, spiral_through_endpoints
+from .spiral import fit_spiral, spiral_through_endpoints
 from .transcription import Transcription
 from .verify import Verification, verify_solution
 
@@ -555,8 +555,6 @@ class DMOCC:
                            value=gtraj.q.shape, valid=f"({self.tr.N + 1}, {self.tr.nq})")
         x0, par = self.start_point(gtraj, gtau)
         j0, _ = self.objective_value(x0, par)
-        if self.problem.terms_of(FrameTarget):  # the spiral fits after the solve need it
-            import_solver_in_background()
         report = solve_nlp(self.nlp, x0, par, self.lbx, self.ubx, self.lbg, self.ubg,
                            self.problem.solver)
         t0 = time.perf_counter()

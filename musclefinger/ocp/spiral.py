@@ -20,7 +20,6 @@ over the path) are stopped early: see :data:`_FAR_SPANS`.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -29,7 +28,7 @@ import numpy as np
 from ..errors import ParameterError
 
 __all__ = ["Spiral", "spiral_through_endpoints", "fit_spiral", "path_deviation_mm",
-           "path_distances_mm", "import_solver_in_background"]
+           "path_distances_mm"]
 
 
 @dataclass(frozen=True)
@@ -81,21 +80,6 @@ class Spiral:
 #: line); only if no other start fits better than such a line are the stopped starts run
 #: again to the end, so the fit is the one found without stopping them.
 _FAR_SPANS = 20.0
-
-
-def import_solver_in_background() -> threading.Thread:
-    """Start importing the fits' solver (``scipy.optimize``, about half a second) in a
-    daemon thread, e.g. while an optimal control problem is solved (CasADi lets other
-    threads run meanwhile); the fits then find it imported, or wait for it."""
-    def run() -> None:
-        try:
-            import scipy.optimize  # noqa: F401
-        except Exception:  # noqa: BLE001 - the fit's own import raises it again
-            pass
-
-    thread = threading.Thread(target=run, name="musclefinger-import-scipy", daemon=True)
-    thread.start()
-    return thread
 
 
 def _xz(path_m: np.ndarray) -> np.ndarray:
