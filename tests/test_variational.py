@@ -230,7 +230,7 @@ def test_step_functions_are_kept_by_their_definition(finger, finger_muscles, fle
     def refuse(*args, **kwargs):
         raise AssertionError("the cached step function was built again")
 
-    monkeypatch.setattr(second, "_solve_sx", refuse)
+    monkeypatch.setattr(second, "_solve", refuse)
     assert np.array_equal(second.run(flexors, 0.002).q, run.q[:21])
     assert second.definition_key == first.definition_key
     keys = {VariationalIntegrator(finger, finger_muscles, 2 * H, compile=False).definition_key,

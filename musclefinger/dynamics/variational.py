@@ -46,7 +46,8 @@ equations at the returned point (DEL scaled by the run's momentum scale
 :func:`~musclefinger.dynamics.scales.momentum_scale`, the larger of ``h`` times the force
 scale of gravity, muscles and applied forces and the initial momentum; force balance by
 F_im, trapezoid by |v_max|). A step above ``tol`` is redone by a deeper iteration (exact Newton
-Jacobian, more iterations), then by CasADi's iterating Newton rootfinder on the coupled
+Jacobian, more iterations; an MX function calling the fast step's pieces, so cheap to
+build), then by CasADi's iterating Newton rootfinder on the coupled
 system; if that fails too, :class:`~musclefinger.errors.ConvergenceError` names the step,
 time and residual and carries the trajectory up to the step before (``exc.trajectory``).
 
@@ -430,8 +431,8 @@ class VariationalIntegrator:
         needs neither).
         """
         def build() -> ca.Function:
-            u, v1 = self._solve_sx(self._X, self._A, exact=False, n_del=self.del_iterations,
-                                   n_mus=self.muscle_iterations)
+            u, v1 = self._solve(self._X, self._A, exact=False, n_del=self.del_iterations,
+                                n_mus=self.muscle_iterations)
             return self._step_function("vi_step", u, v1)
 
         return cached_function("vi_step", self.definition_key, build)
@@ -441,11 +442,24 @@ class VariationalIntegrator:
         """First fallback, built on first use (and kept serialised as :attr:`step`).
 
         Exact Newton Jacobian for the DEL equation at every one of 10 iterations, and 40
-        safeguarded Newton iterations per muscle.
+        safeguarded Newton iterations per muscle: an MX function whose iterations call
+        :attr:`_iteration_functions` (the fast step's pieces), built in about 20 ms. Inlined
+        into one SX expression and merged, as the fast step is, it took 2-3 s to build, a
+        cost every first run without a compiler paid for the one to three steps of a run
+        that need it; evaluated, it takes about 1 ms either way.
         """
         def build() -> ca.Function:
-            u, v1 = self._solve_sx(self._X, self._A, exact=True, n_del=10, n_mus=40)
-            return self._step_function("vi_step_deep", u, v1)
+            # MX calling the iteration functions: a fallback for a few steps of a run, so
+            # built in milliseconds rather than inlined and merged (seconds), as the fast
+            # step is
+            lay = self.layout
+            xs = lay.x_slices()
+            Xm, Am = ca.MX.sym("X", lay.nx), ca.MX.sym("A", lay.na)
+            u, v1 = self._solve(Xm, Am, exact=True, n_del=10, n_mus=40)
+            dl1 = self._dl_next(Xm[xs["dl"]], Xm[xs["v"]], v1)
+            out = self._finish(Xm, Am, u, dl1, v1)
+            return ca.Function("vi_step_deep", [Xm, Am], list(out), ["X", "A"],
+                               ["X_next", "Y"])
 
         return cached_function("vi_step_deep", self.definition_key, build)
 
@@ -496,31 +510,31 @@ class VariationalIntegrator:
                                  scale_m_s=abs(m.hill.v_max_m_s))
             for k, m in enumerate(self.muscles.muscles)]) if self.nm else ca.SX.zeros(0)
 
-    def _solve_sx(self, X, A, *, exact: bool, n_del: int, n_mus: int):
-        """Unrolled iterations of one step (module docstring); returns (u, v_CC(n+1))."""
+    @cached_property
+    def _iteration_functions(self) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+        """The pieces of a step's iterations, each a function of its own inputs.
+
+        ``del_newton(u, X) -> (r, dr/du)`` and ``del_residual(u, X) -> r`` (the DEL
+        equation, eq. 8, for the increment u), ``lengths(u, X)`` (the muscles' MTC lengths
+        at q(n+1)), and ``muscle_newton(v, lo, hi, dx, l1, X, A)``, one safeguarded Newton
+        step of every muscle's force balance (13) at the MTC lengths ``l1``. A step calls
+        them: in SX they are inlined (:meth:`_solve` with SX symbols, the fast step); in
+        MX they stay calls (the deep fallback, cheap to build).
+        """
         dm, h, nm = self.dm, self.h, self.nm
         xs = self.layout.x_slices()
+        X, A = self._X, self._A
         q0, p0, dl0, v0 = X[xs["q"]], X[xs["p"]], X[xs["dl"]], X[xs["v"]]
         c = p0 + 0.5 * h * X[xs["Q"]]
-        u = 2 * X[xs["u"]] - X[xs["u_prev"]]
         us = ca.SX.sym("us", self.nv)
         r_u = c + dm.increment_sx(q0, us, h)[0]
         jac = ca.Function("del_newton", [us, X], [r_u, ca.jacobian(r_u, us)])
-        if exact:  # Newton with a fresh Jacobian every iteration
-            for _ in range(n_del):
-                r, j = jac(u, X)
-                u = u - ca.solve(j, r)
-        else:  # one Newton step, then chord steps with its factorised Jacobian
-            r, j = jac(u, X)
-            solve = _lu_solver(j)
-            u = u - solve(r)
-            for _ in range(n_del - 1):
-                u = u - solve(c + dm.increment_sx(q0, u, h)[0])
+        res = ca.Function("del_residual", [us, X], [r_u])
         if not nm:
-            return u, ca.SX.zeros(0)
-        q1 = self.sym.integrate_sx(q0, u)
-        l1 = dm.muscle_lengths(q1)
-        vs = ca.SX.sym("vs", nm)
+            return jac, res, None, None
+        lengths = ca.Function("muscle_lengths_next", [us, X],
+                              [dm.muscle_lengths(self.sym.integrate_sx(q0, us))])
+        vs, l1 = ca.SX.sym("vs", nm), ca.SX.sym("l1", nm)
         lo, hi = ca.SX.sym("lo", nm), ca.SX.sym("hi", nm)
         g = self._force_balance(l1, self._dl_next(dl0, v0, vs), vs, A)
         # each residual depends on its own muscle's v only: the Jacobian is diagonal
@@ -544,13 +558,38 @@ class VariationalIntegrator:
         # a settled muscle stays (its round-off steps would look "slow" and bisect)
         done = ca.fabs(g) <= _SETTLED
         v_n = ca.if_else(done, vs, ca.if_else(bisect, 0.5 * (lo_n + hi_n), cand))
-        newton = ca.Function("muscle_newton", [vs, lo, hi, dx, X, A],
+        newton = ca.Function("muscle_newton", [vs, lo, hi, dx, l1, X, A],
                              [v_n, lo_n, hi_n, v_n - vs])
-        v1 = 2 * v0 - X[xs["v_prev"]]
-        lo_k, hi_k = -_BIG * ca.DM.ones(nm), _BIG * ca.DM.ones(nm)
-        dx_k = _BIG * ca.DM.ones(nm)
+        return jac, res, lengths, newton
+
+    def _solve(self, X, A, *, exact: bool, n_del: int, n_mus: int):
+        """Unrolled iterations of one step (module docstring); returns (u, v_CC(n+1)).
+
+        ``X``, ``A``: the carried state and the controls, SX (the iteration functions are
+        inlined into one straight-line expression) or MX (they stay calls).
+        """
+        nm = self.nm
+        xs = self.layout.x_slices()
+        jac, res, lengths, newton = self._iteration_functions
+        u = 2 * X[xs["u"]] - X[xs["u_prev"]]
+        if exact:  # Newton with a fresh Jacobian every iteration
+            for _ in range(n_del):
+                r, j = jac(u, X)
+                u = u - ca.solve(j, r)
+        else:  # one Newton step, then chord steps with its factorised Jacobian
+            r, j = jac(u, X)
+            solve = _lu_solver(j)
+            u = u - solve(r)
+            for _ in range(n_del - 1):
+                u = u - solve(res(u, X))
+        if not nm:
+            return u, X[:0]
+        l1 = lengths(u, X)
+        v1 = 2 * X[xs["v"]] - X[xs["v_prev"]]
+        big = _BIG * ca.DM.ones(nm)
+        lo_k, hi_k, dx_k = -big, big, big
         for _ in range(n_mus):
-            v1, lo_k, hi_k, dx_k = newton(v1, lo_k, hi_k, dx_k, X, A)
+            v1, lo_k, hi_k, dx_k = newton(v1, lo_k, hi_k, dx_k, l1, X, A)
         return u, v1
 
     def _finish_sx(self, X, A, u, dl1, v1):

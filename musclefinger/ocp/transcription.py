@@ -171,6 +171,7 @@ class Transcription:
         self.nw = nv + 3 * nm + nu
         self.q_start = self._start_configuration()
         self._integrators: dict = {}
+        self._mechanics: dict[bool, DiscreteMechanics] = {self.dm.smooth: self.dm}
         self._symbols()
         self.blocks = self._blocks()
         self.ng = sum(b.m * b.count for b in self.blocks)
@@ -445,10 +446,15 @@ class Transcription:
         smooth = self.problem.muscle.smooth if smooth is None else bool(smooth)
         key = (int(k), smooth)
         if key not in self._integrators:
+            # the discrete mechanics do not depend on the step: the NLP's own serves the
+            # integrators with its curves, one more is built for the other curves
+            if smooth not in self._mechanics:
+                self._mechanics[smooth] = DiscreteMechanics(self.sym, self.muscles,
+                                                            smooth=smooth)
             self._integrators[key] = VariationalIntegrator(
                 self.model, self.muscles, self.h / k, smooth=smooth,
                 compile=integrator_compile(self.problem), sym=self.sym,
-                muscle_rule=self.problem.muscle.rule)
+                mechanics=self._mechanics[smooth], muscle_rule=self.problem.muscle.rule)
         return self._integrators[key]
 
     def scales(self) -> Scales:

@@ -8,7 +8,8 @@ the stage functions and the integrator steps (``cold``), the second loads them
 run loads the cached serialised functions. Each record holds the wall time of the whole
 command, its CPU time and the phases the summary reports (build, solve, verification) and IPOPT's
 status and iterations; ``--repeat`` runs the warm command several times and reports the
-median (the machine may be shared).
+median (the machine may be shared). ``calibration_loop_s`` times a fixed pure-Python loop
+before and after the runs, to compare runs made while the machine was faster or slower.
 
     python scripts/bench/bench_main_job.py [--no-compiler] [--repeat 3] [--out FILE]
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import shutil
@@ -35,6 +37,10 @@ def prepare(folder: Path, *, no_compiler: bool = False) -> tuple[list[str], dict
     found (the command itself is called by its absolute path).
     """
     env = dict(os.environ, MUSCLEFINGER_CACHE_DIR=str(folder / "cache"))
+    # Python may write the package's bytecode, as ``pip install .`` does at installation
+    # for the README's user (a development machine's PYTHONDONTWRITEBYTECODE would make
+    # every run of an editable install compile the package's sources again)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     exe = shutil.which("musclefinger", path=str(Path(sys.executable).parent)) or "musclefinger"
     if no_compiler:
         empty = folder / "empty-path"
@@ -63,6 +69,17 @@ def run(cmd: list[str], env: dict[str, str], out: Path) -> dict:
             "verify_s": s["verify_time_s"]}
 
 
+def calibration_s() -> float:
+    """The best of five times of a fixed pure-Python loop [s]: how fast the machine was
+    during the run (a shared or throttled machine makes every wall time longer alike)."""
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        sum(i * i for i in range(1_000_000))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
@@ -71,11 +88,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeat", type=int, default=1,
                     help="warm runs (the median of each number is reported)")
     args = ap.parse_args(argv)
+    speed = [calibration_s()]
     with tempfile.TemporaryDirectory(prefix="bench-main-") as tmp:
         folder = Path(tmp)
         cmd, env = prepare(folder, no_compiler=args.no_compiler)
         cold = run(cmd, env, folder / "grasp")
         warms = [run(cmd, env, folder / "grasp") for _ in range(max(1, args.repeat))]
+    speed.append(calibration_s())
     warm = dict(warms[0])
     for key in ("wall_s", "cpu_s", "build_s", "solve_s", "verify_s"):
         warm[key] = statistics.median(w[key] for w in warms)
@@ -84,7 +103,8 @@ def main(argv: list[str] | None = None) -> dict:
     targets = ({"warm": "<= 15 s without a compiler"} if args.no_compiler else
                {"warm": "<= 5 s", "cold (with compilation)": "<= 60 s"})
     result = {"benchmark": "musclefinger solve grasp", "compiler": not args.no_compiler,
-              "cold": cold, "warm": warm, "targets": targets}
+              "cold": cold, "warm": warm, "targets": targets,
+              "calibration_loop_s": {"before": speed[0], "after": speed[1]}}
     text = json.dumps(result, indent=2)
     print(text)
     if args.out is not None:
