@@ -1,8 +1,10 @@
 """The start-sensitivity benchmark (scripts/bench/bench_sensitivity.py), run small.
 
 Truths: IPOPT is deterministic, so a perturbation of size zero reproduces the
-unperturbed solve's iterations exactly; a perturbation stays within the variable bounds
-and within its relative size of the start; the summary counts what the records say.
+unperturbed solve's iterations exactly, and one of 1e-12 moves the start by about that
+much; a perturbation stays within the variable bounds and within its relative size of the
+start; the target's boundaries (80 iterations, no restoration, success) and the
+summary's counts, on records made up here.
 """
 
 from __future__ import annotations
@@ -30,6 +32,46 @@ def test_perturbation_is_seeded_relative_and_within_bounds(sens):
     assert np.array_equal(sens.perturbed(x0, lb, ub, 0.0, seed=3), x0)
 
 
+def test_bound_violation_and_objective_spread(sens):
+    lb, ub = np.zeros(3), np.ones(3)
+    assert sens.outside_bounds(np.array([0.2, 0.5, 1.0]), lb, ub) == 0.0
+    assert sens.outside_bounds(np.array([-0.25, 0.5, 1.5]), lb, ub) == 0.5
+    assert sens.objective_spread([2.0]) == 0.0
+    assert sens.objective_spread([0.0, 0.0]) == 0.0
+    assert sens.objective_spread([1.0, 1.02, 0.98]) == pytest.approx(0.04 / 1.02)
+    assert sens.objective_spread([0.0, 1e-3]) == 1.0  # a zero optimum is not hidden
+
+
+def _start(its, resto=0, status="Solve_Succeeded"):
+    return {"status": status, "iterations": its, "restoration_iterations": resto}
+
+
+def test_target_boundaries_and_summary_counts(sens):
+    assert sens.within_target(_start(80))
+    assert not sens.within_target(_start(81))
+    assert not sens.within_target(_start(40, resto=1))
+    assert not sens.within_target(_start(40, status="Infeasible_Problem_Detected"))
+
+    def row(*starts):
+        n = [sens.within_target(s) for s in starts]
+        its = [s["iterations"] for s in starts]
+        return {"starts": list(starts), "within_target_unperturbed": n[0],
+                "within_target_all": all(n), "within_target_count": sum(n),
+                "iterations_min": min(its), "iterations_max": max(its),
+                "objective_spread_rel": 0.0}
+
+    rows = [row(_start(50), _start(50), _start(50)),      # every start
+            row(_start(90), _start(60), _start(70)),      # two of three, not unperturbed
+            row(_start(60), _start(95), _start(99)),      # unperturbed only
+            row(_start(70), _start(75), _start(30, 2))]   # two of three
+    s = sens.summary(rows)
+    assert s["problems"] == 4 and s["starts"] == 12
+    assert s["within_target_unperturbed"] == 3
+    assert s["within_target_every_start"] == 1
+    assert s["within_target_median_start"] == 3
+    assert s["iterations_spread_max"] == pytest.approx(75 / 30)
+
+
 def test_zero_perturbation_reproduces_the_solve(sens):
     problem = sens.bench_ocp.grasp(26)
     row = sens.run(problem, seeds=[0], eps=0.0, compile=False)
@@ -38,9 +80,6 @@ def test_zero_perturbation_reproduces_the_solve(sens):
     assert all(s["start_change_max"] == 0.0 for s in row["starts"])
     assert all(s["status"] == "Solve_Succeeded" for s in row["starts"])
     assert row["objective_spread_rel"] == 0.0  # the same solve twice
+    assert row["start_outside_bounds_max"] >= 0.0
     small = sens.run(problem, seeds=[0], eps=1e-12, compile=False)
     assert 0.0 < small["starts"][1]["start_change_max"] <= 1e-10
-    s = sens.summary([row, small])
-    assert s["problems"] == 2 and s["starts"] == 4
-    assert s["within_target_unperturbed"] == sum(sens.within_target(r["starts"][0])
-                                                 for r in (row, small))

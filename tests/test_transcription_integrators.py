@@ -4,21 +4,31 @@ Checked against an independent truth: a :class:`VariationalIntegrator` built on 
 (its own discrete mechanics) runs the same controls to the same trajectory, bit for bit,
 at the problem's step and ten times finer with the published curves. The transcription's
 integrators share the discrete mechanics of the NLP where their curves are the same
-(they do not depend on the step), and build one other for the other curves.
+(they do not depend on the step), and build one other for the other curves. Run with
+and without the finger's passive joint properties (which the shared mechanics must carry),
+in CasADi's virtual machine on both sides (``compile=False``: the same code path with and
+without a C compiler, and nothing written to the cache).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 
 import musclefinger as mf
 from musclefinger.ocp.transcription import Transcription
 
 
-def test_integrators_share_the_mechanics_and_run_as_standalone_ones():
+@pytest.mark.parametrize("passive", [None, "finger"])
+def test_integrators_share_the_mechanics_and_run_as_standalone_ones(passive):
     model = mf.load_model("finger")
     muscles = mf.load_muscles(model, "finger")
+    if passive is not None:
+        muscles = muscles.with_passive(mf.load_passive(model, passive))
     problem = mf.load_problem("grasp").replace(horizon=mf.Horizon(nodes=6, dt_s=1e-3))
+    problem = replace(problem, solver=replace(problem.solver, compile=False))
     tr = Transcription(problem, model, muscles)
     smooth = problem.muscle.smooth
     same, fine = tr.integrator(1), tr.integrator(10, False)

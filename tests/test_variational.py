@@ -257,6 +257,8 @@ def test_fallbacks_settle_the_steps_the_fast_iteration_does_not(finger, finger_m
                                  muscle_iterations=1)
     tr = weak.run(flexors, 0.01)
     assert tr.info["fallback_steps"] > 0
+    # the deep step (the first fallback) settles them: the rootfinder is not needed
+    assert tr.info["rootfinder_steps"] == 0
     assert np.all(tr.residual <= 1e-9)
     assert np.allclose(tr.q, run.q[:101], rtol=0, atol=1e-9)
 

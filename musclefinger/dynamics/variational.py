@@ -443,10 +443,11 @@ class VariationalIntegrator:
 
         Exact Newton Jacobian for the DEL equation at every one of 10 iterations, and 40
         safeguarded Newton iterations per muscle: an MX function whose iterations call
-        :attr:`_iteration_functions` (the fast step's pieces), built in about 20 ms. Inlined
-        into one SX expression and merged, as the fast step is, it took 2-3 s to build, a
-        cost every first run without a compiler paid for the one to three steps of a run
-        that need it; evaluated, it takes about 1 ms either way.
+        :attr:`_iteration_functions` (the fast step's pieces), built in tens of
+        milliseconds. Inlined into one SX expression and merged, as the fast step is, it
+        took 2-3 s to build (it is never compiled), a cost every run with an empty cache
+        paid for the one to three steps of a run that need it; evaluated, it takes about
+        1 ms either way.
         """
         def build() -> ca.Function:
             # MX calling the iteration functions: a fallback for a few steps of a run, so
@@ -511,7 +512,8 @@ class VariationalIntegrator:
             for k, m in enumerate(self.muscles.muscles)]) if self.nm else ca.SX.zeros(0)
 
     @cached_property
-    def _iteration_functions(self) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    def _iteration_functions(self) -> tuple[ca.Function, ca.Function,
+                                            ca.Function | None, ca.Function | None]:
         """The pieces of a step's iterations, each a function of its own inputs.
 
         ``del_newton(u, X) -> (r, dr/du)`` and ``del_residual(u, X) -> r`` (the DEL
@@ -519,7 +521,8 @@ class VariationalIntegrator:
         at q(n+1)), and ``muscle_newton(v, lo, hi, dx, l1, X, A)``, one safeguarded Newton
         step of every muscle's force balance (13) at the MTC lengths ``l1``. A step calls
         them: in SX they are inlined (:meth:`_solve` with SX symbols, the fast step); in
-        MX they stay calls (the deep fallback, cheap to build).
+        MX they stay calls (the deep fallback, cheap to build). Without muscles the last
+        two are None.
         """
         dm, h, nm = self.dm, self.h, self.nm
         xs = self.layout.x_slices()

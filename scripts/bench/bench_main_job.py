@@ -39,7 +39,9 @@ def prepare(folder: Path, *, no_compiler: bool = False) -> tuple[list[str], dict
     env = dict(os.environ, MUSCLEFINGER_CACHE_DIR=str(folder / "cache"))
     # Python may write the package's bytecode, as ``pip install .`` does at installation
     # for the README's user (a development machine's PYTHONDONTWRITEBYTECODE would make
-    # every run of an editable install compile the package's sources again)
+    # every run of an editable install compile the package's sources again); "cold" is
+    # the functions' cache, not the bytecode, which an earlier run or the installation
+    # may have written
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     exe = shutil.which("musclefinger", path=str(Path(sys.executable).parent)) or "musclefinger"
     if no_compiler:

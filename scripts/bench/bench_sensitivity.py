@@ -10,21 +10,25 @@ robust it is.
 
 Per problem of the battery (``scripts/bench/bench_ocp.py``; by default those with at
 most 101 nodes), the NLP is built and its start point made from the problem's guess as
-a solve makes it; IPOPT then solves from that start and from ``--seeds`` seeded
-perturbations of it, ``x0 (1 + eps z)`` with ``z`` standard normal per entry (``--eps``,
-1e-12 by default), clipped to the variable bounds: relative, as round-off is (an entry
-that is zero stays zero, so an all-zero interpolated guess is not perturbed at all).
-Only IPOPT runs (no verification).
-Per problem the record holds every start's status, iterations, restoration
-iterations and objective, the iterations' minimum, median and maximum, and the relative
-spread of the objectives of the successful solves (starts that differ by round-off can
-end in different local optima); the summary counts the problems
-within the target (``Solve_Succeeded`` in at most 80 iterations without restoration)
-from the unperturbed start, from every start, and at the median.
+a solve makes it, then clipped to the variable bounds (IPOPT would project it there
+too; a guess may leave them, e.g. CC velocities past a ``max_shortening`` bound, and
+``start_outside_bounds_max`` records by how much). IPOPT then solves from that start and
+from ``--seeds`` seeded perturbations of it, ``x0 (1 + eps z)`` with ``z`` standard
+normal per entry (``--eps``, 1e-12 by default), clipped to the bounds: relative, as
+round-off is (an entry that is zero stays zero, so an all-zero interpolated guess is not
+perturbed at all). Only IPOPT runs (no verification).
+
+Per problem the record holds every start's status, iterations, restoration iterations
+and objective; the iterations' minimum, median and maximum (failed starts included);
+and the spread of the successful solves' objectives (their range over the largest
+magnitude: starts that differ by round-off can end in different local optima). The
+summary counts the problems within the target (``Solve_Succeeded`` in at most 80
+iterations without restoration) from the unperturbed start, from every start, and from
+at least half of the starts.
 
     python scripts/bench/bench_sensitivity.py [--seeds 4] [--eps 1e-12] [--max-nodes 101]
         [--only grid_00 grid_01] [--passive finger --solver objective_scaling=guess
-        objective_scaling_target=3] [--out docs/bench/sensitivity.json]
+        objective_scaling_target=3] [--ipopt mu_init=1e-5] [--out docs/bench/sensitivity.json]
 """
 
 from __future__ import annotations
@@ -74,9 +78,24 @@ def prepare(problem, compile: bool | str = "auto"):
     return oc, np.asarray(x0, dtype=float).ravel(), par, lbx, ubx
 
 
+def outside_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> float:
+    """The largest distance of an entry of ``x`` outside [lbx, ubx] (0 inside)."""
+    return float(np.max(np.maximum(lbx - x, x - ubx), initial=0.0))
+
+
+def objective_spread(objectives: list[float]) -> float:
+    """Range of the objectives over their largest magnitude (0 for fewer than two, or all
+    zero)."""
+    if len(objectives) < 2:
+        return 0.0
+    scale = max(abs(v) for v in objectives)
+    return (max(objectives) - min(objectives)) / scale if scale > 0 else 0.0
+
+
 def run(problem, seeds: list[int], eps: float, compile: bool | str = "auto") -> dict:
     """Solve one problem from its start and from each seed's perturbation; the record."""
-    oc, x0, par, lbx, ubx = prepare(problem, compile)
+    oc, raw, par, lbx, ubx = prepare(problem, compile)
+    x0 = np.clip(raw, lbx, ubx)
     starts = []
     for seed in [None, *seeds]:
         x = x0 if seed is None else perturbed(x0, lbx, ubx, eps, seed)
@@ -88,20 +107,21 @@ def run(problem, seeds: list[int], eps: float, compile: bool | str = "auto") -> 
                        "solve_s": rep.solve_time_s})
     its = [s["iterations"] for s in starts]
     ok = [s["objective"] for s in starts if s["status"] == "Solve_Succeeded"]
-    return {"problem": problem.name, "nodes": problem.horizon.nodes, "starts": starts,
+    return {"problem": problem.name, "nodes": problem.horizon.nodes,
+            "start_outside_bounds_max": outside_bounds(raw, lbx, ubx), "starts": starts,
             "iterations_min": min(its), "iterations_median": statistics.median(its),
             "iterations_max": max(its),
             # different local optima from starts that differ by round-off
-            "objective_spread_rel": ((max(ok) - min(ok)) / abs(min(ok))
-                                     if len(ok) > 1 and min(ok) != 0 else 0.0),
+            "objective_spread_rel": objective_spread(ok),
             "within_target_unperturbed": within_target(starts[0]),
             "within_target_all": all(within_target(s) for s in starts),
             "within_target_count": sum(within_target(s) for s in starts)}
 
 
 def summary(rows: list[dict]) -> dict:
-    """Problems within the target: from the unperturbed start, from every start, and in
-    at least half of the starts (the median start)."""
+    """Problems within the target: from the unperturbed start, from every start, and from
+    at least half of the starts; the largest ratio of a problem's most to fewest
+    iterations (failed starts included), and the largest objective spread."""
     return {"problems": len(rows),
             "starts": sum(len(r["starts"]) for r in rows),
             "within_target_unperturbed": sum(r["within_target_unperturbed"] for r in rows),
@@ -124,16 +144,22 @@ def main(argv: list[str] | None = None) -> dict:
                     help="passive joint properties for the finger's problems, e.g. finger")
     ap.add_argument("--solver", nargs="*", default=[], metavar="KEY=VALUE",
                     help="SolverOptions fields over the problems' own")
+    ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="IPOPT options over the problems' own, to compare settings")
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
-    fields = {}
-    for item in args.solver:
-        key, _, value = item.partition("=")
-        try:
-            fields[key] = float(value)
-        except ValueError:
-            fields[key] = value
+    def parse(items: list[str]) -> dict:
+        out: dict = {}
+        for item in items:
+            key, _, value = item.partition("=")
+            try:
+                out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
+            except ValueError:
+                out[key] = value
+        return out
+
+    fields, ipopt = parse(args.solver), parse(args.ipopt)
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = [p for p in bench_ocp.battery("full", passive=args.passive)
                 if p.horizon.nodes <= args.max_nodes
@@ -143,6 +169,8 @@ def main(argv: list[str] | None = None) -> dict:
     for p in problems:
         if fields:
             p = replace(p, solver=replace(p.solver, **fields))
+        if ipopt:
+            p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **ipopt}))
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
@@ -151,7 +179,7 @@ def main(argv: list[str] | None = None) -> dict:
                           "status": sorted({s["status"] for s in row["starts"]})}), flush=True)
     out = {"benchmark": "dmocc_start_sensitivity", "machine": platform.machine(),
            "python": platform.python_version(), "eps": args.eps, "seeds": seeds,
-           "passive": args.passive, "solver_overrides": fields,
+           "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
