@@ -262,6 +262,18 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
     }
 
 
+def parse_options(items: list[str]) -> dict:
+    """``KEY=VALUE`` items as a dict (integers and floats as numbers, the rest as text)."""
+    out: dict = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        try:
+            out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--battery", choices=("full", "quick", "large"), default="full")
@@ -278,18 +290,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
     args = ap.parse_args(argv)
-
-    def parse(items):
-        out = {}
-        for item in items:
-            key, _, value = item.partition("=")
-            try:
-                out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
-            except ValueError:
-                out[key] = value
-        return out
-
-    overrides, solver_fields = parse(args.ipopt), parse(args.solver)
+    overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = battery(args.battery, passive=args.passive)
     if args.only:

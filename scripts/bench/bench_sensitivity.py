@@ -149,17 +149,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
-    def parse(items: list[str]) -> dict:
-        out: dict = {}
-        for item in items:
-            key, _, value = item.partition("=")
-            try:
-                out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
-            except ValueError:
-                out[key] = value
-        return out
-
-    fields, ipopt = parse(args.solver), parse(args.ipopt)
+    fields = bench_ocp.parse_options(args.solver)
+    ipopt = bench_ocp.parse_options(args.ipopt)
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = [p for p in bench_ocp.battery("full", passive=args.passive)
                 if p.horizon.nodes <= args.max_nodes
