@@ -55,7 +55,8 @@ def test_target_boundaries_and_summary_counts(sens):
     def row(*starts):
         n = [sens.within_target(s) for s in starts]
         its = [s["iterations"] for s in starts]
-        return {"starts": list(starts), "within_target_unperturbed": n[0],
+        return {"problem": "made_up", "starts": list(starts),
+                "within_target_unperturbed": n[0],
                 "within_target_all": all(n), "within_target_count": sum(n),
                 "iterations_min": min(its), "iterations_max": max(its),
                 "objective_spread_rel": 0.0}
@@ -70,6 +71,17 @@ def test_target_boundaries_and_summary_counts(sens):
     assert s["within_target_every_start"] == 1
     assert s["within_target_median_start"] == 3
     assert s["iterations_spread_max"] == pytest.approx(75 / 30)
+
+
+def test_grid_neighbour_ratio(sens):
+    rows = [{"problem": name, "iterations_median": m} for name, m in
+            (("grid_00", 50), ("grid_01", 60), ("grid_10", 110), ("grid_11", 55),
+             ("grid_22", 500), ("grasp_N26", 900))]
+    worst = sens.grid_neighbour_ratio(rows)
+    # grid_22 has no neighbour here, grasp_N26 is not a grid target
+    assert worst["pair"] == ["grid_00", "grid_10"]
+    assert worst["ratio"] == pytest.approx(110 / 50)
+    assert sens.grid_neighbour_ratio(rows[:1]) == {}
 
 
 def test_zero_perturbation_reproduces_the_solve(sens):

@@ -24,7 +24,8 @@ and the spread of the successful solves' objectives (their range over the larges
 magnitude: starts that differ by round-off can end in different local optima). The
 summary counts the problems within the target (``Solve_Succeeded`` in at most 80
 iterations without restoration) from the unperturbed start, from every start, and from
-at least half of the starts.
+at least half of the starts, and gives the largest ratio of the median counts of two
+neighbouring grid targets (the issue's "neighbours within 2x", on medians).
 
     python scripts/bench/bench_sensitivity.py [--seeds 4] [--eps 1e-12] [--max-nodes 101]
         [--only grid_00 grid_01] [--passive finger --solver objective_scaling=guess
@@ -118,6 +119,24 @@ def run(problem, seeds: list[int], eps: float, compile: bool | str = "auto") -> 
             "within_target_count": sum(within_target(s) for s in starts)}
 
 
+def grid_neighbour_ratio(rows: list[dict]) -> dict:
+    """The largest ratio of the median iteration counts of two neighbouring targets of the
+    battery's 5 x 5 grid (``grid_ij``, neighbours differing by one in i or j), and the
+    pair; empty without two neighbours among ``rows``."""
+    med = {r["problem"]: r["iterations_median"] for r in rows
+           if r["problem"].startswith("grid_")}
+    worst: dict = {}
+    for name, its in med.items():
+        i, j = int(name[5]), int(name[6])
+        for other in (f"grid_{i + 1}{j}", f"grid_{i}{j + 1}"):
+            if other in med:
+                ratio = max(its, med[other]) / max(min(its, med[other]), 1)
+                if ratio > worst.get("ratio", 0.0):
+                    worst = {"ratio": ratio, "pair": [name, other],
+                             "medians": [its, med[other]]}
+    return worst
+
+
 def summary(rows: list[dict]) -> dict:
     """Problems within the target: from the unperturbed start, from every start, and from
     at least half of the starts; the largest ratio of a problem's most to fewest
@@ -131,7 +150,8 @@ def summary(rows: list[dict]) -> dict:
             "iterations_spread_max": max((r["iterations_max"] / max(r["iterations_min"], 1)
                                           for r in rows), default=1.0),
             "objective_spread_rel_max": max((r["objective_spread_rel"] for r in rows),
-                                            default=0.0)}
+                                            default=0.0),
+            "grid_neighbour_ratio_max": grid_neighbour_ratio(rows)}
 
 
 def main(argv: list[str] | None = None) -> dict:
