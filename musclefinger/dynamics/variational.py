@@ -450,9 +450,6 @@ class VariationalIntegrator:
         1 ms either way.
         """
         def build() -> ca.Function:
-            # MX calling the iteration functions: a fallback for a few steps of a run, so
-            # built in milliseconds rather than inlined and merged (seconds), as the fast
-            # step is
             lay = self.layout
             xs = lay.x_slices()
             Xm, Am = ca.MX.sym("X", lay.nx), ca.MX.sym("A", lay.na)
