@@ -362,11 +362,13 @@ def test_rest_to_rest_final_momentum_zero(rest_case, default_case):
 # --------------------------------------------------------------------------------------
 # derivatives handed to IPOPT
 # --------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def nlp_parts(finger, muscles):
-    # every kind of constraint present: rest at both ends, joint bounds, target, rate limit
+@pytest.fixture(scope="module", params=[False, True], ids=["positions", "momenta"])
+def nlp_parts(finger, muscles, request):
+    # every kind of constraint present: rest at both ends, joint bounds, target, rate limit;
+    # the skeleton's constraints as eq. (8) or as the two Legendre transforms per step
     problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
-                           joint_bounds="model", print_level=0, compile=False)
+                           joint_bounds="model", print_level=0, compile=False,
+                           momenta=request.param)
     oc = DMOCC(finger, muscles, problem)
     x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(20240611)
@@ -379,8 +381,13 @@ def nlp_parts(finger, muscles):
 def test_every_constraint_family_present(nlp_parts):
     oc = nlp_parts[0]
     names = [b.name for b in oc.tr.blocks]
-    assert names == ["start_momentum", "del", "trapezoid", "force_balance", "activation_rate",
-                     "final_rest", "target_0_fingertip", "joint_bounds"]
+    if oc.tr.momenta:  # the start and final rest are bounds on p_0 and p_N
+        assert names == ["legendre", "momentum_balance", "trapezoid", "force_balance",
+                         "activation_rate", "target_0_fingertip", "joint_bounds"]
+    else:
+        assert names == ["start_momentum", "del", "trapezoid", "force_balance",
+                         "activation_rate", "final_rest", "target_0_fingertip",
+                         "joint_bounds"]
     assert oc.nlp.ng == sum(b.m * b.count for b in oc.tr.blocks)
 
 
@@ -465,8 +472,10 @@ def test_hessian_matches_finite_differences(nlp_parts):
                                atol=1e-12 * scale)
 
 
-@pytest.mark.parametrize("rule, passive", [("backward_euler", False), ("trapezoid", True)])
-def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive):
+@pytest.mark.parametrize("rule, passive, momenta", [("backward_euler", False, False),
+                                                    ("trapezoid", True, False),
+                                                    ("backward_euler", True, True)])
+def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, momenta):
     """The terms a family's second derivatives are taken of (``Block.parts``: the DEL's
     slot derivatives of one step in the increment form and the muscles' generalised force
     at its node, the CC rule's node terms) add up to its rows, and the Hessian assembled
@@ -478,14 +487,15 @@ def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive):
         assert muscles.passive.damped
     problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
                            joint_bounds="model", muscle_rule=rule, print_level=0,
-                           compile=False)
+                           compile=False, momenta=momenta)
     oc = DMOCC(finger, muscles, problem)
     x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(314)
     nw, nq = oc.tr.nw, oc.tr.nq
     refs = par[:-1].reshape(-1, nq)
     with_parts = [b for b in oc.tr.blocks if b.parts]
-    assert [b.name for b in with_parts] == ["del", "trapezoid"]
+    assert [b.name for b in with_parts] == (["legendre", "momentum_balance", "trapezoid"]
+                                            if momenta else ["del", "trapezoid"])
     for b in with_parts:
         for _ in range(3):
             w = [x0[k * nw:(k + 1) * nw] + 1e-2 * rng.standard_normal(nw)

@@ -32,6 +32,7 @@ from musclefinger.ocp.problem import (
     SolverOptions,
     Start,
     TorqueActuator,
+    TranscriptionOptions,
     check_against_model,
 )
 from musclefinger.ocp.problem_file import (
@@ -175,6 +176,7 @@ def _everything() -> Problem:
         objective={"forces": 0.5, "activations": 1e-2, "torques": 0.0},
         muscle=MuscleOptions(smooth=False, rate_limit=False, rule="trapezoid",
                              max_shortening=1.25),
+        transcription=TranscriptionOptions(momenta=True),
         guess=Guess("previous/solution.npz", {"M1": 0.5}, (0.1, 0.2, 0.3, 0.4)),
         solver=SolverOptions(max_iter=7, tol=3e-7, print_level=5, hessian="hybrid",
                              hybrid_tol=2e-2, compile=False, solver="ipopt",
@@ -233,6 +235,7 @@ def test_defaults_of_optional_tables():
     p = loads_problem(text, source="some/where/mine.toml")
     assert p.name == "mine" and p.source == "some/where/mine.toml"
     assert p.muscle == MuscleOptions()
+    assert p.transcription == TranscriptionOptions() and not p.transcription.momenta
 
 
 # --------------------------------------------------------------------------------------
@@ -432,6 +435,10 @@ BAD = [
                  ["muscle.max_shortening", "0.9", ">= 1"], id="max-shortening-below-one"),
     pytest.param(sub("[solver]\n", '[muscle]\nmax_shortening = "fast"\n\n[solver]\n'),
                  ["muscle.max_shortening", "fast"], id="max-shortening-string"),
+    pytest.param(add('[transcription]\nmomenta = "yes"'), ["transcription.momenta", "'yes'"],
+                 id="momenta-string"),
+    pytest.param(add("[transcription]\nmomentum = true"),
+                 ["transcription.momentum", "did you mean 'momenta'"], id="momenta-misspelt"),
     pytest.param(sub('muscles = "finger"\n', "").replace(ACT + "\n", ""),
                  ["no actuators", "muscles/torques"], id="no-actuators"),
     # the text itself

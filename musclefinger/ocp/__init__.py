@@ -38,6 +38,7 @@ from .problem import (
     SolverOptions,
     Start,
     TorqueActuator,
+    TranscriptionOptions,
 )
 from .problem_file import bundled_problems, dump_problem, load_problem, loads_problem
 from .run import run_grasp, run_problem, write_solution
@@ -51,6 +52,7 @@ __all__ = [
     "get_objective", "objective_names", "register_objective", "weighted",
     "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",
     "JointBounds", "MuscleOptions", "Problem", "SolverOptions", "Start", "TorqueActuator",
+    "TranscriptionOptions",
     "bundled_problems", "dump_problem", "load_problem", "loads_problem", "run_grasp",
     "run_problem", "write_solution", "SolveReport", "Spiral", "fit_spiral",
     "spiral_through_endpoints", "Verification",

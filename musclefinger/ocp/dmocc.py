@@ -39,6 +39,7 @@ from .problem import (
     MuscleOptions,
     Problem,
     SolverOptions,
+    TranscriptionOptions,
 )
 from .solver import SolveReport, solve_nlp
 from .spiral import fit_spiral, spiral_through_endpoints
@@ -98,6 +99,8 @@ class GraspProblem:
         the paper's finger without them) or e.g. ``"finger"`` (``finger_passive.toml``).
     max_shortening:
         :attr:`~.problem.MuscleOptions.max_shortening` (None: CC velocities unbounded).
+    momenta:
+        The discrete momenta as variables (:class:`~.problem.TranscriptionOptions`).
     max_iter, tol, print_level, hessian, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
     objective_scaling, objective_scaling_target:
@@ -124,6 +127,7 @@ class GraspProblem:
     guess_activation: tuple[float, ...] | None = PAPER_GUESS_ACTIVATION
     passive: str | None = None
     max_shortening: float | None = None
+    momenta: bool = False
     max_iter: int = 1000
     tol: float = 1e-9
     print_level: int = 0
@@ -182,6 +186,7 @@ class GraspProblem:
             horizon=Horizon(self.nodes, self.dt_s), terms=tuple(terms), objective=weights,
             muscle=MuscleOptions(smooth=self.smooth, rate_limit=self.activation_rate_limit,
                                  rule=self.muscle_rule, max_shortening=self.max_shortening),
+            transcription=TranscriptionOptions(momenta=self.momenta),
             guess=Guess(kind=str(self.guess), activation=self.guess_activation),
             solver=SolverOptions(max_iter=self.max_iter, tol=self.tol,
                                  print_level=self.print_level, hessian=self.hessian,
@@ -267,6 +272,7 @@ class Solution:
             "nodes": p.horizon.nodes,
             "dt": p.horizon.dt_s, "horizon_s": p.horizon.duration_s,
             "rest_to_rest": p.final_rest, "smooth_curves": p.muscle.smooth,
+            "momenta_variables": p.transcription.momenta,
             "actuated_dofs": list(self.actuated_dofs),
         }
         if p.locked:

@@ -29,7 +29,8 @@ from ..errors import OCPError, closest
 
 __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
-    "JointBounds", "FramePathBounds", "MuscleOptions", "Guess", "SolverOptions", "Problem",
+    "JointBounds", "FramePathBounds", "MuscleOptions", "TranscriptionOptions", "Guess",
+    "SolverOptions", "Problem",
     "Term", "check_against_model", "IPOPT_OPTION_TYPES",
 ]
 
@@ -445,6 +446,41 @@ class MuscleOptions:
 
 
 @dataclass(frozen=True)
+class TranscriptionOptions:
+    """How the skeleton's discrete mechanics are written as NLP constraints.
+
+    Attributes
+    ----------
+    momenta:
+        ``False`` (the default): the configurations alone are the skeleton's variables and
+        the forced discrete Euler-Lagrange equations (eq. 8) are the constraints, one
+        three-node stencil per interior node, with the start's and the final rest's
+        discrete Legendre transforms as rows. ``True``: the discrete momentum ``p_n`` of
+        every node is a variable too, and the constraints are the two discrete Legendre
+        transforms of every step, ``p_n = -D1 L_d(q_n, q_{n+1}) - h/2 (Q_n + tau_n)`` and
+        ``p_{n+1} = D2 L_d(q_n, q_{n+1}) + h/2 (Q_{n+1} + tau_{n+1})`` (eq. 8 is their
+        difference at each node, so the solutions are the same); the start momentum and
+        final rest become bounds on ``p_0`` and ``p_N``. (In the NLP the second transform
+        is written as the momentum balance, its difference with the first, see
+        :mod:`.transcription`.) The rows are then first differences: the constraint
+        Jacobian's condition number grows as N rather than N^2 (3.7 against 15.3 times
+        from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
+        N = 1001 IPOPT + MUMPS takes 0.37 s per iteration instead of 4.0 s (191 iterations
+        instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
+        It costs nv more variables and rows per node (per iteration 25 ms in both forms at
+        101 nodes, 140 against 79 ms at 501 in the batteries' runs, both beside other
+        jobs), and iteration counts move as any change of the NLP moves them
+        (``docs/bench/ocp_momenta.json``): the default stays the positions-only form,
+        whose results the package's benchmarks and the paper's experiments quote.
+    """
+
+    momenta: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "momenta", _bool(self.momenta, "momenta", "transcription"))
+
+
+@dataclass(frozen=True)
 class Guess:
     """The initial guess of the NLP.
 
@@ -654,8 +690,9 @@ class Problem:
         ``{"forces": 1.0, "activations": 0.01}``. Each term's integral is divided by its
         nominal scale (``Objective.scale``) and by the duration, so the weights are
         dimensionless and the scaled objective is of order one.
-    muscle, guess, solver:
-        Muscle discretisation, initial guess, solver settings.
+    muscle, transcription, guess, solver:
+        Muscle discretisation, the skeleton's constraints (:class:`TranscriptionOptions`),
+        initial guess, solver settings.
     name:
         A label for results.
     source:
@@ -678,6 +715,7 @@ class Problem:
     terms: tuple[Term, ...] = ()
     objective: Mapping[str, float] = field(default_factory=lambda: {"forces": 1.0})
     muscle: MuscleOptions = field(default_factory=MuscleOptions)
+    transcription: TranscriptionOptions = field(default_factory=TranscriptionOptions)
     guess: Guess = field(default_factory=Guess)
     solver: SolverOptions = field(default_factory=SolverOptions)
     name: str = "problem"
@@ -701,7 +739,8 @@ class Problem:
                                field="passive", value=self.passive,
                                valid="a muscle set (muscles = ...) or no passive entry")
         for name, typ in (("horizon", Horizon), ("start", Start), ("muscle", MuscleOptions),
-                          ("guess", Guess), ("solver", SolverOptions)):
+                          ("transcription", TranscriptionOptions), ("guess", Guess),
+                          ("solver", SolverOptions)):
             if not isinstance(getattr(self, name), typ):
                 raise OCPError(f"must be a {typ.__name__}", field=name,
                                value=type(getattr(self, name)).__name__, valid=typ.__name__)

@@ -65,6 +65,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     rule = "backward_euler"              # or "trapezoid"
     max_shortening = 1.5                 # v_CC >= 1.5 v_max (no entry: no bound)
 
+    [transcription]
+    momenta = false                      # discrete momenta as variables (true) or not
+
     [guess]
     kind = "forward"                     # "interpolate", "auto" or a solution.npz
     activation = { MFDP = 1.0 }          # a list in the set's order, or muscle -> A
@@ -124,6 +127,7 @@ from .problem import (
     SolverOptions,
     Start,
     TorqueActuator,
+    TranscriptionOptions,
     check_against_model,
 )
 
@@ -153,6 +157,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "path": ("frame", "components", "lower_m", "upper_m"),
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening"),
+    "transcription": ("momenta",),
     "guess": ("kind", "activation", "torque"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
                "objective_scaling_target", "compile", "solver", "ipopt"),
@@ -473,6 +478,8 @@ class _Reader:
                                  f"did you mean {guess!r}?" if guess else None)
         with self.at("muscle", "muscle"):
             muscle = MuscleOptions(**tables.get("muscle", {}))
+        with self.at("transcription", "transcription"):
+            transcription = TranscriptionOptions(**tables.get("transcription", {}))
         guess = self.guess(tables.get("guess", {}), muscles)
         with self.at("solver", "solver"):
             solver = SolverOptions(**tables.get("solver", {}))
@@ -490,7 +497,7 @@ class _Reader:
                 model=model["name"], muscles=muscles, passive=passive,
                 torques=tuple(torques), horizon=horizon,
                 start=start, terms=tuple(terms), objective=objective, muscle=muscle,
-                guess=guess, solver=solver, name=name,
+                transcription=transcription, guess=guess, solver=solver, name=name,
                 source=None if self.path is None else str(self.path), locked=locked)
         except MuscleFingerError as exc:
             raise self.error(exc.message, rename.get(exc.field, exc.field), exc.value,
@@ -744,6 +751,8 @@ def dump_problem(problem: Problem) -> str:
     if m.max_shortening is not None:
         mus.append(("max_shortening", m.max_shortening, "v_CC >= max_shortening v_max"))
     _section(lines, "[muscle]", "muscle discretisation", mus)
+    _section(lines, "[transcription]", "the skeleton's constraints",
+             [("momenta", p.transcription.momenta, "discrete momenta as variables")])
     g = p.guess
     guess = [("kind", g.kind, "")]
     if g.activation is not None:

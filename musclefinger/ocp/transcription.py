@@ -13,7 +13,9 @@ Decision variables, node by node (``w_n``, each scaled to order one):
   ``dl_CC = l_MTC(q) - dl_SEC - l_m``; with the SEC elongation as the variable the muscle
   force depends on that variable alone), the CC velocity ``v_CC / |v_max|`` and the
   activation ``A in [A0, 1]``;
-* per actuated degree of freedom: the torque over its larger bound.
+* per actuated degree of freedom: the torque over its larger bound;
+* with ``TranscriptionOptions(momenta=True)``: the discrete momentum ``p_n / P`` (nv), P
+  the momentum scale (:meth:`Transcription._momentum_scale`).
 
 The references ``r_n`` and the step h are parameters of the NLP, not constants, so one
 built NLP serves every guess, warm start and step.
@@ -30,6 +32,18 @@ Constraints (stage functions of one to three consecutive nodes, mapped over the 
   than eq. (14) allows (optional);
 * the terms of the problem: frame targets at the final node, final rest ``p+_N = 0``, a
   final configuration, joint bounds and frame path bounds at every node after the first.
+
+With the momenta as variables the start, eq. (8) and the final rest are written as first
+differences instead: on every step the left discrete Legendre transform
+``p_n = -D1 L_d(q_n, q_{n+1}) - h/2 (Q_n + tau_n)`` (rows scaled by P) and the momentum
+balance ``p_{n+1} - p_n = D1 L_d + D2 L_d + h/2 (Q_n + tau_n + Q_{n+1} + tau_{n+1})``
+(scaled by ``h tau_scale``), whose difference at each interior node is eq. (8); the start
+momentum and final rest are bounds on ``p_0`` and ``p_N``. ``D1 L_d + D2 L_d`` has no
+``1/h`` term (the kinetic parts ``-M v`` and ``+M v`` cancel), so neither family mixes the
+large kinematic entries (``M / (h P)``) with the small forces; the constraint Jacobian's
+condition number then grows as N instead of N^2 (``tests/test_momenta.py``). Written as
+the two Legendre transforms of each step, both with the kinetic term, it would grow as N^2
+again.
 
 Scaling: the DEL rows by ``h tau_scale`` (:func:`ocp_force_scale`), the muscle rows
 by F_im and |v_max|, frame positions by a length of the model (1 % of the frame's reach,
@@ -165,10 +179,14 @@ class Transcription:
         self.pcsa = np.array([p.pcsa_m2 for p in hills])
         self.tau_s = np.array([p.tau_s for p in hills])
         nv, nu = self.nv, self.nu
+        self.momenta = problem.transcription.momenta
+        npv = nv if self.momenta else 0
+        base = nv + 3 * nm + nu
         self.layout = {"d": slice(0, nv), "sec": slice(nv, nv + nm),
                        "vcc": slice(nv + nm, nv + 2 * nm), "act": slice(nv + 2 * nm, nv + 3 * nm),
-                       "tau": slice(nv + 3 * nm, nv + 3 * nm + nu)}
-        self.nw = nv + 3 * nm + nu
+                       "tau": slice(nv + 3 * nm, base), "p": slice(base, base + npv)}
+        self.nw = base + npv
+        self.momentum_scale = self._momentum_scale()
         self.q_start = self._start_configuration()
         self._integrators: dict = {}
         self._mechanics: dict[bool, DiscreteMechanics] = {self.dm.smooth: self.dm}
@@ -197,6 +215,21 @@ class Transcription:
         sel = np.zeros((self.nv, self.nu))
         sel[self.actuated_dofs, np.arange(self.nu)] = 1.0
         self.selection = sel
+
+    def _momentum_scale(self) -> float:
+        """Scale of the discrete momentum variables [N m s]: ``sqrt(I tau_scale)``.
+
+        ``I`` is the largest eigenvalue of the mass matrix at the start and ``tau_scale``
+        the generalised-force scale (:func:`ocp_force_scale`): the momentum of the model
+        turning through one radian in its own time ``sqrt(I / tau_scale)``. Independent of
+        the step, so that one built NLP serves every step.
+        """
+        mdl = self.model.pin
+        mass = pin.crba(mdl, mdl.createData(), self._start_configuration())
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        inertia = float(np.max(np.linalg.eigvalsh(mass))) if mass.size else 0.0
+        scale = math.sqrt(max(inertia, 0.0) * self.tau_scale)
+        return scale if scale > 0 and math.isfinite(scale) else 1.0
 
     def _start_configuration(self) -> np.ndarray:
         st = self.problem.start
@@ -251,6 +284,7 @@ class Transcription:
         else:
             out.update(dl_sec=ca.SX.zeros(0), force=ca.SX.zeros(0), l_mtc=ca.SX.zeros(0),
                        dl_cc=ca.SX.zeros(0), vcc=ca.SX.zeros(0), Q=ca.SX.zeros(self.nv))
+        out["p"] = self.momentum_scale * w[lay["p"]]
         if self.nu:
             out["Q"] = out["Q"] + ca.mtimes(ca.DM(self.selection), out["tau"])
         return out
@@ -284,17 +318,37 @@ class Transcription:
             mass = np.triu(mass) + np.triu(mass, 1).T
             p_start = mass @ np.asarray(p.start.velocity)
         self.p_start = p_start
-        p0 = -dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"]
-        add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
-            p_start / (self.h * self.tau_scale))
-        r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
-        # its derivatives from three terms: the slot derivatives of one step (in
-        # the parts' local nodes 0, 1), D2 L_d of the step into the node and D1 L_d of the
-        # step out of it, summed by the assembly with the other stages' over each step,
-        # and the muscles' generalised force at the node (with the other node terms)
         d1_step, d2_step = self._slot_derivatives(a["q"], b["q"])
-        add("del", 3, r8 / ps, N - 1, 0, 0.0, 0.0, over_horizon=True,
-            parts=((0, 2, d2_step / ps), (1, 2, d1_step / ps), (1, 1, h * a["Q"] / ps)))
+        if self.momenta:
+            # per step, its left discrete Legendre transform p_n = p-_n (the kinematic
+            # rows, by the momentum scale) and the momentum balance p_{n+1} - p_n =
+            # D1 L_d + D2 L_d + h/2 (Q_n + Q_{n+1}) (the right transform minus the left,
+            # by h tau_scale as the DEL rows): with p_{n+1} = p+_{n+1} so implied, eq. 8
+            # holds at every interior node. D1 L_d + D2 L_d has no 1/h term, so neither
+            # family mixes a large kinematic term with the small forces (module docstring);
+            # the start and final rest are bounds on p_0 and p_N
+            pm = self.momentum_scale
+            leg = (a["p"] + dm.d1(a["q"], b["q"], h) + 0.5 * h * a["Q"]) / pm
+            add("legendre", 2, leg, N, 0, 0.0, 0.0, over_horizon=True,
+                parts=((0, 2, (a["p"] + d1_step) / pm), (0, 1, 0.5 * h * a["Q"] / pm)))
+            bal = (b["p"] - a["p"] - dm.d1(a["q"], b["q"], h) - dm.d2(a["q"], b["q"], h)
+                   - 0.5 * h * (a["Q"] + b["Q"])) / ps
+            add("momentum_balance", 2, bal, N, 0, 0.0, 0.0, over_horizon=True,
+                parts=((0, 2, (b["p"] - a["p"] - d1_step - d2_step) / ps),
+                       (0, 1, -0.5 * h * a["Q"] / ps), (1, 1, -0.5 * h * a["Q"] / ps)))
+        else:
+            p0 = -dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"]
+            add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
+                p_start / (self.h * self.tau_scale))
+            r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
+            # its derivatives from three terms: the slot derivatives of one step (in
+            # the parts' local nodes 0, 1), D2 L_d of the step into the node and D1 L_d of
+            # the step out of it, summed by the assembly with the other stages' over each
+            # step, and the muscles' generalised force at the node (with the other node
+            # terms)
+            add("del", 3, r8 / ps, N - 1, 0, 0.0, 0.0, over_horizon=True,
+                parts=((0, 2, d2_step / ps), (1, 2, d1_step / ps),
+                       (1, 1, h * a["Q"] / ps)))
         if self.nm:
             hills = [m.hill for m in self.muscles.muscles]
             smooth = p.muscle.smooth
@@ -326,7 +380,7 @@ class Transcription:
                 rate = (self._w[1][lay] - self._w[0][lay]) * ca.DM(self.tau_s) / h
                 add("activation_rate", 2, rate, N, 0, -1.0, 1.0, linear=True,
                     over_horizon=True)
-        if p.final_rest:
+        if p.final_rest and not self.momenta:
             pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
             add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0)
         for k, t in enumerate(p.terms_of(FrameTarget)):
@@ -558,6 +612,10 @@ class Transcription:
         if self.nu:
             lbx[lay["tau"], :] = (self.tau_lower / self.tau_unit)[:, None]
             ubx[lay["tau"], :] = (self.tau_upper / self.tau_unit)[:, None]
+        if self.momenta:
+            lbx[lay["p"], 0] = ubx[lay["p"], 0] = self.p_start / self.momentum_scale
+            if self.problem.final_rest:
+                lbx[lay["p"], N] = ubx[lay["p"], N] = 0.0
         return lbx.ravel("F"), ubx.ravel("F")
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -583,4 +641,22 @@ class Transcription:
             x0[lay["tau"]] = np.clip(tau.T / self.tau_unit[:, None],
                                      (self.tau_lower / self.tau_unit)[:, None],
                                      (self.tau_upper / self.tau_unit)[:, None])
+        if self.momenta:
+            x0[lay["p"]] = self._guess_momenta(x0, ref)
         return x0.ravel("F"), ref
+
+    def _guess_momenta(self, x0: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """The scaled momenta of a guess: ``p-_n`` on every step, ``p+_N`` at the end."""
+        a, b = self._nodes[0], self._nodes[1]
+        h, dm = self.h_sym, self.dm
+        fn = ca.Function("guess_momenta", [self._w[0], self._w[1], self._r[0], self._r[1], h],
+                         [-dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"],
+                          dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]])
+        N = self.N
+        left, right = fn.map(N)(x0[:, :-1], x0[:, 1:], ref[:, :-1], ref[:, 1:],
+                                ca.repmat(self.h, 1, N))
+        out = np.empty((self.nv, N + 1))
+        out[:, :N] = np.asarray(left)
+        out[:, N] = np.asarray(right)[:, -1]
+        out[:, 0] = self.p_start
+        return out / self.momentum_scale

@@ -33,6 +33,11 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     # settings), every problem with the same solver settings:
     python scripts/bench/bench_ocp.py --passive finger \
         --solver objective_scaling=guess objective_scaling_target=3
+    # every problem with the discrete momenta as variables (TranscriptionOptions), and
+    # the grasp's time per iteration up to N = 1001 so:
+    python scripts/bench/bench_ocp.py --momenta
+    python scripts/bench/bench_ocp.py --momenta --battery large --only grasp_N26 \
+        grasp_N51 grasp_N101 grasp_N201 grasp_N501 grasp_N1001
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ from musclefinger.ocp.problem import (
     JointBounds,
     Problem,
     TorqueActuator,
+    TranscriptionOptions,
 )
 
 GRASP_T_S = 0.05
@@ -262,6 +268,27 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
     }
 
 
+def with_momenta(problem: Problem) -> Problem:
+    """The problem with the discrete momenta as variables (:class:`TranscriptionOptions`)."""
+    return replace(problem, transcription=TranscriptionOptions(momenta=True))
+
+
+def growth_exponent(rows: list[dict]) -> float | None:
+    """The slope of log(time per iteration) against log(N) over the plain grasp rows.
+
+    The rows named ``grasp_N<nodes>`` alone (not the trapezoid or bounded-speed variants);
+    None with fewer than two of them.
+    """
+    import re
+
+    grasp_rows = [r for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])]
+    if len(grasp_rows) < 2:
+        return None
+    n = np.array([r["nodes"] for r in grasp_rows], dtype=float)
+    t = np.array([r["time_per_iteration_s"] for r in grasp_rows])
+    return float(np.polyfit(np.log(n), np.log(t), 1)[0])
+
+
 def parse_options(items: list[str]) -> dict:
     """``KEY=VALUE`` items as a dict (integers and floats as numbers, the rest as text)."""
     out: dict = {}
@@ -289,6 +316,8 @@ def main(argv: list[str] | None = None) -> dict:
                          "objective_scaling=guess")
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
+    ap.add_argument("--momenta", action="store_true",
+                    help="every problem with the discrete momenta as variables")
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
@@ -301,22 +330,23 @@ def main(argv: list[str] | None = None) -> dict:
             p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **overrides}))
         if solver_fields:
             p = replace(p, solver=replace(p.solver, **solver_fields))
+        if args.momenta:
+            p = with_momenta(p)
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
                                               "restoration_iterations", "inertia_corrections",
                                               "solve_s")}),
               flush=True)
-    grasp_rows = [r for r in rows if r["problem"].startswith("grasp_N")]
     out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
            "python": platform.python_version(), "ipopt_overrides": overrides,
-           "solver_overrides": solver_fields, "passive": args.passive, "runs": rows,
+           "solver_overrides": solver_fields, "passive": args.passive,
+           "momenta": args.momenta, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
-    if len(grasp_rows) >= 2:
-        n = np.array([r["nodes"] for r in grasp_rows], dtype=float)
-        t = np.array([r["time_per_iteration_s"] for r in grasp_rows])
-        out["time_per_iteration_growth_exponent"] = float(np.polyfit(np.log(n), np.log(t), 1)[0])
+    exponent = growth_exponent(rows)
+    if exponent is not None:
+        out["time_per_iteration_growth_exponent"] = exponent
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:

@@ -166,6 +166,8 @@ def main(argv: list[str] | None = None) -> dict:
                     help="SolverOptions fields over the problems' own")
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="IPOPT options over the problems' own, to compare settings")
+    ap.add_argument("--momenta", action="store_true",
+                    help="every problem with the discrete momenta as variables")
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -182,6 +184,8 @@ def main(argv: list[str] | None = None) -> dict:
             p = replace(p, solver=replace(p.solver, **fields))
         if ipopt:
             p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **ipopt}))
+        if args.momenta:
+            p = bench_ocp.with_momenta(p)
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
@@ -191,6 +195,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"benchmark": "dmocc_start_sensitivity", "machine": platform.machine(),
            "python": platform.python_version(), "eps": args.eps, "seeds": seeds,
            "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
+           "momenta": args.momenta,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
