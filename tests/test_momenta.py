@@ -51,7 +51,7 @@ def test_condition_grows_as_n_with_momenta_and_as_n_squared_without(finger, fing
             for n in (26, 101)]
         growth[momenta] = cond[1] / cond[0]
     # four times the intervals: 16 for a second difference, 4 for a first (measured 15.3
-    # and 3.7)
+    # and 3.5)
     assert growth[False] > 10.0, growth
     assert growth[True] < 6.0, growth
 
@@ -92,7 +92,7 @@ def test_momentum_variables_are_the_discrete_legendre_transforms(grasp_pair):
     oc, sol = grasp_pair[True]
     tr = oc.tr
     W = np.asarray(sol.report.x).reshape(tr.nw, tr.N + 1, order="F")
-    p_nlp = tr.momentum_scale * W[tr.layout["p"]].T
+    p_nlp = tr.momentum_unit * W[tr.layout["p"]].T
     p_traj = sol.trajectory.p
     scale = np.max(np.abs(p_traj))
     assert scale > 0
@@ -123,7 +123,8 @@ def test_torque_driven_with_start_velocity_and_final_rest():
     assert np.max(np.abs(b.torques - a.torques)) < 1e-4 * np.max(np.abs(a.torques))
     s = b.summary()
     # IPOPT's tolerance holds on the scaled rows: the Legendre rows' residual is that of
-    # the momentum scale, the DEL's then a small fraction of the verification's scale
+    # the momentum unit, the DEL's (absolute, N m s) a small fraction of the verification's
+    # momentum scale h tau_scale
     assert b.verification.ok
     assert s["final_momentum_max_rel"] < 1e-8
     assert s["del_residual_max"] < 1e-7 * b.verification.momentum_scale
@@ -135,3 +136,28 @@ def test_torque_driven_with_start_velocity_and_final_rest():
     mass = np.triu(mass) + np.triu(mass, 1).T
     np.testing.assert_allclose(b.trajectory.p[0], mass @ np.array([0.5, -0.5]), rtol=1e-9,
                                atol=1e-12)
+
+
+def test_guess_momenta_are_the_guess_legendre_transforms(finger, finger_muscles):
+    """At the forward guess the Legendre rows vanish (the momenta are the guess's p-_n),
+    and the momentum balance rows are the positions form's DEL rows with the opposite sign
+    (``p-_{n+1} - p+_{n+1} = -(eq. 8)``, both scaled by ``h tau_scale``): the guess's
+    momenta computed one way, its DEL residual the other."""
+    rows = {}
+    for momenta in (False, True):
+        oc = DMOCC(finger, finger_muscles, GraspProblem(
+            nodes=11, dt_s=T_GRASP_S / 10, guess_activation=GA, compile=False,
+            momenta=momenta))
+        x0, par = oc.start_point(*oc.initial_guess())
+        g = np.asarray(oc.nlp.g(x0, par)).ravel()
+        rows[momenta] = {b.name: g[b.row0:b.row0 + b.m * b.count].reshape(b.count, b.m)
+                         for b in oc.tr.blocks}
+    leg, bal = rows[True]["legendre"], rows[True]["momentum_balance"]
+    dels = rows[False]["del"]
+    assert np.max(np.abs(dels)) > 0  # the guess is not exact: the check has content
+    assert np.max(np.abs(leg[1:])) < 1e-12
+    # (p_0 is the start's momentum, a bound, not the guess's p-_0: the first step's rows
+    # differ from the guess's by that difference)
+    np.testing.assert_allclose(bal[1:-1], -dels[1:], rtol=0,
+                               atol=1e-12 + 1e-9 * np.max(np.abs(dels)))
+    assert np.max(np.abs(bal[-1])) < 1e-12  # p_N is the guess's p+_N

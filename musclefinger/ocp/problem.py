@@ -463,7 +463,7 @@ class TranscriptionOptions:
         final rest become bounds on ``p_0`` and ``p_N``. (In the NLP the second transform
         is written as the momentum balance, its difference with the first, see
         :mod:`.transcription`.) The rows are then first differences: the constraint
-        Jacobian's condition number grows as N rather than N^2 (3.7 against 15.3 times
+        Jacobian's condition number grows as N rather than N^2 (3.5 against 15.3 times
         from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
         N = 1001 IPOPT + MUMPS takes 0.37 s per iteration instead of 4.0 s (191 iterations
         instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).

@@ -15,7 +15,7 @@ Decision variables, node by node (``w_n``, each scaled to order one):
   activation ``A in [A0, 1]``;
 * per actuated degree of freedom: the torque over its larger bound;
 * with ``TranscriptionOptions(momenta=True)``: the discrete momentum ``p_n / P`` (nv), P
-  the momentum scale (:meth:`Transcription._momentum_scale`).
+  the momentum scale (:meth:`Transcription._momentum_unit`).
 
 The references ``r_n`` and the step h are parameters of the NLP, not constants, so one
 built NLP serves every guess, warm start and step.
@@ -153,7 +153,11 @@ class Transcription:
     blocks:
         The constraint families (:class:`Block`), in row order.
     layout:
-        Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau``.
+        Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau`` and ``p``
+        (the momenta, empty unless ``momenta``).
+    momentum_unit:
+        The momentum variables' unit P [N m s] (:meth:`_momentum_unit`; not the
+        verification's ``momentum_scale``, which is ``h tau_scale``).
     """
 
     def __init__(self, problem: Problem, model, muscles, *, sym=None) -> None:
@@ -186,7 +190,7 @@ class Transcription:
                        "vcc": slice(nv + nm, nv + 2 * nm), "act": slice(nv + 2 * nm, nv + 3 * nm),
                        "tau": slice(nv + 3 * nm, base), "p": slice(base, base + npv)}
         self.nw = base + npv
-        self.momentum_scale = self._momentum_scale()
+        self.momentum_unit = self._momentum_unit()
         self.q_start = self._start_configuration()
         self._integrators: dict = {}
         self._mechanics: dict[bool, DiscreteMechanics] = {self.dm.smooth: self.dm}
@@ -216,8 +220,8 @@ class Transcription:
         sel[self.actuated_dofs, np.arange(self.nu)] = 1.0
         self.selection = sel
 
-    def _momentum_scale(self) -> float:
-        """Scale of the discrete momentum variables [N m s]: ``sqrt(I tau_scale)``.
+    def _momentum_unit(self) -> float:
+        """Unit of the discrete momentum variables [N m s]: ``sqrt(I tau_scale)``.
 
         ``I`` is the largest eigenvalue of the mass matrix at the start and ``tau_scale``
         the generalised-force scale (:func:`ocp_force_scale`): the momentum of the model
@@ -284,7 +288,7 @@ class Transcription:
         else:
             out.update(dl_sec=ca.SX.zeros(0), force=ca.SX.zeros(0), l_mtc=ca.SX.zeros(0),
                        dl_cc=ca.SX.zeros(0), vcc=ca.SX.zeros(0), Q=ca.SX.zeros(self.nv))
-        out["p"] = self.momentum_scale * w[lay["p"]]
+        out["p"] = self.momentum_unit * w[lay["p"]]
         if self.nu:
             out["Q"] = out["Q"] + ca.mtimes(ca.DM(self.selection), out["tau"])
         return out
@@ -327,7 +331,7 @@ class Transcription:
             # holds at every interior node. D1 L_d + D2 L_d has no 1/h term, so neither
             # family mixes a large kinematic term with the small forces (module docstring);
             # the start and final rest are bounds on p_0 and p_N
-            pm = self.momentum_scale
+            pm = self.momentum_unit
             leg = (a["p"] + dm.d1(a["q"], b["q"], h) + 0.5 * h * a["Q"]) / pm
             add("legendre", 2, leg, N, 0, 0.0, 0.0, over_horizon=True,
                 parts=((0, 2, (a["p"] + d1_step) / pm), (0, 1, 0.5 * h * a["Q"] / pm)))
@@ -613,7 +617,7 @@ class Transcription:
             lbx[lay["tau"], :] = (self.tau_lower / self.tau_unit)[:, None]
             ubx[lay["tau"], :] = (self.tau_upper / self.tau_unit)[:, None]
         if self.momenta:
-            lbx[lay["p"], 0] = ubx[lay["p"], 0] = self.p_start / self.momentum_scale
+            lbx[lay["p"], 0] = ubx[lay["p"], 0] = self.p_start / self.momentum_unit
             if self.problem.final_rest:
                 lbx[lay["p"], N] = ubx[lay["p"], N] = 0.0
         return lbx.ravel("F"), ubx.ravel("F")
@@ -659,4 +663,4 @@ class Transcription:
         out[:, :N] = np.asarray(left)
         out[:, N] = np.asarray(right)[:, -1]
         out[:, 0] = self.p_start
-        return out / self.momentum_scale
+        return out / self.momentum_unit
