@@ -592,11 +592,9 @@ class DMOCC:
         gen = tr.selection @ tau.T if tr.nu else np.zeros((tr.nv, N + 1))
         mdl = self.model.pin
         data = mdl.createData()
+        left, right = tr.legendre_transforms(Q, L.reshape(tr.nm, N + 1), tau)
         pm = np.zeros((N + 1, tr.nv))
-        pm[0] = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel() \
-            - 0.5 * h * gen[:, 0]
-        pm[1:] = (np.asarray(dm.momentum_right.map(N)(Q[:, :-1], Q[:, 1:], L[:, 1:], h))
-                  + 0.5 * h * gen[:, 1:]).T
+        pm[0], pm[1:] = left[:, 0], right.T
         v = np.empty_like(pm)
         kin, pot = np.empty(N + 1), np.empty(N + 1)
         fid = self.model.frame_id(self.model.fingertip_frame) if self.model.fingertip_frame \

@@ -156,8 +156,8 @@ class Transcription:
         Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau`` and ``p``
         (the momenta, empty unless ``momenta``).
     momentum_unit:
-        The momentum variables' unit P [N m s] (:meth:`_momentum_unit`; not the
-        verification's ``momentum_scale``, which is ``h tau_scale``).
+        The momentum variables' unit P [N m s] (:meth:`_momentum_unit`; 1 without them;
+        not the verification's ``momentum_scale``, which is ``h tau_scale``).
     """
 
     def __init__(self, problem: Problem, model, muscles, *, sym=None) -> None:
@@ -190,8 +190,8 @@ class Transcription:
                        "vcc": slice(nv + nm, nv + 2 * nm), "act": slice(nv + 2 * nm, nv + 3 * nm),
                        "tau": slice(nv + 3 * nm, base), "p": slice(base, base + npv)}
         self.nw = base + npv
-        self.momentum_unit = self._momentum_unit()
         self.q_start = self._start_configuration()
+        self.momentum_unit = self._momentum_unit() if self.momenta else 1.0
         self._integrators: dict = {}
         self._mechanics: dict[bool, DiscreteMechanics] = {self.dm.smooth: self.dm}
         self._symbols()
@@ -229,7 +229,7 @@ class Transcription:
         the step, so that one built NLP serves every step.
         """
         mdl = self.model.pin
-        mass = pin.crba(mdl, mdl.createData(), self._start_configuration())
+        mass = pin.crba(mdl, mdl.createData(), self.q_start)
         mass = np.triu(mass) + np.triu(mass, 1).T
         inertia = float(np.max(np.linalg.eigvalsh(mass))) if mass.size else 0.0
         scale = math.sqrt(max(inertia, 0.0) * self.tau_scale)
@@ -646,21 +646,26 @@ class Transcription:
                                      (self.tau_lower / self.tau_unit)[:, None],
                                      (self.tau_upper / self.tau_unit)[:, None])
         if self.momenta:
-            x0[lay["p"]] = self._guess_momenta(x0, ref)
+            # the guess's momenta: p-_n on every step (p_0 the start's), p+_N at the end
+            torques = (self.tau_unit[:, None] * x0[lay["tau"]]).T
+            left, right = self.legendre_transforms(ref, np.asarray(dl_cc).T, torques)
+            x0[lay["p"], 1:N] = left[:, 1:] / self.momentum_unit
+            x0[lay["p"], 0] = self.p_start / self.momentum_unit
+            x0[lay["p"], N] = right[:, -1] / self.momentum_unit
         return x0.ravel("F"), ref
 
-    def _guess_momenta(self, x0: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        """The scaled momenta of a guess: ``p-_n`` on every step, ``p+_N`` at the end."""
-        a, b = self._nodes[0], self._nodes[1]
-        h, dm = self.h_sym, self.dm
-        fn = ca.Function("guess_momenta", [self._w[0], self._w[1], self._r[0], self._r[1], h],
-                         [-dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"],
-                          dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]])
-        N = self.N
-        left, right = fn.map(N)(x0[:, :-1], x0[:, 1:], ref[:, :-1], ref[:, 1:],
-                                ca.repmat(self.h, 1, N))
-        out = np.empty((self.nv, N + 1))
-        out[:, :N] = np.asarray(left)
-        out[:, N] = np.asarray(right)[:, -1]
-        out[:, 0] = self.p_start
-        return out / self.momentum_unit
+    def legendre_transforms(self, q: np.ndarray, dl_cc: np.ndarray, tau: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """The discrete momenta of a path on both sides of its nodes [N m s].
+
+        ``q`` (nq x (N + 1)) and ``dl_cc`` (nm x (N + 1)) column by node, ``tau`` the
+        actuators' torques ((N + 1) x nu). Returns ``p-_n`` for n = 0 .. N - 1 and ``p+_n``
+        for n = 1 .. N (nv x N each; equal at the interior nodes where eq. 8 holds), with
+        the trapezoidal discrete forces of muscles and actuators (eq. 6).
+        """
+        N, h, dm = self.N, self.h, self.dm
+        gen = self.selection @ np.asarray(tau).T if self.nu else np.zeros((self.nv, N + 1))
+        left = np.asarray(dm.momentum_left.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, :-1], h))
+        right = np.asarray(dm.momentum_right.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, 1:], h))
+        return (left.reshape(self.nv, N) - 0.5 * h * gen[:, :-1],
+                right.reshape(self.nv, N) + 0.5 * h * gen[:, 1:])
