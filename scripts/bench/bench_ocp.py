@@ -268,9 +268,18 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
     }
 
 
-def with_momenta(problem: Problem) -> Problem:
-    """The problem with the discrete momenta as variables (:class:`TranscriptionOptions`)."""
-    return replace(problem, transcription=TranscriptionOptions(momenta=True))
+def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | None = None,
+                   momenta: bool = False) -> Problem:
+    """The problem with IPOPT options and SolverOptions fields over its own, and with the
+    discrete momenta as variables (:class:`TranscriptionOptions`) if ``momenta``."""
+    if ipopt:
+        problem = replace(problem, solver=replace(problem.solver,
+                                                  ipopt={**problem.solver.ipopt, **ipopt}))
+    if solver:
+        problem = replace(problem, solver=replace(problem.solver, **solver))
+    if momenta:
+        problem = replace(problem, transcription=TranscriptionOptions(momenta=True))
+    return problem
 
 
 def growth_exponent(rows: list[dict]) -> float | None:
@@ -326,12 +335,7 @@ def main(argv: list[str] | None = None) -> dict:
         problems = [p for p in problems if p.name in args.only]
     rows = []
     for p in problems:
-        if overrides:
-            p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **overrides}))
-        if solver_fields:
-            p = replace(p, solver=replace(p.solver, **solver_fields))
-        if args.momenta:
-            p = with_momenta(p)
+        p = with_overrides(p, overrides, solver_fields, args.momenta)
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",

@@ -39,7 +39,6 @@ import json
 import platform
 import statistics
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -180,12 +179,7 @@ def main(argv: list[str] | None = None) -> dict:
     seeds = list(range(args.seeds))
     rows = []
     for p in problems:
-        if fields:
-            p = replace(p, solver=replace(p.solver, **fields))
-        if ipopt:
-            p = replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt, **ipopt}))
-        if args.momenta:
-            p = bench_ocp.with_momenta(p)
+        p = bench_ocp.with_overrides(p, ipopt, fields, args.momenta)
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
