@@ -298,6 +298,17 @@ def growth_exponent(rows: list[dict]) -> float | None:
     return float(np.polyfit(np.log(n), np.log(t), 1)[0])
 
 
+def versions() -> dict:
+    """The numerical libraries' versions: iteration counts move with their round-off (a
+    rebuilt environment moved three grid targets' counts with the code unchanged)."""
+    import casadi
+    import pinocchio
+    import scipy
+
+    return {"numpy": np.__version__, "scipy": scipy.__version__,
+            "casadi": casadi.__version__, "pinocchio": pinocchio.__version__}
+
+
 def parse_options(items: list[str]) -> dict:
     """``KEY=VALUE`` items as a dict (integers and floats as numbers, the rest as text)."""
     out: dict = {}
@@ -343,7 +354,8 @@ def main(argv: list[str] | None = None) -> dict:
                                               "solve_s")}),
               flush=True)
     out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
-           "python": platform.python_version(), "ipopt_overrides": overrides,
+           "python": platform.python_version(), "versions": versions(),
+           "ipopt_overrides": overrides,
            "solver_overrides": solver_fields, "passive": args.passive,
            "momenta": args.momenta, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",

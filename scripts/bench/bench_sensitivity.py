@@ -187,7 +187,8 @@ def main(argv: list[str] | None = None) -> dict:
                           "restoration": [s["restoration_iterations"] for s in row["starts"]],
                           "status": sorted({s["status"] for s in row["starts"]})}), flush=True)
     out = {"benchmark": "dmocc_start_sensitivity", "machine": platform.machine(),
-           "python": platform.python_version(), "eps": args.eps, "seeds": seeds,
+           "python": platform.python_version(), "versions": bench_ocp.versions(),
+           "eps": args.eps, "seeds": seeds,
            "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
            "momenta": args.momenta,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
