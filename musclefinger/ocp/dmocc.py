@@ -106,11 +106,10 @@ class GraspProblem:
     objective_scaling, objective_scaling_target:
         IPOPT's objective scaling (:class:`~.problem.SolverOptions`); unscaled by default.
         Scaled to 3 at the guess (``"guess"``, 3.0) the benchmark battery needs fewer
-        iterations (3025 against 3470 in all, the default grasp 43 against 70,
-        ``docs/bench/ocp_scaled.json``), but one of the eight targets of the sweep
-        benchmark (x 70-76 mm, z -44 to -38 mm, 51 nodes) then ends in
-        ``Infeasible_Problem_Detected`` where the unscaled solve succeeds; a false
-        infeasibility weighs more than the iterations.
+        iterations (3177 against 3603 in all, the default grasp 43 against 65,
+        ``docs/bench/ocp_scaled.json``), but its weighted-objective problem then ends in
+        a false ``Infeasible_Problem_Detected`` where the unscaled solve succeeds; a
+        false infeasibility weighs more than the iterations.
     """
 
     nodes: int = 101

@@ -465,10 +465,10 @@ class TranscriptionOptions:
         :mod:`.transcription`.) The rows are then first differences: the constraint
         Jacobian's condition number grows as N rather than N^2 (3.5 against 15.3 times
         from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
-        N = 1001 IPOPT + MUMPS takes 0.37 s per iteration instead of 4.0 s (191 iterations
+        N = 1001 IPOPT + MUMPS takes 0.22 s per iteration instead of 5.6 s (100 iterations
         instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
-        It costs nv more variables and rows per node (per iteration 25 ms in both forms at
-        101 nodes, 140 against 79 ms at 501 in the batteries' runs, both beside other
+        It costs nv more variables and rows per node (per iteration 24 against 22 ms at
+        101 nodes, 149 against 129 ms at 501 in the batteries' runs, both beside other
         jobs), and iteration counts move as any change of the NLP moves them
         (``docs/bench/ocp_momenta.json``): the default stays the positions-only form,
         whose results the package's benchmarks and the paper's experiments quote.
