@@ -95,3 +95,23 @@ def test_zero_perturbation_reproduces_the_solve(sens):
     assert row["start_outside_bounds_max"] >= 0.0
     small = sens.run(problem, seeds=[0], eps=1e-12, compile=False)
     assert 0.0 < small["starts"][1]["start_change_max"] <= 1e-10
+
+
+def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
+    """``--momenta`` of both benchmarks: absent leaves each problem's own choice ("auto"
+    by default), alone means true, and false forces the positions-only form."""
+    import argparse
+
+    from musclefinger.ocp.dmocc import GraspProblem
+
+    ocp = load_script("bench/bench_ocp")
+    ap = argparse.ArgumentParser()
+    ocp.add_momenta_argument(ap)
+    base = GraspProblem(nodes=11, compile=False).to_problem()
+    for argv, expect in (([], "auto"), (["--momenta"], True), (["--momenta", "false"], False),
+                         (["--momenta", "auto"], "auto")):
+        arg = ap.parse_args(argv).momenta
+        choice = None if arg is None else ocp.MOMENTA_CHOICES[arg]
+        assert ocp.with_overrides(base, momenta=choice).transcription.momenta == expect
+    with pytest.raises(SystemExit):
+        ap.parse_args(["--momenta", "yes"])

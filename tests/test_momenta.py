@@ -18,6 +18,7 @@ import pytest
 import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC, GraspProblem
 from musclefinger.ocp.problem import (
+    AUTO_MOMENTA_NODES,
     FinalConfiguration,
     FinalRest,
     Guess,
@@ -161,3 +162,24 @@ def test_guess_momenta_are_the_guess_legendre_transforms(finger, finger_muscles)
     np.testing.assert_allclose(bal[1:-1], -dels[1:], rtol=0,
                                atol=1e-12 + 1e-9 * np.max(np.abs(dels)))
     assert np.max(np.abs(bal[-1])) < 1e-12  # p_N is the guess's p+_N
+
+
+def test_auto_chooses_momenta_above_the_threshold_only(finger, finger_muscles):
+    """``momenta = "auto"`` (the default) is the positions-only form up to
+    AUTO_MOMENTA_NODES nodes and the momentum form above; True and False are kept at any
+    size. Checked on the built transcriptions' variables, not on the flag."""
+    from musclefinger.ocp.transcription import Transcription
+
+    assert TranscriptionOptions().momenta == "auto"
+    assert GraspProblem().to_problem().transcription.momenta == "auto"
+    for nodes in (AUTO_MOMENTA_NODES, AUTO_MOMENTA_NODES + 1):
+        base = GraspProblem(nodes=nodes, dt_s=0.05 / (nodes - 1), compile=False).to_problem()
+        for choice, expect in (("auto", nodes > AUTO_MOMENTA_NODES), (True, True),
+                               (False, False)):
+            prob = base.replace(transcription=TranscriptionOptions(momenta=choice))
+            tr = Transcription(prob, finger, finger_muscles)
+            p_vars = tr.layout["p"].stop - tr.layout["p"].start
+            assert tr.momenta is expect and p_vars == (finger.nv if expect else 0)
+            assert {b.name for b in tr.blocks} >= ({"legendre", "momentum_balance"} if expect
+                                                   else {"del"})
+            assert prob.transcription.uses_momenta(nodes) is expect

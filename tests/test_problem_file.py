@@ -192,6 +192,14 @@ def test_everything_round_trips():
     assert dump_problem(loads_problem(text)) == text
 
 
+@pytest.mark.parametrize("value", ["auto", True, False])
+def test_momenta_choice_round_trips(value):
+    p = _everything().replace(transcription=TranscriptionOptions(momenta=value))
+    text = dump_problem(p)
+    assert loads_problem(text).transcription.momenta == value
+    assert loads_problem(text) == p
+
+
 def test_round_trip_keeps_source_and_list_activations(tmp_path):
     p = GraspProblem(nodes=11, rest_to_rest=True, joint_bounds={"pip": (0.0, 1.5)},
                      guess_activation=(0.3, 0.2, 0.1), compile=True).to_problem()
@@ -235,7 +243,8 @@ def test_defaults_of_optional_tables():
     p = loads_problem(text, source="some/where/mine.toml")
     assert p.name == "mine" and p.source == "some/where/mine.toml"
     assert p.muscle == MuscleOptions()
-    assert p.transcription == TranscriptionOptions() and not p.transcription.momenta
+    assert p.transcription == TranscriptionOptions() and p.transcription.momenta == "auto"
+    assert not p.transcription.uses_momenta(p.horizon.nodes)  # 11 nodes: positions only
 
 
 # --------------------------------------------------------------------------------------
@@ -435,8 +444,12 @@ BAD = [
                  ["muscle.max_shortening", "0.9", ">= 1"], id="max-shortening-below-one"),
     pytest.param(sub("[solver]\n", '[muscle]\nmax_shortening = "fast"\n\n[solver]\n'),
                  ["muscle.max_shortening", "fast"], id="max-shortening-string"),
-    pytest.param(add('[transcription]\nmomenta = "yes"'), ["transcription.momenta", "'yes'"],
-                 id="momenta-string"),
+    pytest.param(add('[transcription]\nmomenta = "yes"'),
+                 ["transcription.momenta", "'yes'", "true, false or 'auto'"], id="momenta-string"),
+    pytest.param(add('[transcription]\nmomenta = "atuo"'),
+                 ["transcription.momenta", "did you mean 'auto'"], id="momenta-auto-misspelt"),
+    pytest.param(add("[transcription]\nmomenta = 1"), ["transcription.momenta", "1"],
+                 id="momenta-number"),
     pytest.param(add("[transcription]\nmomentum = true"),
                  ["transcription.momentum", "did you mean 'momenta'"], id="momenta-misspelt"),
     pytest.param(sub('muscles = "finger"\n', "").replace(ACT + "\n", ""),

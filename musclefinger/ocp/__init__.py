@@ -26,6 +26,7 @@ from .objectives import (
     weighted,
 )
 from .problem import (
+    AUTO_MOMENTA_NODES,
     FinalConfiguration,
     FinalRest,
     FramePathBounds,
@@ -52,7 +53,7 @@ __all__ = [
     "get_objective", "objective_names", "register_objective", "weighted",
     "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",
     "JointBounds", "MuscleOptions", "Problem", "SolverOptions", "Start", "TorqueActuator",
-    "TranscriptionOptions",
+    "TranscriptionOptions", "AUTO_MOMENTA_NODES",
     "bundled_problems", "dump_problem", "load_problem", "loads_problem", "run_grasp",
     "run_problem", "write_solution", "SolveReport", "Spiral", "fit_spiral",
     "spiral_through_endpoints", "Verification",

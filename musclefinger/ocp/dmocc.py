@@ -100,7 +100,8 @@ class GraspProblem:
     max_shortening:
         :attr:`~.problem.MuscleOptions.max_shortening` (None: CC velocities unbounded).
     momenta:
-        The discrete momenta as variables (:class:`~.problem.TranscriptionOptions`).
+        The discrete momenta as variables: ``True``, ``False`` or ``"auto"`` (the default:
+        above 501 nodes; :class:`~.problem.TranscriptionOptions`).
     max_iter, tol, print_level, hessian, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
     objective_scaling, objective_scaling_target:
@@ -126,7 +127,7 @@ class GraspProblem:
     guess_activation: tuple[float, ...] | None = PAPER_GUESS_ACTIVATION
     passive: str | None = None
     max_shortening: float | None = None
-    momenta: bool = False
+    momenta: bool | str = "auto"
     max_iter: int = 1000
     tol: float = 1e-9
     print_level: int = 0
@@ -271,7 +272,7 @@ class Solution:
             "nodes": p.horizon.nodes,
             "dt": p.horizon.dt_s, "horizon_s": p.horizon.duration_s,
             "rest_to_rest": p.final_rest, "smooth_curves": p.muscle.smooth,
-            "momenta_variables": p.transcription.momenta,
+            "momenta_variables": p.transcription.uses_momenta(p.horizon.nodes),
             "actuated_dofs": list(self.actuated_dofs),
         }
         if p.locked:

@@ -31,7 +31,7 @@ __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
     "JointBounds", "FramePathBounds", "MuscleOptions", "TranscriptionOptions", "Guess",
     "SolverOptions", "Problem",
-    "Term", "check_against_model", "IPOPT_OPTION_TYPES",
+    "Term", "check_against_model", "IPOPT_OPTION_TYPES", "AUTO_MOMENTA_NODES",
 ]
 
 _AXES = "xyz"
@@ -98,6 +98,18 @@ def _bool(value: Any, name: str, owner: str = "") -> bool:
         raise OCPError("must be true or false", field=_where(owner, name), value=value,
                        valid="true or false")
     return bool(value)
+
+
+def _bool_or_auto(value: Any, name: str, owner: str = "") -> bool | str:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, str) and value == "auto":
+        return "auto"
+    hint = closest(value, ["auto", "true", "false"]) if isinstance(value, str) else None
+    raise OCPError("must be true, false or 'auto'", field=_where(owner, name), value=value,
+                   valid="true, false or 'auto'",
+                   hint=f"did you mean {hint if hint != 'auto' else repr(hint)}?" if hint
+                   else None)
 
 
 def _choice(value: Any, name: str, choices: Sequence[Any], owner: str = "") -> Any:
@@ -445,6 +457,17 @@ class MuscleOptions:
             object.__setattr__(self, "max_shortening", c)
 
 
+#: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
+#: this get the discrete momenta as variables. Up to 501 nodes both forms cost about the
+#: same per iteration on the grasp (129 and 138 ms at 501 nodes, 22 and 20 s of solve);
+#: at 1001 the positions-only form's factorisation takes 5.6 s per iteration against
+#: 0.22 s, and IPOPT's estimate of its first multipliers ends the solve
+#: (``Restoration_Failed``) unless ``constr_mult_init_max = 0`` skips it, where the
+#: momentum form solves from IPOPT's own start (``docs/bench/ocp_grasp_N1001.json``,
+#: ``docs/bench/ocp_grasp_momenta_scaling.json``, ``docs/bench/ocp_grasp_N1001_auto.json``).
+AUTO_MOMENTA_NODES = 501
+
+
 @dataclass(frozen=True)
 class TranscriptionOptions:
     """How the skeleton's discrete mechanics are written as NLP constraints.
@@ -452,11 +475,11 @@ class TranscriptionOptions:
     Attributes
     ----------
     momenta:
-        ``False`` (the default): the configurations alone are the skeleton's variables and
-        the forced discrete Euler-Lagrange equations (eq. 8) are the constraints, one
-        three-node stencil per interior node, with the start's and the final rest's
-        discrete Legendre transforms as rows. ``True``: the discrete momentum ``p_n`` of
-        every node is a variable too, and the constraints are the two discrete Legendre
+        ``False``: the configurations alone are the skeleton's variables and the forced
+        discrete Euler-Lagrange equations (eq. 8) are the constraints, one three-node
+        stencil per interior node, with the start's and the final rest's discrete
+        Legendre transforms as rows. ``True``: the discrete momentum ``p_n`` of every
+        node is a variable too, and the constraints are the two discrete Legendre
         transforms of every step, ``p_n = -D1 L_d(q_n, q_{n+1}) - h/2 (Q_n + tau_n)`` and
         ``p_{n+1} = D2 L_d(q_n, q_{n+1}) + h/2 (Q_{n+1} + tau_{n+1})`` (eq. 8 is their
         difference at each node, so the solutions are the same); the start momentum and
@@ -470,14 +493,25 @@ class TranscriptionOptions:
         It costs nv more variables and rows per node (per iteration 24 against 22 ms at
         101 nodes, 149 against 129 ms at 501 in the batteries' runs, both beside other
         jobs), and iteration counts move as any change of the NLP moves them
-        (``docs/bench/ocp_momenta.json``): the default stays the positions-only form,
-        whose results the package's benchmarks and the paper's experiments quote.
+        (``docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
+        horizons of more than :data:`AUTO_MOMENTA_NODES` nodes, else ``False``, so every
+        problem of up to 501 nodes (the paper's experiments and the package's batteries)
+        keeps the positions-only form, and long horizons get the form whose cost per
+        iteration stays linear in N. :meth:`uses_momenta` resolves it; a solve's
+        ``summary.json`` records the form used as ``momenta_variables``.
     """
 
-    momenta: bool = False
+    momenta: bool | str = "auto"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "momenta", _bool(self.momenta, "momenta", "transcription"))
+        object.__setattr__(self, "momenta",
+                           _bool_or_auto(self.momenta, "momenta", "transcription"))
+
+    def uses_momenta(self, nodes: int) -> bool:
+        """Whether a horizon of ``nodes`` nodes gets the momenta as variables."""
+        if self.momenta == "auto":
+            return int(nodes) > AUTO_MOMENTA_NODES
+        return bool(self.momenta)
 
 
 @dataclass(frozen=True)

@@ -66,7 +66,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     max_shortening = 1.5                 # v_CC >= 1.5 v_max (no entry: no bound)
 
     [transcription]
-    momenta = false                      # discrete momenta as variables (true) or not
+    momenta = "auto"                     # discrete momenta as variables: true, false, or
+                                         # "auto" (true above 501 nodes)
 
     [guess]
     kind = "forward"                     # "interpolate", "auto" or a solution.npz
@@ -115,6 +116,7 @@ from ..errors import MuscleFingerError, ProblemFileError, UnknownNameError, clos
 from ..muscles.io import toml_value
 from .objectives import objective_names
 from .problem import (
+    AUTO_MOMENTA_NODES,
     FinalConfiguration,
     FinalRest,
     FramePathBounds,
@@ -752,7 +754,9 @@ def dump_problem(problem: Problem) -> str:
         mus.append(("max_shortening", m.max_shortening, "v_CC >= max_shortening v_max"))
     _section(lines, "[muscle]", "muscle discretisation", mus)
     _section(lines, "[transcription]", "the skeleton's constraints",
-             [("momenta", p.transcription.momenta, "discrete momenta as variables")])
+             [("momenta", p.transcription.momenta,
+               "discrete momenta as variables" + (f" above {AUTO_MOMENTA_NODES} nodes"
+                                                  if p.transcription.momenta == "auto" else ""))])
     g = p.guess
     guess = [("kind", g.kind, "")]
     if g.activation is not None:

@@ -183,7 +183,7 @@ class Transcription:
         self.pcsa = np.array([p.pcsa_m2 for p in hills])
         self.tau_s = np.array([p.tau_s for p in hills])
         nv, nu = self.nv, self.nu
-        self.momenta = problem.transcription.momenta
+        self.momenta = problem.transcription.uses_momenta(problem.horizon.nodes)
         npv = nv if self.momenta else 0
         base = nv + 3 * nm + nu
         self.layout = {"d": slice(0, nv), "sec": slice(nv, nv + nm),

@@ -13,7 +13,8 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
 
 * the grasp (the bundled ``grasp.toml``, T = 0.05 s) at N = 26, 51, 101, 201, 501 nodes
   (``--battery large`` adds N = 1001, started with zero constraint multipliers, see
-  :data:`LARGE_GRASP_IPOPT`; the time per iteration against N: its growth exponent is
+  :data:`LARGE_GRASP_IPOPT`, and ``grasp_N1001_ipopt_default`` with IPOPT's own start,
+  as a problem file gets it; the time per iteration against N: its growth exponent is
   reported), and at N = 51 and 101 with the paper's trapezoidal rule (22) for
   the CC state and with the CC velocities bounded by 1.5 v_max
   (``MuscleOptions.max_shortening``);
@@ -34,10 +35,13 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     python scripts/bench/bench_ocp.py --passive finger \
         --solver objective_scaling=guess objective_scaling_target=3
     # every problem with the discrete momenta as variables (TranscriptionOptions), and
-    # the grasp's time per iteration up to N = 1001 so:
+    # the grasp's time per iteration up to N = 1001 so (without --momenta each problem
+    # has its own choice, "auto" by default: the momenta above 501 nodes, so the large
+    # battery's N = 1001 has them; --momenta false forces the positions-only form):
     python scripts/bench/bench_ocp.py --momenta
     python scripts/bench/bench_ocp.py --momenta --battery large --only grasp_N26 \
         grasp_N51 grasp_N101 grasp_N201 grasp_N501 grasp_N1001
+    python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001
 """
 
 from __future__ import annotations
@@ -78,7 +82,10 @@ GRASP_T_S = 0.05
 #: zero multipliers, and no regularisation of the first KKT matrix then gives a usable
 #: factorisation; skipped, the same start and the same KKT matrix factor at once. At
 #: N <= 501 the estimate succeeds and is kept (zero multipliers there change the
-#: iterates and, at N = 26, the local optimum found).
+#: iterates and, at N = 26, the local optimum found). All this is the positions-only
+#: form's (``--momenta false``); at N = 1001 the default ``momenta = "auto"`` has the
+#: momenta as variables, whose first differences keep J's condition growing as N, and
+#: the estimate succeeds (``grasp_N1001_ipopt_default``).
 LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
@@ -199,6 +206,7 @@ def battery(kind: str = "full", folder: Path | None = None,
             p = grasp(1001, **pk)
             out.append(replace(p, solver=replace(p.solver, ipopt={**p.solver.ipopt,
                                                                   **LARGE_GRASP_IPOPT})))
+            out.append(replace(p, name="grasp_N1001_ipopt_default"))
         for n in (51, 101):  # the paper's rule (22) beside the default backward Euler
             out.append(replace(grasp(n, muscle_rule="trapezoid", **pk),
                                name=f"grasp_N{n}_trapezoid"))
@@ -247,7 +255,7 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
     it = max(sol.iterations, 1)
     return {
         "problem": problem.name, "nodes": problem.horizon.nodes, "dt_s": problem.horizon.dt_s,
-        "status": sol.status, "success": sol.success, "iterations": sol.iterations,
+        "momenta_variables": oc.tr.momenta, "status": sol.status, "success": sol.success, "iterations": sol.iterations,
         "restoration_iterations": sol.report.restoration_iterations,
         "inertia_corrections": sol.report.inertia_corrections,
         "objective_scaling_factor": sol.report.objective_scaling_factor,
@@ -269,17 +277,32 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
 
 
 def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | None = None,
-                   momenta: bool = False) -> Problem:
-    """The problem with IPOPT options and SolverOptions fields over its own, and with the
-    discrete momenta as variables (:class:`TranscriptionOptions`) if ``momenta``."""
+                   momenta: bool | str | None = None) -> Problem:
+    """The problem with IPOPT options and SolverOptions fields over its own, and with
+    ``TranscriptionOptions(momenta=momenta)`` unless ``momenta`` is None (the problem's
+    own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes)."""
     if ipopt:
         problem = replace(problem, solver=replace(problem.solver,
                                                   ipopt={**problem.solver.ipopt, **ipopt}))
     if solver:
         problem = replace(problem, solver=replace(problem.solver, **solver))
-    if momenta:
-        problem = replace(problem, transcription=TranscriptionOptions(momenta=True))
+    if momenta is not None:
+        problem = replace(problem, transcription=TranscriptionOptions(momenta=momenta))
     return problem
+
+
+#: ``--momenta`` of the benchmarks: the choice as given on the command line -> the value of
+#: :class:`TranscriptionOptions` (``--momenta`` alone: true).
+MOMENTA_CHOICES = {"auto": "auto", "true": True, "false": False}
+
+
+def add_momenta_argument(ap) -> None:
+    """The benchmarks' ``--momenta [auto|true|false]`` (absent: each problem's own)."""
+    ap.add_argument("--momenta", nargs="?", const="true", default=None,
+                    choices=tuple(MOMENTA_CHOICES),
+                    help="every problem with the discrete momenta as variables (true, or "
+                         "no value), without them (false) or above 501 nodes (auto); "
+                         "absent: each problem's own (auto)")
 
 
 def growth_exponent(rows: list[dict]) -> float | None:
@@ -336,17 +359,17 @@ def main(argv: list[str] | None = None) -> dict:
                          "objective_scaling=guess")
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
-    ap.add_argument("--momenta", action="store_true",
-                    help="every problem with the discrete momenta as variables")
+    add_momenta_argument(ap)
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
+    momenta = None if args.momenta is None else MOMENTA_CHOICES[args.momenta]
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = battery(args.battery, passive=args.passive)
     if args.only:
         problems = [p for p in problems if p.name in args.only]
     rows = []
     for p in problems:
-        p = with_overrides(p, overrides, solver_fields, args.momenta)
+        p = with_overrides(p, overrides, solver_fields, momenta)
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
@@ -357,7 +380,7 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": versions(),
            "ipopt_overrides": overrides,
            "solver_overrides": solver_fields, "passive": args.passive,
-           "momenta": args.momenta, "runs": rows,
+           "momenta": momenta, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
     exponent = growth_exponent(rows)

@@ -165,13 +165,13 @@ def main(argv: list[str] | None = None) -> dict:
                     help="SolverOptions fields over the problems' own")
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="IPOPT options over the problems' own, to compare settings")
-    ap.add_argument("--momenta", action="store_true",
-                    help="every problem with the discrete momenta as variables")
+    bench_ocp.add_momenta_argument(ap)
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
     fields = bench_ocp.parse_options(args.solver)
     ipopt = bench_ocp.parse_options(args.ipopt)
+    momenta = None if args.momenta is None else bench_ocp.MOMENTA_CHOICES[args.momenta]
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = [p for p in bench_ocp.battery("full", passive=args.passive)
                 if p.horizon.nodes <= args.max_nodes
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> dict:
     seeds = list(range(args.seeds))
     rows = []
     for p in problems:
-        p = bench_ocp.with_overrides(p, ipopt, fields, args.momenta)
+        p = bench_ocp.with_overrides(p, ipopt, fields, momenta)
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": bench_ocp.versions(),
            "eps": args.eps, "seeds": seeds,
            "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
-           "momenta": args.momenta,
+           "momenta": momenta,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
