@@ -42,6 +42,7 @@ from .muscles import (  # noqa: E402
     load_passive,
 )
 from .ocp import (  # noqa: E402
+    AUTO_MOMENTA_NODES,
     DMOCC,
     FinalConfiguration,
     FinalRest,
@@ -77,7 +78,8 @@ __all__ = [
     "simulate_variational", "DMOCC", "GraspProblem", "GraspSolution", "run_grasp",
     "solve_grasp", "Problem", "Horizon", "Start", "TorqueActuator", "FrameTarget",
     "FinalConfiguration", "FinalRest", "JointBounds", "FramePathBounds", "MuscleOptions",
-    "TranscriptionOptions", "Guess", "SolverOptions", "Solution", "load_problem",
+    "TranscriptionOptions", "AUTO_MOMENTA_NODES", "Guess", "SolverOptions", "Solution",
+    "load_problem",
     "solve_problem", "run_problem",
     "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
     "ConvergenceError", "ExternalWrenchSchedule", "PassiveDof", "PassiveJoints",

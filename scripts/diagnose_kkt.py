@@ -36,12 +36,17 @@ GRASP_T_S = 0.05
 
 
 def prepare(nodes: int, changes: dict | None = None):
-    """The DMOCC of the grasp at ``nodes`` nodes (``changes``: GraspProblem fields)."""
+    """The DMOCC of the grasp at ``nodes`` nodes (``changes``: GraspProblem fields), in
+    the positions-only form unless ``changes`` says otherwise: the form whose
+    conditioning this script diagnoses (the default ``momenta = "auto"`` would switch to
+    the momentum form above 501 nodes)."""
+    changes = {"momenta": False, **(changes or {})}
+
     import musclefinger as mf  # noqa: F401  (registers the bundled models)
     from musclefinger.ocp.dmocc import DMOCC, GraspProblem, load_problem_models
 
     problem = replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1),
-                                   **(changes or {})).to_problem(),
+                                   **changes).to_problem(),
                       name=f"grasp_N{nodes}")
     problem = replace(problem, solver=replace(problem.solver, print_level=0))
     model, muscles = load_problem_models(problem)
@@ -212,7 +217,8 @@ def analyse(nodes: int, dense_limit: int = 4000, changes: dict | None = None) ->
     Hs = H + sp.triu(H, 1).T
     h_col = np.sqrt(np.asarray(Hs.multiply(Hs).sum(axis=0)).ravel())
     h_diag = np.abs(H.diagonal())
-    out: dict = {"nodes": nodes, "dt_s": oc.tr.h, "nx": J.shape[1], "ng": J.shape[0],
+    out: dict = {"nodes": nodes, "dt_s": oc.tr.h, "momenta_variables": oc.tr.momenta,
+                 "nx": J.shape[1], "ng": J.shape[0],
                  "nnz_jac": int(J.nnz), "nnz_hess": int(H.nnz),
                  "objective_scaling": obj_scale, "tau_scale_n_m": oc.tr.tau_scale,
                  "guess": guess_report(oc, guess),

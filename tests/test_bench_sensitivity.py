@@ -4,7 +4,8 @@ Truths: IPOPT is deterministic, so a perturbation of size zero reproduces the
 unperturbed solve's iterations exactly, and one of 1e-12 moves the start by about that
 much; a perturbation stays within the variable bounds and within its relative size of the
 start; the target's boundaries (80 iterations, no restoration, success) and the
-summary's counts, on records made up here.
+summary's counts, on records made up here. Also the helpers it shares with
+scripts/bench/bench_ocp.py (``--momenta``) and that script's growth exponent per form.
 """
 
 from __future__ import annotations
@@ -98,8 +99,9 @@ def test_zero_perturbation_reproduces_the_solve(sens):
 
 
 def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
-    """``--momenta`` of both benchmarks: absent leaves each problem's own choice ("auto"
-    by default), alone means true, and false forces the positions-only form."""
+    """``--momenta`` (bench_ocp's helpers, which both benchmarks call): absent leaves each
+    problem's own choice, alone means true, false forces the positions-only form and auto
+    sets "auto". The problem's own choice here is True, so that absent and auto differ."""
     import argparse
 
     from musclefinger.ocp.dmocc import GraspProblem
@@ -107,11 +109,25 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
     ocp = load_script("bench/bench_ocp")
     ap = argparse.ArgumentParser()
     ocp.add_momenta_argument(ap)
-    base = GraspProblem(nodes=11, compile=False).to_problem()
-    for argv, expect in (([], "auto"), (["--momenta"], True), (["--momenta", "false"], False),
+    base = GraspProblem(nodes=11, compile=False, momenta=True).to_problem()
+    for argv, expect in (([], True), (["--momenta"], True), (["--momenta", "false"], False),
                          (["--momenta", "auto"], "auto")):
         arg = ap.parse_args(argv).momenta
         choice = None if arg is None else ocp.MOMENTA_CHOICES[arg]
         assert ocp.with_overrides(base, momenta=choice).transcription.momenta == expect
     with pytest.raises(SystemExit):
         ap.parse_args(["--momenta", "yes"])
+
+
+def test_growth_exponent_fits_one_form_at_a_time():
+    """Made-up rows whose time per iteration grows as N^2 in one form and as N in the
+    other: each form's fit finds its own exponent, the variants' rows are left out."""
+    ocp = load_script("bench/bench_ocp")
+    rows = [{"problem": f"grasp_N{n}", "nodes": n, "momenta_variables": n > 501,
+             "time_per_iteration_s": 1e-6 * n**2 if n <= 501 else 1e-3 * n}
+            for n in (26, 101, 501, 1001, 2001)]
+    rows.append({"problem": "grasp_N51_trapezoid", "nodes": 51, "momenta_variables": False,
+                 "time_per_iteration_s": 1.0})
+    assert ocp.growth_exponent(rows, False) == pytest.approx(2.0)
+    assert ocp.growth_exponent(rows, True) == pytest.approx(1.0)
+    assert ocp.growth_exponent(rows[:1], False) is None

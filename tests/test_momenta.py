@@ -101,7 +101,7 @@ def test_momentum_variables_are_the_discrete_legendre_transforms(grasp_pair):
     assert np.all(p_nlp[0] == 0.0)  # the start at rest: a bound, held exactly
 
 
-def _pendulum(momenta: bool, nodes: int = 51) -> Problem:
+def _pendulum(momenta: bool | str, nodes: int = 51) -> Problem:
     return Problem(model="double_pendulum",
                    torques=(TorqueActuator("shoulder", -20.0, 20.0),
                             TorqueActuator("elbow", -20.0, 20.0)),
@@ -172,6 +172,7 @@ def test_auto_chooses_momenta_above_the_threshold_only(finger, finger_muscles):
 
     assert TranscriptionOptions().momenta == "auto"
     assert GraspProblem().to_problem().transcription.momenta == "auto"
+    assert AUTO_MOMENTA_NODES == 501  # the number the docs and the problem-file schema say
     for nodes in (AUTO_MOMENTA_NODES, AUTO_MOMENTA_NODES + 1):
         base = GraspProblem(nodes=nodes, dt_s=0.05 / (nodes - 1), compile=False).to_problem()
         for choice, expect in (("auto", nodes > AUTO_MOMENTA_NODES), (True, True),
@@ -183,3 +184,27 @@ def test_auto_chooses_momenta_above_the_threshold_only(finger, finger_muscles):
             assert {b.name for b in tr.blocks} >= ({"legendre", "momentum_balance"} if expect
                                                    else {"del"})
             assert prob.transcription.uses_momenta(nodes) is expect
+
+
+def test_summary_records_the_form_used_not_the_option():
+    """``summary.json``'s ``momenta_variables`` is the resolved form (a bool), also where
+    the option is "auto"; and it matches the NLP the solve had."""
+    sol = mf.solve_problem(_pendulum("auto", nodes=21))
+    s = sol.summary()
+    assert sol.success and s["momenta_variables"] is False
+    assert sol.problem.transcription.momenta == "auto"
+
+
+@pytest.mark.parametrize("value, fragments", [
+    (None, ["transcription.momenta", "true, false or 'auto'"]),
+    (1, ["transcription.momenta", "value: 1", "true, false or 'auto'"]),
+    ("yes", ["'yes'", "true, false or 'auto'"]),
+    ("AUTO", ["did you mean 'auto'"]),
+    ("true", ["did you mean the boolean true"]),
+])
+def test_bad_momenta_option_is_a_typed_error(value, fragments):
+    with pytest.raises(mf.errors.OCPError) as err:
+        TranscriptionOptions(momenta=value)
+    for f in fragments:
+        assert f in str(err.value)
+    assert TranscriptionOptions(momenta=np.bool_(True)).momenta is True

@@ -10,7 +10,9 @@ exactly that (:func:`musclefinger.codegen.definition_key`), so a warm build load
 compiled libraries and a small manifest of their sparsity indices without building or
 serialising any derivative: :func:`compiled_stages`. A cold build differentiates them,
 compiles them (two compilers at a time, :func:`musclefinger.codegen.compile_functions`)
-and writes the manifest (atomically) for the next build, of any size, step or guess.
+and writes the manifest (atomically) for the next build, of any size, step or guess
+(within one form of the skeleton's constraints: with ``momenta = "auto"`` a horizon
+above :data:`~.problem.AUTO_MOMENTA_NODES` nodes has the momentum form's own functions).
 """
 
 from __future__ import annotations

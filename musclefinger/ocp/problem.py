@@ -105,11 +105,13 @@ def _bool_or_auto(value: Any, name: str, owner: str = "") -> bool | str:
         return bool(value)
     if isinstance(value, str) and value == "auto":
         return "auto"
-    hint = closest(value, ["auto", "true", "false"]) if isinstance(value, str) else None
+    hint = closest(value.strip().lower(), ["auto", "true", "false"]) \
+        if isinstance(value, str) else None
+    if hint is not None:
+        hint = "did you mean 'auto'?" if hint == "auto" else \
+            f"did you mean the boolean {hint} (not a string)?"
     raise OCPError("must be true, false or 'auto'", field=_where(owner, name), value=value,
-                   valid="true, false or 'auto'",
-                   hint=f"did you mean {hint if hint != 'auto' else repr(hint)}?" if hint
-                   else None)
+                   valid="true, false or 'auto'", hint=hint)
 
 
 def _choice(value: Any, name: str, choices: Sequence[Any], owner: str = "") -> Any:
@@ -458,13 +460,16 @@ class MuscleOptions:
 
 
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
-#: this get the discrete momenta as variables. Up to 501 nodes both forms cost about the
-#: same per iteration on the grasp (129 and 138 ms at 501 nodes, 22 and 20 s of solve);
-#: at 1001 the positions-only form's factorisation takes 5.6 s per iteration against
-#: 0.22 s, and IPOPT's estimate of its first multipliers ends the solve
-#: (``Restoration_Failed``) unless ``constr_mult_init_max = 0`` skips it, where the
-#: momentum form solves from IPOPT's own start (``docs/bench/ocp_grasp_N1001.json``,
-#: ``docs/bench/ocp_grasp_momenta_scaling.json``, ``docs/bench/ocp_grasp_N1001_auto.json``).
+#: this get the discrete momenta as variables. Up to 501 nodes the momentum form is no
+#: cheaper on the grasp: per iteration 11 against 6 ms at 26 nodes, 149 against 129 ms at
+#: 501, 20 against 22 s of solve there (``docs/bench/ocp_momenta.json``,
+#: ``docs/bench/ocp.json``). At 1001 the positions-only form's factorisation takes 5.6 s
+#: per iteration against 0.22 s (``docs/bench/ocp_grasp_N1001.json``,
+#: ``docs/bench/ocp_grasp_momenta_scaling.json``), and from IPOPT's own start (its
+#: estimate of the first multipliers) it fails or does not finish its first iteration in
+#: 30 minutes unless ``constr_mult_init_max = 0`` skips the estimate, where the momentum
+#: form solves from IPOPT's own start
+#: (``docs/bench/ocp_grasp_N1001_auto.json``).
 AUTO_MOMENTA_NODES = 501
 
 
@@ -495,9 +500,11 @@ class TranscriptionOptions:
         jobs), and iteration counts move as any change of the NLP moves them
         (``docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
         horizons of more than :data:`AUTO_MOMENTA_NODES` nodes, else ``False``, so every
-        problem of up to 501 nodes (the paper's experiments and the package's batteries)
-        keeps the positions-only form, and long horizons get the form whose cost per
-        iteration stays linear in N. :meth:`uses_momenta` resolves it; a solve's
+        problem of up to 501 nodes (the paper's experiments, the default and quick
+        benchmark batteries) keeps the positions-only form, and long horizons get the
+        form whose cost per iteration stays linear in N. (The stage functions differ
+        between the forms, so a first build on either side of the threshold compiles its
+        own.) :meth:`uses_momenta` resolves it; a solve's
         ``summary.json`` records the form used as ``momenta_variables``.
     """
 

@@ -14,7 +14,9 @@ Decision variables, node by node (``w_n``, each scaled to order one):
   force depends on that variable alone), the CC velocity ``v_CC / |v_max|`` and the
   activation ``A in [A0, 1]``;
 * per actuated degree of freedom: the torque over its larger bound;
-* with ``TranscriptionOptions(momenta=True)``: the discrete momentum ``p_n / P`` (nv), P
+* with ``TranscriptionOptions(momenta=True)`` (and with the default ``"auto"`` above
+  :data:`~.problem.AUTO_MOMENTA_NODES` nodes; :attr:`Transcription.momenta` is the form
+  resolved for the horizon): the discrete momentum ``p_n / P`` (nv), P
   the momentum scale (:meth:`Transcription._momentum_unit`).
 
 The references ``r_n`` and the step h are parameters of the NLP, not constants, so one
@@ -155,6 +157,10 @@ class Transcription:
     layout:
         Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau`` and ``p``
         (the momenta, empty unless ``momenta``).
+    momenta:
+        Whether the discrete momenta are variables: the problem's
+        ``TranscriptionOptions.momenta`` resolved for its horizon (a bool, never
+        ``"auto"``; :meth:`~.problem.TranscriptionOptions.uses_momenta`).
     momentum_unit:
         The momentum variables' unit P [N m s] (:meth:`_momentum_unit`; 1 without them;
         not the verification's ``momentum_scale``, which is ``h tau_scale``).

@@ -41,7 +41,8 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     python scripts/bench/bench_ocp.py --momenta
     python scripts/bench/bench_ocp.py --momenta --battery large --only grasp_N26 \
         grasp_N51 grasp_N101 grasp_N201 grasp_N501 grasp_N1001
-    python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001
+    python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001 \
+        grasp_N1001_ipopt_default   # the second fails (see LARGE_GRASP_IPOPT)
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ import argparse
 import json
 import math
 import platform
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -60,6 +62,7 @@ import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC, GraspProblem
 from musclefinger.ocp.objectives import objective_names
 from musclefinger.ocp.problem import (
+    AUTO_MOMENTA_NODES,
     FinalConfiguration,
     FinalRest,
     Guess,
@@ -85,7 +88,8 @@ GRASP_T_S = 0.05
 #: iterates and, at N = 26, the local optimum found). All this is the positions-only
 #: form's (``--momenta false``); at N = 1001 the default ``momenta = "auto"`` has the
 #: momenta as variables, whose first differences keep J's condition growing as N, and
-#: the estimate succeeds (``grasp_N1001_ipopt_default``).
+#: the estimate succeeds (``grasp_N1001_ipopt_default``). ``grasp_N1001`` keeps these
+#: options in either form, so that its runs compare with the committed ones.
 LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
@@ -255,7 +259,8 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
     it = max(sol.iterations, 1)
     return {
         "problem": problem.name, "nodes": problem.horizon.nodes, "dt_s": problem.horizon.dt_s,
-        "momenta_variables": oc.tr.momenta, "status": sol.status, "success": sol.success, "iterations": sol.iterations,
+        "momenta_variables": oc.tr.momenta, "status": sol.status, "success": sol.success,
+        "iterations": sol.iterations,
         "restoration_iterations": sol.report.restoration_iterations,
         "inertia_corrections": sol.report.inertia_corrections,
         "objective_scaling_factor": sol.report.objective_scaling_factor,
@@ -301,19 +306,20 @@ def add_momenta_argument(ap) -> None:
     ap.add_argument("--momenta", nargs="?", const="true", default=None,
                     choices=tuple(MOMENTA_CHOICES),
                     help="every problem with the discrete momenta as variables (true, or "
-                         "no value), without them (false) or above 501 nodes (auto); "
-                         "absent: each problem's own (auto)")
+                         "no value), without them (false) or above "
+                         f"{AUTO_MOMENTA_NODES} nodes (auto); absent: each problem's own "
+                         "(auto)")
 
 
-def growth_exponent(rows: list[dict]) -> float | None:
+def growth_exponent(rows: list[dict], momenta: bool | None = None) -> float | None:
     """The slope of log(time per iteration) against log(N) over the plain grasp rows.
 
-    The rows named ``grasp_N<nodes>`` alone (not the trapezoid or bounded-speed variants);
-    None with fewer than two of them.
+    The rows named ``grasp_N<nodes>`` alone (not the trapezoid or bounded-speed variants),
+    of one form of the skeleton's constraints: ``momenta`` (their ``momenta_variables``;
+    None: every row, for records without that field); None with fewer than two of them.
     """
-    import re
-
-    grasp_rows = [r for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])]
+    grasp_rows = [r for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])
+                  and (momenta is None or r.get("momenta_variables", False) == momenta)]
     if len(grasp_rows) < 2:
         return None
     n = np.array([r["nodes"] for r in grasp_rows], dtype=float)
@@ -383,9 +389,16 @@ def main(argv: list[str] | None = None) -> dict:
            "momenta": momenta, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
-    exponent = growth_exponent(rows)
-    if exponent is not None:
-        out["time_per_iteration_growth_exponent"] = exponent
+    forms = {r["momenta_variables"] for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])}
+    if len(forms) <= 1:
+        exponent = growth_exponent(rows)
+        if exponent is not None:
+            out["time_per_iteration_growth_exponent"] = exponent
+    else:  # e.g. the large battery by default: positions up to 501 nodes, momenta above
+        for form, label in ((False, "positions"), (True, "momenta")):
+            exponent = growth_exponent(rows, form)
+            if exponent is not None:
+                out[f"time_per_iteration_growth_exponent_{label}"] = exponent
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:

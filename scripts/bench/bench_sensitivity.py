@@ -108,6 +108,7 @@ def run(problem, seeds: list[int], eps: float, compile: bool | str = "auto") -> 
     its = [s["iterations"] for s in starts]
     ok = [s["objective"] for s in starts if s["status"] == "Solve_Succeeded"]
     return {"problem": problem.name, "nodes": problem.horizon.nodes,
+            "momenta_variables": oc.tr.momenta,
             "start_outside_bounds_max": outside_bounds(raw, lbx, ubx), "starts": starts,
             "iterations_min": min(its), "iterations_median": statistics.median(its),
             "iterations_max": max(its),
