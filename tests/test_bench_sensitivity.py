@@ -112,8 +112,7 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
     base = GraspProblem(nodes=11, compile=False, momenta=True).to_problem()
     for argv, expect in (([], True), (["--momenta"], True), (["--momenta", "false"], False),
                          (["--momenta", "auto"], "auto")):
-        arg = ap.parse_args(argv).momenta
-        choice = None if arg is None else ocp.MOMENTA_CHOICES[arg]
+        choice = ap.parse_args(argv).momenta
         assert ocp.with_overrides(base, momenta=choice).transcription.momenta == expect
     with pytest.raises(SystemExit):
         ap.parse_args(["--momenta", "yes"])

@@ -461,8 +461,8 @@ class MuscleOptions:
 
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
 #: this get the discrete momenta as variables. Up to 501 nodes the momentum form is no
-#: cheaper on the grasp: per iteration 11 against 6 ms at 26 nodes, 149 against 129 ms at
-#: 501, 20 against 22 s of solve there (``docs/bench/ocp_momenta.json``,
+#: cheaper on the grasp: per iteration 6.0 against 5.1 ms at 26 nodes, 106 against 91 ms
+#: at 501, 14.6 against 15.7 s of solve there (``docs/bench/ocp_momenta.json``,
 #: ``docs/bench/ocp.json``). At 1001 the positions-only form's factorisation takes 5.6 s
 #: per iteration against 0.22 s (``docs/bench/ocp_grasp_N1001.json``,
 #: ``docs/bench/ocp_grasp_momenta_scaling.json``), and from IPOPT's own start (its
@@ -495,9 +495,9 @@ class TranscriptionOptions:
         from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
         N = 1001 IPOPT + MUMPS takes 0.22 s per iteration instead of 5.6 s (100 iterations
         instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
-        It costs nv more variables and rows per node (per iteration 24 against 22 ms at
-        101 nodes, 149 against 129 ms at 501 in the batteries' runs, both beside other
-        jobs), and iteration counts move as any change of the NLP moves them
+        It costs nv more variables and rows per node (per iteration 24 against 12.5 ms at
+        101 nodes, 106 against 91 ms at 501 in the batteries' runs, the momentum one
+        beside other jobs), and iteration counts move as any change of the NLP moves them
         (``docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
         horizons of more than :data:`AUTO_MOMENTA_NODES` nodes, else ``False``, so every
         problem of up to 501 nodes (the paper's experiments, the default and quick

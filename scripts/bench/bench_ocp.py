@@ -303,8 +303,9 @@ MOMENTA_CHOICES = {"auto": "auto", "true": True, "false": False}
 
 def add_momenta_argument(ap) -> None:
     """The benchmarks' ``--momenta [auto|true|false]`` (absent: each problem's own)."""
-    ap.add_argument("--momenta", nargs="?", const="true", default=None,
-                    choices=tuple(MOMENTA_CHOICES),
+    ap.add_argument("--momenta", nargs="?", const=True, default=None,
+                    type=lambda text: MOMENTA_CHOICES.get(text, text),
+                    choices=tuple(MOMENTA_CHOICES.values()), metavar="{auto,true,false}",
                     help="every problem with the discrete momenta as variables (true, or "
                          "no value), without them (false) or above "
                          f"{AUTO_MOMENTA_NODES} nodes (auto); absent: each problem's own "
@@ -368,7 +369,7 @@ def main(argv: list[str] | None = None) -> dict:
     add_momenta_argument(ap)
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
-    momenta = None if args.momenta is None else MOMENTA_CHOICES[args.momenta]
+    momenta = args.momenta
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = battery(args.battery, passive=args.passive)
     if args.only:

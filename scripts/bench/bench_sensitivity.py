@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     fields = bench_ocp.parse_options(args.solver)
     ipopt = bench_ocp.parse_options(args.ipopt)
-    momenta = None if args.momenta is None else bench_ocp.MOMENTA_CHOICES[args.momenta]
+    momenta = args.momenta
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = [p for p in bench_ocp.battery("full", passive=args.passive)
                 if p.horizon.nodes <= args.max_nodes
