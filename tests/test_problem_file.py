@@ -200,6 +200,15 @@ def test_momenta_choice_round_trips(value):
     assert loads_problem(text) == p
 
 
+@pytest.mark.parametrize("fit", [True, False])
+def test_guess_fit_round_trips(fit):
+    p = GraspProblem(nodes=11).to_problem()
+    p = p.replace(guess=Guess("forward", (1.0, 1.0, 0.01), fit=fit))
+    text = dump_problem(p)
+    assert ("fit = true" in text) == fit
+    assert loads_problem(text) == p and loads_problem(text).guess.fit is fit
+
+
 def test_round_trip_keeps_source_and_list_activations(tmp_path):
     p = GraspProblem(nodes=11, rest_to_rest=True, joint_bounds={"pip": (0.0, 1.5)},
                      guess_activation=(0.3, 0.2, 0.1), compile=True).to_problem()
@@ -451,6 +460,14 @@ BAD = [
     pytest.param(add("[transcription]\nmomenta = 1"),
                  ["transcription.momenta", "value: 1", "true, false or 'auto'"],
                  id="momenta-number"),
+    pytest.param(sub(ACT, ACT + '\nfit = "yes"'),
+                 ["guess.fit", "'yes'", "true or false"], id="guess-fit-string"),
+    pytest.param(sub(ACT, ACT + "\nfit = 1"),
+                 ["guess.fit", "value: 1", "true or false"], id="guess-fit-number"),
+    pytest.param(sub('kind = "forward"', 'kind = "interpolate"').replace(ACT, ACT + "\nfit = true"),
+                 ["guess.fit", "'interpolate'", "forward"], id="guess-fit-not-forward"),
+    pytest.param(sub(ACT, ACT + "\nfitted = true"),
+                 ["guess.fitted", "did you mean 'fit'"], id="guess-fit-misspelt"),
     pytest.param(add("[transcription]\nmomentum = true"),
                  ["transcription.momentum", "did you mean 'momenta'"], id="momenta-misspelt"),
     pytest.param(sub('muscles = "finger"\n', "").replace(ACT + "\n", ""),

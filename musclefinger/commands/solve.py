@@ -36,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction):
     p.add_argument("--no-joint-bounds", action="store_true", help="drop the joint bounds")
     p.add_argument("--guess", default=None,
                    help="'forward', 'interpolate' or a previous solution.npz")
+    p.add_argument("--fit-guess", action="store_true",
+                   help="search the forward guess's constant activations for the run that "
+                   "best meets the target and joint bounds (Guess.fit; not the paper's guess)")
     p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
                    help="passive joint properties for the problem's muscle set: a bundled "
                    "set (e.g. finger, kamper2002), a passive or muscle file, or none")
@@ -97,9 +100,13 @@ def apply_overrides(problem, args: argparse.Namespace):
         changes["objective"] = _objective(args.objective, dict(problem.objective))
     if getattr(args, "passive", None) is not None:
         changes["passive"] = args.passive
-    if args.guess is not None:
-        g = problem.guess
-        changes["guess"] = Guess(args.guess, g.activation, g.torque)
+    g = problem.guess
+    if args.guess is not None:  # a problem file's fit stays with a forward guess
+        g = Guess(args.guess, g.activation, g.torque,
+                  g.fit and args.guess in ("forward", "auto"))
+    if getattr(args, "fit_guess", False):
+        g = Guess(g.kind, g.activation, g.torque, True)  # typed error unless forward
+    changes["guess"] = g
     solver = problem.solver
     if args.max_iter is not None:
         solver = replace(solver, max_iter=args.max_iter)  # validated by SolverOptions

@@ -30,6 +30,8 @@ from ..errors import ConvergenceError, MuscleFingerError, OCPError, ProblemFileE
 from .assembly import NLPFunctions, assemble, parameters
 from .objectives import Objective, get_objective, register_objective
 from .problem import (
+    FIT_LEVELS,
+    FIT_SWEEPS,
     FinalConfiguration,
     FinalRest,
     FrameTarget,
@@ -241,6 +243,7 @@ class Solution:
     verify_time_s: float = 0.0
     spiral: dict = field(default_factory=dict)
     muscles_omitted: tuple[str, ...] = ()
+    guess_fit: dict = field(default_factory=dict)
 
     @property
     def iterations(self) -> int:
@@ -288,6 +291,8 @@ class Solution:
                 out["target_box"] = [t.lower_m[0], t.upper_m[0], t.lower_m[1], t.upper_m[1]]
         if self.trajectory.fingertip_m is not None:
             out["fingertip_final"] = [float(x) for x in self.trajectory.fingertip_m[-1]]
+        if self.guess_fit:
+            out["guess_fit"] = dict(self.guess_fit)
         out.update(self.verification.summary())
         out.update(self.spiral)
         return out
@@ -387,6 +392,9 @@ class DMOCC:
         self.lbx, self.ubx = self.tr.variable_bounds()
         self.lbg, self.ubg = self.tr.constraint_bounds()
         self.build_time_s = time.perf_counter() - t0
+        #: the last fitted guess's record (``guess.fit``): its activations, term
+        #: violation, forward runs and time; None before one is made
+        self.guess_fit: dict | None = None
 
     # ----------------------------------------------------------------------------------
     def initial_guess(self) -> tuple[Trajectory, np.ndarray]:
@@ -395,6 +403,11 @@ class DMOCC:
         kind = g.kind
         if kind == "auto":
             kind = "interpolate" if self.problem.terms_of(FinalConfiguration) else "forward"
+        if g.fit and kind != "forward":
+            raise OCPError("only a forward guess is fitted, and guess.kind 'auto' is "
+                           "'interpolate' for a problem with a final configuration",
+                           file=self.problem.source, field="guess.fit", value=True,
+                           valid="false, or guess.kind 'forward'")
         if kind == "forward":
             return self._forward_guess()
         if kind == "interpolate":
@@ -426,11 +439,84 @@ class DMOCC:
         return levels, tau
 
     def _forward_guess(self) -> tuple[Trajectory, np.ndarray]:
-        """A forward simulation at constant controls, sampled on the nodes."""
+        """A forward simulation at constant controls, sampled on the nodes (their
+        activations fitted to the problem's terms with ``guess.fit``)."""
+        levels, tau = self._guess_levels()
+        if self.problem.guess.fit:
+            return self._fitted_guess(levels, tau)
+        return self._forward_run(levels, tau)
+
+    def _term_violation(self, guess: tuple[Trajectory, np.ndarray]) -> tuple[float, float]:
+        """(summed violation of the term rows, the target rows' distance from their boxes'
+        centres) at a guess, in the rows' scaled units."""
+        x0, par = self.start_point(*guess)
+        g = np.asarray(self.nlp.g(x0, par)).ravel()
+        viol = off = 0.0
+        for b in self.tr.blocks:
+            if not b.term:
+                continue
+            v = g[b.row0:b.row0 + b.m * b.count]
+            lo, hi = np.tile(b.lower, b.count), np.tile(b.upper, b.count)
+            viol += float(np.sum(np.maximum(lo - v, 0.0) + np.maximum(v - hi, 0.0)))
+            if b.name.startswith("target_"):
+                off += float(np.sum(np.abs(v - 0.5 * (lo + hi))))
+        return viol, off
+
+    def _fitted_guess(self, levels: np.ndarray, tau: np.ndarray
+                      ) -> tuple[Trajectory, np.ndarray]:
+        """:attr:`~.problem.Guess.fit`: a coordinate search over each muscle's constant
+        activation on :data:`~.problem.FIT_LEVELS`, from ``levels``, for the forward run
+        that violates the problem's terms least (ties: nearest the targets' centres)."""
+        tr = self.tr
+        if not tr.nm:
+            raise OCPError("a fitted guess chooses the muscles' activations, and the "
+                           "problem has no muscles", file=self.problem.source,
+                           field="guess.fit", value=True, valid="false")
+        t0 = time.perf_counter()
+        runs: dict[tuple[float, ...], tuple[tuple[float, float], Any]] = {}
+
+        def score(lv: np.ndarray) -> tuple[float, float]:
+            key = tuple(float(a) for a in lv)
+            if key not in runs:
+                try:
+                    guess = self._forward_run(np.array(key), tau)
+                except OCPError:  # this level's forward run failed: not a candidate
+                    runs[key] = ((math.inf, math.inf), None)
+                else:
+                    viol, off = self._term_violation(guess)
+                    # round-off in the violation must not decide between two levels
+                    runs[key] = ((round(viol, 9), off), guess)
+            return runs[key][0]
+
+        best_lv = np.array(levels, dtype=float)
+        best = score(best_lv)
+        for _ in range(FIT_SWEEPS):
+            moved = False
+            for j in range(tr.nm):
+                for a in FIT_LEVELS:
+                    trial = best_lv.copy()
+                    trial[j] = max(a, tr.a0[j])
+                    sc = score(trial)
+                    if sc < best:
+                        best, best_lv, moved = sc, trial, True
+            if not moved:
+                break
+        guess = runs[tuple(float(a) for a in best_lv)][1]
+        if guess is None:
+            raise OCPError("no forward simulation for the fitted guess succeeded",
+                           file=self.problem.source, field="guess.fit", value=True,
+                           valid="false, or another guess.kind")
+        self.guess_fit = {"activation": [float(a) for a in best_lv],
+                          "term_violation": best[0], "forward_runs": len(runs),
+                          "time_s": time.perf_counter() - t0, "trajectory": guess[0]}
+        return guess
+
+    def _forward_run(self, levels: np.ndarray, tau: np.ndarray
+                     ) -> tuple[Trajectory, np.ndarray]:
+        """A forward simulation at constant activations ``levels`` and torques ``tau``."""
         from ..dynamics import JointTorqueSchedule, tendon_frequency
 
         tr = self.tr
-        levels, tau = self._guess_levels()
         muscles = self.muscles
         sched = ActivationSchedule.constant(levels, muscles.hill) if tr.nm else None
         kw: dict[str, Any] = {"q0": tr.q_start}
@@ -577,7 +663,15 @@ class DMOCC:
                         objective=obj, initial_objective=j0, objective_terms=terms,
                         build_time_s=self.build_time_s,
                         verify_time_s=time.perf_counter() - t0, spiral=spiral,
-                        muscles_omitted=tuple(getattr(self.muscles, "omitted", ()) or ()))
+                        muscles_omitted=tuple(getattr(self.muscles, "omitted", ()) or ()),
+                        guess_fit=self._fit_record(gtraj))
+
+    def _fit_record(self, guess: Trajectory) -> dict:
+        """The fitted guess's record if ``guess`` is the last fitted guess, else empty."""
+        fit = self.guess_fit
+        if fit is None or fit["trajectory"] is not guess:
+            return {}
+        return {k: v for k, v in fit.items() if k != "trajectory"}
 
     # ----------------------------------------------------------------------------------
     def trajectory(self, x: np.ndarray, p: np.ndarray) -> tuple[Trajectory, np.ndarray]:

@@ -31,7 +31,8 @@ __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
     "JointBounds", "FramePathBounds", "MuscleOptions", "TranscriptionOptions", "Guess",
     "SolverOptions", "Problem",
-    "Term", "check_against_model", "IPOPT_OPTION_TYPES", "AUTO_MOMENTA_NODES",
+    "Term", "check_against_model", "IPOPT_OPTION_TYPES", "AUTO_MOMENTA_NODES", "FIT_LEVELS",
+    "FIT_SWEEPS",
 ]
 
 _AXES = "xyz"
@@ -539,11 +540,26 @@ class Guess:
     torque:
         Constant torques of the forward guess per actuated degree of freedom [N m, N]; None:
         zero.
+    fit:
+        Choose the forward guess's constant activations instead of taking them as given:
+        starting from ``activation``, a coordinate search over each muscle's level on the
+        ladder :data:`FIT_LEVELS` (clipped to its A0) keeps the levels whose forward run
+        violates the problem's terms least (the summed violation of the target, path-bound,
+        final-configuration, final-rest and joint-bound rows at the guess, in the rows'
+        scaled units; in the momentum form final rest is a variable bound, not a row),
+        ties broken by the target rows' distance from their boxes' centres
+        (:meth:`musclefinger.ocp.DMOCC.initial_guess`). One forward run per level tried (a
+        few dozen: 0.9-1.9 s for the grasp at 26-501 nodes in the benchmark). A forward
+        guess of a problem with muscles only. It changes the start, so it may change the
+        local optimum found. The paper's guess (every flexor fully active) overshoots the grasp's
+        box and drives the DIP past its bound; a fitted guess starts inside the joint
+        bounds and at or near the target (``docs/bench/ocp_guess_fit.json``).
     """
 
     kind: str = "auto"
     activation: tuple[float, ...] | Mapping[str, float] | None = None
     torque: tuple[float, ...] | None = None
+    fit: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.kind, Path):
@@ -576,6 +592,17 @@ class Guess:
             object.__setattr__(self, "activation", vec)
         if self.torque is not None:
             object.__setattr__(self, "torque", _vector(self.torque, "torque", owner="guess"))
+        object.__setattr__(self, "fit", _bool(self.fit, "fit", owner="guess"))
+        if self.fit and self.kind not in ("forward", "auto"):
+            raise OCPError("only a forward guess is fitted", field="guess.fit", value=True,
+                           valid=f"false, or guess.kind 'forward' (not {self.kind!r})")
+
+
+#: The activation levels :attr:`Guess.fit` tries for each muscle (each clipped to the
+#: muscle's A0) [-].
+FIT_LEVELS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+#: At most this many sweeps over the muscles in :attr:`Guess.fit`'s coordinate search.
+FIT_SWEEPS = 4
 
 
 #: IPOPT options a problem may set, with their value type (misspelt names are refused
@@ -601,6 +628,7 @@ IPOPT_OPTION_TYPES: dict[str, type] = {
     "least_square_init_primal": str, "least_square_init_duals": str,
     "perturb_always_cd": str, "jacobian_regularization_value": float,
     "jacobian_regularization_exponent": float, "constr_mult_init_max": float,
+    "bound_mult_init_method": str, "bound_mult_init_val": float, "neg_curv_test_tol": float,
 }
 
 

@@ -73,6 +73,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     kind = "forward"                     # "interpolate", "auto" or a solution.npz
     activation = { MFDP = 1.0 }          # a list in the set's order, or muscle -> A
     torque = [0.0]                       # per actuated degree of freedom
+    fit = true                           # choose the activations that best meet the
+                                         # terms (a forward guess of a muscle set)
 
     [solver]
     max_iter = 1000
@@ -160,7 +162,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening"),
     "transcription": ("momenta",),
-    "guess": ("kind", "activation", "torque"),
+    "guess": ("kind", "activation", "torque", "fit"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
                "objective_scaling_target", "compile", "solver", "ipopt"),
 }
@@ -603,7 +605,7 @@ class _Reader:
         with self.at("guess", "guess"):
             g = Guess(**t)
         if names is not None and set(g.activation) == set(names):
-            g = Guess(g.kind, tuple(g.activation[k] for k in names), g.torque)
+            g = Guess(g.kind, tuple(g.activation[k] for k in names), g.torque, g.fit)
         return g
 
 
@@ -766,6 +768,8 @@ def dump_problem(problem: Problem) -> str:
                       else list(g.activation), note))
     if g.torque is not None:
         guess.append(("torque", list(g.torque), "[N m or N]"))
+    if g.fit:
+        guess.append(("fit", True, "activations chosen to meet the terms"))
     _section(lines, "[guess]", "initial guess", guess)
     s = p.solver
     _section(lines, "[solver]", "NLP solver", [

@@ -119,6 +119,9 @@ class Block:
     ``fn(w_first, ..., w_first+span-1, r_first, ..., r_first+span-1, h)`` gives ``m`` rows
     for each of ``count`` stages starting at node ``first``; rows ``row0 ..``.
 
+    ``term``: the rows of a problem term (target, path bounds, final configuration or
+    rest, joint bounds), not of the discrete dynamics.
+
     ``over_horizon``: the family is mapped over the horizon (its count grows with the
     nodes), so :mod:`.assembly` sums its multiplier-weighted Hessian with those of the
     other such families, node window by node window. ``parts``: the rows as a sum of
@@ -139,6 +142,7 @@ class Block:
     linear: bool = False
     over_horizon: bool = False
     parts: tuple[Part, ...] = ()
+    term: bool = False
 
     def hessian_parts(self) -> tuple[Part, ...]:
         """The terms whose second derivatives make the family's (``fn`` if none)."""
@@ -309,7 +313,7 @@ class Transcription:
         rows: list[Block] = []
 
         def add(name, span, expr, count, first, lo, hi, linear=False, over_horizon=False,
-                parts=()):
+                parts=(), term=False):
             fn = self._stage(name, span, expr)
             m = fn.size1_out(0)
             lo = np.broadcast_to(np.asarray(lo, dtype=float), (m,)).copy()
@@ -318,7 +322,7 @@ class Transcription:
             parts = tuple(Part(o, s, self._stage(f"{name}_part{k}", s, e))
                           for k, (o, s, e) in enumerate(parts))
             rows.append(Block(name, fn, first, span, count, row0, m, lo, hi, linear,
-                              over_horizon, parts))
+                              over_horizon, parts, term))
 
         # start: p-_0 = M(q_0) v(0)
         p_start = np.zeros(self.nv)
@@ -392,23 +396,24 @@ class Transcription:
                     over_horizon=True)
         if p.final_rest and not self.momenta:
             pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
-            add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0)
+            add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0, term=True)
         for k, t in enumerate(p.terms_of(FrameTarget)):
             scale = self.length_scale(t.frame)
             pos = self.sym.frame_position(t.frame)(a["q"])
             expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
             add(f"target_{k}_{t.frame}", 1, expr, 1, N, np.array(t.lower_m) / scale,
-                np.array(t.upper_m) / scale)
+                np.array(t.upper_m) / scale, term=True)
         for k, t in enumerate(p.terms_of(FramePathBounds)):
             scale = self.length_scale(t.frame)
             pos = self.sym.frame_position(t.frame)(a["q"])
             expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
             add(f"path_{k}_{t.frame}", 1, expr, N, 1, np.array(t.lower_m) / scale,
-                np.array(t.upper_m) / scale, over_horizon=True)
+                np.array(t.upper_m) / scale, over_horizon=True, term=True)
         for t in p.terms_of(FinalConfiguration):
             expr, idx = self._final_configuration(t, a["q"])
             tol = t.tolerance
-            add("final_configuration", 1, expr, 1, N, -tol * np.ones(idx), tol * np.ones(idx))
+            add("final_configuration", 1, expr, 1, N, -tol * np.ones(idx), tol * np.ones(idx),
+                term=True)
         bounds = p.terms_of(JointBounds)
         #: ``q -> the bounded joint angles`` (None without joint bounds), their joints
         self.angle_function, self.bounded_joints = None, []
@@ -416,7 +421,7 @@ class Transcription:
             f, lo, hi, names = self._joint_angles(bounds[0])
             if names:
                 self.angle_function, self.bounded_joints = f, names
-                add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi, over_horizon=True)
+                add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi, over_horizon=True, term=True)
         return rows
 
     def _slot_derivatives(self, q0, q1):

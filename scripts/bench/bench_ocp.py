@@ -43,6 +43,8 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
         grasp_N51 grasp_N101 grasp_N201 grasp_N501 grasp_N1001
     python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001 \
         grasp_N1001_ipopt_default   # the second fails (see LARGE_GRASP_IPOPT)
+    # the forward guesses' activations fitted to each problem's terms (Guess.fit)
+    python scripts/bench/bench_ocp.py --guess-fit
 """
 
 from __future__ import annotations
@@ -278,14 +280,19 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
         "verification_ok": s["verification_ok"],
         "shortening_speed_ratio_max": s.get("shortening_speed_ratio_max"),
         "regularized_nodes": s.get("regularized_nodes"),
+        "guess_fit": s.get("guess_fit"),
     }
 
 
 def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | None = None,
-                   momenta: bool | str | None = None) -> Problem:
-    """The problem with IPOPT options and SolverOptions fields over its own, and with
+                   momenta: bool | str | None = None, guess_fit: bool = False) -> Problem:
+    """The problem with IPOPT options and SolverOptions fields over its own, with
     ``TranscriptionOptions(momenta=momenta)`` unless ``momenta`` is None (the problem's
-    own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes)."""
+    own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes), and
+    with ``guess_fit`` its forward guess fitted (``Guess.fit``) where it has muscles and
+    a forward guess (the swing-ups keep their interpolated guesses)."""
+    if guess_fit and fittable(problem):
+        problem = replace(problem, guess=replace(problem.guess, fit=True))
     if ipopt:
         problem = replace(problem, solver=replace(problem.solver,
                                                   ipopt={**problem.solver.ipopt, **ipopt}))
@@ -294,6 +301,14 @@ def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | N
     if momenta is not None:
         problem = replace(problem, transcription=TranscriptionOptions(momenta=momenta))
     return problem
+
+
+def fittable(problem: Problem) -> bool:
+    """Whether ``problem``'s guess is a forward run of a muscle set (``Guess.fit`` applies)."""
+    kind = problem.guess.kind
+    if kind == "auto":
+        kind = "interpolate" if problem.terms_of(FinalConfiguration) else "forward"
+    return problem.muscles is not None and kind == "forward"
 
 
 #: ``--momenta`` of the benchmarks: the choice as given on the command line -> the value of
@@ -367,6 +382,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
     add_momenta_argument(ap)
+    ap.add_argument("--guess-fit", action="store_true",
+                    help="fit the forward guesses' activations to the problems' terms "
+                         "(Guess.fit)")
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
     momenta = args.momenta
@@ -376,7 +394,7 @@ def main(argv: list[str] | None = None) -> dict:
         problems = [p for p in problems if p.name in args.only]
     rows = []
     for p in problems:
-        p = with_overrides(p, overrides, solver_fields, momenta)
+        p = with_overrides(p, overrides, solver_fields, momenta, args.guess_fit)
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
@@ -387,7 +405,7 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": versions(),
            "ipopt_overrides": overrides,
            "solver_overrides": solver_fields, "passive": args.passive,
-           "momenta": momenta, "runs": rows,
+           "momenta": momenta, "guess_fit": args.guess_fit, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
     forms = {r["momenta_variables"] for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])}

@@ -29,7 +29,8 @@ neighbouring grid targets (the issue's "neighbours within 2x", on medians).
 
     python scripts/bench/bench_sensitivity.py [--seeds 4] [--eps 1e-12] [--max-nodes 101]
         [--only grid_00 grid_01] [--passive finger --solver objective_scaling=guess
-        objective_scaling_target=3] [--ipopt mu_init=1e-5] [--out docs/bench/sensitivity.json]
+        objective_scaling_target=3] [--ipopt mu_init=1e-5] [--guess-fit]
+        [--out docs/bench/sensitivity.json]
 """
 
 from __future__ import annotations
@@ -167,6 +168,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="IPOPT options over the problems' own, to compare settings")
     bench_ocp.add_momenta_argument(ap)
+    ap.add_argument("--guess-fit", action="store_true",
+                    help="fit the forward guesses' activations to the problems' terms "
+                         "(Guess.fit)")
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -180,7 +184,7 @@ def main(argv: list[str] | None = None) -> dict:
     seeds = list(range(args.seeds))
     rows = []
     for p in problems:
-        p = bench_ocp.with_overrides(p, ipopt, fields, momenta)
+        p = bench_ocp.with_overrides(p, ipopt, fields, momenta, args.guess_fit)
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
@@ -191,7 +195,7 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": bench_ocp.versions(),
            "eps": args.eps, "seeds": seeds,
            "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
-           "momenta": momenta,
+           "momenta": momenta, "guess_fit": args.guess_fit,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
