@@ -35,10 +35,10 @@ from musclefinger.ocp.problem import (
 
 #: The grasp at 26 nodes (h = 2 ms), the paper's guess as the search's start.
 NODES, DT = 26, 0.002
-#: IPOPT iterations of the grasp at 26 nodes from the fitted guess, measured 37 (the
-#: paper's guess: 53); iterations are deterministic, the margin is for other libraries'
-#: round-off.
-FIT_ITERATION_BOUND = 60
+#: IPOPT iterations of the grasp at 26 nodes from the fitted guess, measured 37; below
+#: the paper's guess's 53, so the bound tells the two starts apart (iterations are
+#: deterministic; the margin is for other libraries' round-off).
+FIT_ITERATION_BOUND = 48
 
 
 def _problem(fit: bool, activation=(1.0, 1.0, 0.01)) -> Problem:
@@ -88,6 +88,14 @@ def test_paper_guess_misses_what_the_fit_meets(fitted):
     assert BOX[0] <= tip[0] <= BOX[1] and BOX[2] <= tip[2] <= BOX[3]
     for k, (lo, hi) in enumerate(lim):
         assert np.all(ang[1:, k] >= lo) and np.all(ang[1:, k] <= hi)
+    # the MCP too (a spherical joint, bounded by its flexion angle: the transcription's
+    # angle map, the same as the NLP's rows), every bounded joint at every node after the first
+    tr = oc.tr
+    bounds = [b for b in tr.blocks if b.name == "joint_bounds"][0]
+    assert tr.bounded_joints == ["pip", "dip", "mcp"]
+    for q in traj.q[1:]:
+        a = np.asarray(tr.angle_function(q)).ravel()
+        assert np.all(a >= bounds.lower) and np.all(a <= bounds.upper)
     assert oc.guess_fit["term_violation"] == 0.0
 
 
@@ -137,6 +145,37 @@ def test_solve_from_the_fit(fitted):
     # another guess solved by the same DMOCC does not inherit the fit's record
     other = DMOCC(oc.model, oc.muscles, _problem(False)).initial_guess()
     assert "guess_fit" not in oc.solve(other).summary()
+
+
+def test_no_record_without_fit(fitted):
+    model, muscles, _, _ = fitted
+    oc = DMOCC(model, muscles, _problem(False))
+    oc.initial_guess()
+    assert oc.guess_fit is None
+
+
+def test_failed_forward_runs_are_skipped(fitted, monkeypatch):
+    """A level whose forward run fails is no candidate; when every run fails the fit is a
+    typed error naming guess.fit."""
+    model, muscles, _, _ = fitted
+    oc = DMOCC(model, muscles, _problem(True))
+    real = oc._forward_run
+
+    def flaky(levels, tau, dl=None):
+        if levels[0] > 0.5:  # MFDP above 0.5: "fails"
+            raise OCPError("forward run failed (test)", field="guess.kind", value="forward")
+        return real(levels, tau, dl)
+
+    monkeypatch.setattr(oc, "_forward_run", flaky)
+    oc.initial_guess()
+    assert oc.guess_fit["activation"][0] <= 0.5  # from (1, 1, 0.01), which failed
+
+    def broken(levels, tau, dl=None):
+        raise OCPError("forward run failed (test)", field="guess.kind", value="forward")
+
+    monkeypatch.setattr(oc, "_forward_run", broken)
+    with pytest.raises(OCPError, match=r"no forward simulation.*guess\.fit"):
+        oc.initial_guess()
 
 
 def test_guess_fit_bad_values():

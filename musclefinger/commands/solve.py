@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -102,8 +103,11 @@ def apply_overrides(problem, args: argparse.Namespace):
         changes["passive"] = args.passive
     g = problem.guess
     if args.guess is not None:  # a problem file's fit stays with a forward guess
-        g = Guess(args.guess, g.activation, g.torque,
-                  g.fit and args.guess in ("forward", "auto"))
+        keep = args.guess in ("forward", "auto")
+        if g.fit and not keep:
+            print(f"note: --guess {args.guess} replaces the problem's fitted forward guess "
+                  "(guess.fit applies to a forward guess only)", file=sys.stderr)
+        g = Guess(args.guess, g.activation, g.torque, g.fit and keep)
     if getattr(args, "fit_guess", False):
         g = Guess(g.kind, g.activation, g.torque, True)  # typed error unless forward
     changes["guess"] = g

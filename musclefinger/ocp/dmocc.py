@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError, OCPError, ProblemFileError
+from ..muscles.hill import isometric_cc_state
 from .assembly import NLPFunctions, assemble, parameters
 from .objectives import Objective, get_objective, register_objective
 from .problem import (
@@ -448,7 +449,10 @@ class DMOCC:
 
     def _term_violation(self, guess: tuple[Trajectory, np.ndarray]) -> tuple[float, float]:
         """(summed violation of the term rows, the target rows' distance from their boxes'
-        centres) at a guess, in the rows' scaled units."""
+        centres) at a guess, in the rows' scaled units. Rows at every node (joint and
+        path bounds) are summed over the nodes, so their weight grows with N against the
+        final node's target; the search prefers zero violation of both, which the
+        grasp's fitted guesses reach at every N of the benchmark."""
         x0, par = self.start_point(*guess)
         g = np.asarray(self.nlp.g(x0, par)).ravel()
         viol = off = 0.0
@@ -474,18 +478,32 @@ class DMOCC:
                            field="guess.fit", value=True, valid="false")
         t0 = time.perf_counter()
         runs: dict[tuple[float, ...], tuple[tuple[float, float], Any]] = {}
+        # the start's isometric CC states (a Brent solve each), per muscle and level: one
+        # muscle's depends on its own activation alone, and the search moves one at a time
+        lengths = self.muscles.lengths(tr.q_start)
+        iso: dict[tuple[int, float], float] = {}
+
+        def start_states(key: tuple[float, ...]) -> np.ndarray:
+            for j, a in enumerate(key):
+                if (j, a) not in iso:
+                    iso[(j, a)] = isometric_cc_state(float(lengths[j]), a,
+                                                     self.muscles.muscles[j].hill,
+                                                     self.problem.muscle.smooth)
+            return np.array([iso[(j, a)] for j, a in enumerate(key)])
 
         def score(lv: np.ndarray) -> tuple[float, float]:
             key = tuple(float(a) for a in lv)
             if key not in runs:
                 try:
-                    guess = self._forward_run(np.array(key), tau)
+                    guess = self._forward_run(np.array(key), tau, start_states(key))
                 except OCPError:  # this level's forward run failed: not a candidate
                     runs[key] = ((math.inf, math.inf), None)
                 else:
                     viol, off = self._term_violation(guess)
-                    # round-off in the violation must not decide between two levels
-                    runs[key] = ((round(viol, 9), off), guess)
+                    if not (math.isfinite(viol) and math.isfinite(off)):
+                        runs[key] = ((math.inf, math.inf), None)  # a run gone non-finite
+                    else:  # round-off in the violation must not decide between two levels
+                        runs[key] = ((round(viol, 9), off), guess)
             return runs[key][0]
 
         best_lv = np.array(levels, dtype=float)
@@ -511,15 +529,16 @@ class DMOCC:
                           "time_s": time.perf_counter() - t0, "trajectory": guess[0]}
         return guess
 
-    def _forward_run(self, levels: np.ndarray, tau: np.ndarray
-                     ) -> tuple[Trajectory, np.ndarray]:
-        """A forward simulation at constant activations ``levels`` and torques ``tau``."""
+    def _forward_run(self, levels: np.ndarray, tau: np.ndarray,
+                     dl_cc0_m: np.ndarray | None = None) -> tuple[Trajectory, np.ndarray]:
+        """A forward simulation at constant activations ``levels`` and torques ``tau``
+        (from the CC states ``dl_cc0_m`` [m]; None: isometric at the start)."""
         from ..dynamics import JointTorqueSchedule, tendon_frequency
 
         tr = self.tr
         muscles = self.muscles
         sched = ActivationSchedule.constant(levels, muscles.hill) if tr.nm else None
-        kw: dict[str, Any] = {"q0": tr.q_start}
+        kw: dict[str, Any] = {"q0": tr.q_start, "dl_cc0_m": dl_cc0_m}
         if self.problem.start.velocity is not None:
             kw["v0"] = np.asarray(self.problem.start.velocity)
         if tr.nu and np.any(tau != 0):

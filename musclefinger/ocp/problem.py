@@ -549,7 +549,7 @@ class Guess:
         scaled units; in the momentum form final rest is a variable bound, not a row),
         ties broken by the target rows' distance from their boxes' centres
         (:meth:`musclefinger.ocp.DMOCC.initial_guess`). One forward run per level tried (a
-        few dozen: 0.9-1.9 s for the grasp at 26-501 nodes in the benchmark). A forward
+        few dozen: 0.5-1.3 s for the grasp at 26-501 nodes in the benchmark). A forward
         guess of a problem with muscles only. It changes the start, so it may change the
         local optimum found. The paper's guess (every flexor fully active) overshoots the grasp's
         box and drives the DIP past its bound; a fitted guess starts inside the joint

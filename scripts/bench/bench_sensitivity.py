@@ -117,7 +117,10 @@ def run(problem, seeds: list[int], eps: float, compile: bool | str = "auto") -> 
             "objective_spread_rel": objective_spread(ok),
             "within_target_unperturbed": within_target(starts[0]),
             "within_target_all": all(within_target(s) for s in starts),
-            "within_target_count": sum(within_target(s) for s in starts)}
+            "within_target_count": sum(within_target(s) for s in starts),
+            # Guess.fit's choice (levels, term violation, forward runs), else None
+            "guess_fit": None if oc.guess_fit is None
+            else {k: v for k, v in oc.guess_fit.items() if k != "trajectory"}}
 
 
 def grid_neighbour_ratio(rows: list[dict]) -> dict:
