@@ -23,6 +23,7 @@ local x (axial rotation), y (flexion), z (abduction), then PIP and DIP flexion.
 
     python scripts/bench/bench_index7.py --out docs/bench/index7.json
     python scripts/bench/bench_index7.py --only index7_grasp_rest_N101
+    python scripts/bench/bench_index7.py --guess-fit --out docs/bench/index7_guess_fit.json
 """
 
 from __future__ import annotations
@@ -92,14 +93,20 @@ def moment_arm_cone(muscles, q) -> dict:
             "unit_residuals": unit, "moment_arms_m": arms.tolist()}
 
 
-def run(problem: mf.Problem, print_level: int = 0) -> dict:
-    """Build, solve and verify one problem; its record."""
+def run(problem: mf.Problem, print_level: int = 0, guess_fit: bool = False) -> dict:
+    """Build, solve and verify one problem (``guess_fit``: its forward guess fitted to its
+    terms, ``Guess.fit``); its record."""
     problem = replace(problem, solver=replace(problem.solver, print_level=print_level))
+    if guess_fit:
+        problem = replace(problem, guess=replace(problem.guess, fit=True))
     model, muscles = load_problem_models(problem)
     t0 = time.perf_counter()
     oc = DMOCC(model, muscles, problem)
     build = time.perf_counter() - t0
-    sol = oc.solve()
+    t0 = time.perf_counter()
+    guess = oc.initial_guess()
+    guess_s = time.perf_counter() - t0
+    sol = oc.solve(guess)
     s = sol.summary()
     if "step_spectral_radius_max" not in s:  # the verification linearises only where the
         s.update(forward_step_stability(oc.tr, sol.trajectory))  # replay departs
@@ -107,9 +114,10 @@ def run(problem: mf.Problem, print_level: int = 0) -> dict:
            "dt_s": problem.horizon.dt_s, "status": sol.status, "success": bool(sol.success),
            "iterations": sol.iterations,
            "restoration_iterations": sol.report.restoration_iterations,
-           "build_s": build, "solve_s": sol.report.solve_time_s,
+           "build_s": build, "guess_s": guess_s, "solve_s": sol.report.solve_time_s,
            "verify_s": sol.verify_time_s, "objective": sol.objective}
     row.update({k: s.get(k) for k in KEYS})
+    row["guess_fit"] = s.get("guess_fit")
     row["final_angles_rad"] = [float(x) for x in muscles.passive.angles(sol.trajectory.q[-1])]
     row["passive_dofs"] = [f"{d.joint}.{d.dof}" for d in muscles.passive.dofs]
     row["moment_arm_cone_final"] = moment_arm_cone(muscles, sol.trajectory.q[-1])
@@ -121,16 +129,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--only", nargs="+", default=None, help="problem names to run")
     ap.add_argument("--print-level", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    ap.add_argument("--guess-fit", action="store_true",
+                    help="fit the forward guesses' activations to the terms (Guess.fit)")
     args = ap.parse_args(argv)
     from musclefinger.results import atomic_write_json
 
     rows: list[dict] = []
     out = {"benchmark": "index7_problems", "machine": platform.machine(),
-           "python": platform.python_version(), "runs": rows}
+           "python": platform.python_version(), "guess_fit": args.guess_fit, "runs": rows}
     for p in problems():
         if args.only and p.name not in args.only:
             continue
-        row = run(p, args.print_level)
+        row = run(p, args.print_level, args.guess_fit)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations", "solve_s",
                                               "resim_gap_m", "step_spectral_radius_max")}),
