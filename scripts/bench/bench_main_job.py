@@ -12,6 +12,7 @@ median (the machine may be shared). ``calibration_loop_s`` times a fixed pure-Py
 before and after the runs, to compare runs made while the machine was faster or slower.
 
     python scripts/bench/bench_main_job.py [--no-compiler] [--repeat 3] [--out FILE]
+    python scripts/bench/bench_main_job.py --problem docs/bench/grasp_fit_scaled.toml
 """
 
 from __future__ import annotations
@@ -30,11 +31,14 @@ import time
 from pathlib import Path
 
 
-def prepare(folder: Path, *, no_compiler: bool = False) -> tuple[list[str], dict[str, str]]:
+def prepare(folder: Path, *, no_compiler: bool = False, problem: str = "grasp"
+            ) -> tuple[list[str], dict[str, str]]:
     """The command and the environment (a private, empty cache under ``folder``).
 
     ``no_compiler``: ``PATH`` is an empty folder and ``CC`` unset, so no C compiler is
-    found (the command itself is called by its absolute path).
+    found (the command itself is called by its absolute path). ``problem``: what
+    ``solve`` is given, the main job's ``grasp`` by default (or a problem file, to time
+    the main job with other settings).
     """
     env = dict(os.environ, MUSCLEFINGER_CACHE_DIR=str(folder / "cache"))
     # Python may write the package's bytecode, as ``pip install .`` does at installation
@@ -49,7 +53,7 @@ def prepare(folder: Path, *, no_compiler: bool = False) -> tuple[list[str], dict
         empty.mkdir(exist_ok=True)
         env["PATH"] = str(empty)
         env.pop("CC", None)
-    return [exe, "solve", "grasp", "--quiet", "--out", str(folder / "grasp")], env
+    return [exe, "solve", problem, "--quiet", "--out", str(folder / "grasp")], env
 
 
 def _children_cpu_s() -> float:
@@ -89,11 +93,15 @@ def main(argv: list[str] | None = None) -> dict:
                     help="run with no C compiler on the PATH")
     ap.add_argument("--repeat", type=int, default=1,
                     help="warm runs (the median of each number is reported)")
+    ap.add_argument("--problem", default="grasp",
+                    help="a bundled problem or a problem file (default: the main job's grasp)")
     args = ap.parse_args(argv)
+    problem = args.problem if args.problem == "grasp" else str(Path(args.problem).resolve()) \
+        if Path(args.problem).is_file() else args.problem
     speed = [calibration_s()]
     with tempfile.TemporaryDirectory(prefix="bench-main-") as tmp:
         folder = Path(tmp)
-        cmd, env = prepare(folder, no_compiler=args.no_compiler)
+        cmd, env = prepare(folder, no_compiler=args.no_compiler, problem=problem)
         cold = run(cmd, env, folder / "grasp")
         warms = [run(cmd, env, folder / "grasp") for _ in range(max(1, args.repeat))]
     speed.append(calibration_s())
@@ -104,7 +112,7 @@ def main(argv: list[str] | None = None) -> dict:
     warm["wall_s_all"] = [w["wall_s"] for w in warms]
     targets = ({"warm": "<= 15 s without a compiler"} if args.no_compiler else
                {"warm": "<= 5 s", "cold (with compilation)": "<= 60 s"})
-    result = {"benchmark": "musclefinger solve grasp", "compiler": not args.no_compiler,
+    result = {"benchmark": f"musclefinger solve {args.problem}", "compiler": not args.no_compiler,
               "cold": cold, "warm": warm, "targets": targets,
               "calibration_loop_s": {"before": speed[0], "after": speed[1]}}
     text = json.dumps(result, indent=2)
