@@ -225,6 +225,9 @@ class Solution:
     muscles_omitted:
         Muscles of the problem's set left out because they cross no free joint (a problem
         with locked joints, :func:`~musclefinger.locking.acting_muscles`).
+    guess_fit:
+        With ``guess.fit``, the fitted guess's record (its activations, term violation,
+        forward runs and time [s]; ``summary.json``'s ``guess_fit``); empty otherwise.
     """
 
     problem: Problem
