@@ -82,6 +82,10 @@ class Config:
     #: the forward guess's activations (muscle -> A, the others at A0); None: the paper's
     #: (its flexors fully on, the others at A0)
     guess_activation: dict[str, float] | None = None
+    #: fit the forward guess to each target (``Guess.fit``) and scale the objective at it,
+    #: as the bundled grasp.toml does; False (the committed run's setting, made before
+    #: grasp.toml had them): the guess's activations as given and the objective unscaled
+    fitted_guess: bool = False
     #: the fingertip's box in y [m] around the sagittal plane, y = 0; None: y free
     lateral_half_width_m: float | None = None
     compile: bool | str = "auto"
@@ -145,7 +149,9 @@ def prepare(config: Config | None = None) -> tuple[Path, dict, list[tuple[float,
 
     c = config or Config()
     base = mf.load_problem("grasp")
-    guess = base.guess
+    guess = replace(base.guess, fit=bool(c.fitted_guess))
+    solver = base.solver if c.fitted_guess else replace(
+        base.solver, objective_scaling=1.0, objective_scaling_target=1.0)
     if c.guess_activation is not None:
         guess = replace(guess, activation=dict(c.guess_activation))
     elif c.muscles != "finger":  # the paper's guess on another set: flexors on, the rest at A0
@@ -161,7 +167,7 @@ def prepare(config: Config | None = None) -> tuple[Path, dict, list[tuple[float,
     problem = base.replace(
         name="study_objectives", model=c.model, muscles=c.muscles,
         horizon=mf.Horizon(c.nodes, c.dt_s), guess=guess,
-        solver=replace(base.solver, compile=c.compile, max_iter=c.max_iter, print_level=0))
+        solver=replace(solver, compile=c.compile, max_iter=c.max_iter, print_level=0))
     model = mf.load_model(c.model)
     targets = [tuple(p) for p in c.centres_m if reachable(model, p)]
     if not targets:
@@ -350,10 +356,15 @@ def report(config: Config, recs: list[dict], targets, docs: Path) -> Path:
     atomic_write_text(docs / "results.csv", buf.getvalue())
     n_ok = sum(r["success"] for r in recs)
     if config.guess_activation is None:
+        start = "the paper's activations"
         guess = "the paper's forward-simulation guess"
     else:
-        guess = ("a forward-simulation guess at constant activations (" + ", ".join(
+        start = ("constant activations (" + ", ".join(
             f"{k} {v:g}" for k, v in config.guess_activation.items()) + ", the others at A0)")
+        guess = "a forward-simulation guess at " + start
+    if config.fitted_guess:
+        guess = (f"a forward-simulation guess fitted to each target from {start}, the "
+                 "objective scaled at it")
     lateral = ("" if config.lateral_half_width_m is None else
                f", each within {1e3 * config.lateral_half_width_m:g} mm of the sagittal "
                "plane (|y| bounded)")
@@ -416,6 +427,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--fitted-guess", action="store_true",
+                    help="fit each solve's forward guess and scale its objective, as "
+                    "grasp.toml does (Config.fitted_guess; the committed run did not)")
     ap.add_argument("--out", type=Path, default=None,
                     help="the sweep's folder (default results/study_objectives, with the "
                     "model's name appended for another model than finger)")
@@ -429,7 +443,7 @@ def main(argv: list[str] | None = None) -> dict:
     c = Config(model=args.model, muscles=args.muscles or args.model, nodes=args.nodes,
                dt_s=args.dt, workers=args.workers, out=out, docs=docs,
                compile=False if args.no_compile else "auto",
-               **PRESETS.get(args.model, {}))
+               fitted_guess=args.fitted_guess, **PRESETS.get(args.model, {}))
     if args.objectives:
         c.objectives = tuple(s.strip() for s in args.objectives.split(","))
         for s in c.objectives:

@@ -6,7 +6,8 @@ levels are re-run as a plain forward guess (the same trajectory), the fingertip 
 by Pinocchio's own kinematics and the joint angles are compared with the URDF's limits;
 the coordinate search's claim (no single-muscle move on its ladder does better) is
 re-checked by running those moves; the solve from it is verified and its count bounded;
-``solve --fit-guess`` sets it, and a problem file's fit survives ``--guess forward`` only.
+``solve --fit-guess`` sets it, ``--no-fit-guess`` unsets it, and a problem file's fit
+survives ``--guess forward`` only. GraspProblem (grasp.toml) fits by default.
 """
 
 from __future__ import annotations
@@ -35,9 +36,11 @@ from musclefinger.ocp.problem import (
 
 #: The grasp at 26 nodes (h = 2 ms), the paper's guess as the search's start.
 NODES, DT = 26, 0.002
-#: IPOPT iterations of the grasp at 26 nodes from the fitted guess, measured 37; below
-#: the paper's guess's 53, so the bound tells the two starts apart (iterations are
-#: deterministic; the margin is for other libraries' round-off).
+#: IPOPT iterations of the grasp at 26 nodes from the fitted guess with GraspProblem's
+#: default objective scaling (the benchmark battery's grasp_N26), measured 41; below the
+#: 53 from the paper's guess with the objective unscaled (the defaults before the fit),
+#: so the bound tells the two apart (iterations are deterministic; the margin is for
+#: other libraries' round-off).
 FIT_ITERATION_BOUND = 48
 
 
@@ -199,19 +202,41 @@ def test_fit_needs_muscles_and_a_forward_guess():
         DMOCC(model, muscles, auto).initial_guess()
 
 
+def test_grasp_defaults_fit_the_guess_and_scale_the_objective():
+    """GraspProblem (and so grasp.toml) fits its forward guess from the paper's
+    activations and scales the objective to 2 at the guess; guess_fit=False gives the
+    paper's guess itself, and a solution.npz guess is never fitted."""
+    p = GraspProblem().to_problem()
+    assert p.guess == Guess("forward", (1.0, 1.0, 0.01), fit=True)
+    assert (p.solver.objective_scaling, p.solver.objective_scaling_target) == ("guess", 2.0)
+    assert not GraspProblem(guess_fit=False).to_problem().guess.fit
+    assert not GraspProblem(guess="previous/solution.npz").to_problem().guess.fit
+    with pytest.raises(OCPError, match=r"guess_fit.*true or false"):
+        GraspProblem(guess_fit="yes")
+
+
 def _cli_args(**kw) -> argparse.Namespace:
     base = {"nodes": None, "dt": None, "target": None, "rest_to_rest": False,
             "no_joint_bounds": False, "objective": None, "passive": None, "guess": None,
-            "fit_guess": False, "max_iter": None, "quiet": True}
+            "fit_guess": None, "max_iter": None, "quiet": True}
     return argparse.Namespace(**{**base, **kw})
 
 
 def test_command_line_fit_guess():
-    grasp = GraspProblem(nodes=11).to_problem()
-    assert apply_overrides(grasp, _cli_args(fit_guess=True)).guess.fit
-    assert not apply_overrides(grasp, _cli_args()).guess.fit
-    fitted = grasp.replace(guess=Guess("forward", (1.0, 1.0, 0.01), fit=True))
+    plain = GraspProblem(nodes=11, guess_fit=False).to_problem()
+    assert apply_overrides(plain, _cli_args(fit_guess=True)).guess.fit
+    assert not apply_overrides(plain, _cli_args()).guess.fit
+    fitted = GraspProblem(nodes=11).to_problem()  # the default: fitted
+    assert apply_overrides(fitted, _cli_args()).guess.fit
+    assert not apply_overrides(fitted, _cli_args(fit_guess=False)).guess.fit
     assert apply_overrides(fitted, _cli_args(guess="forward")).guess.fit
     assert not apply_overrides(fitted, _cli_args(guess="interpolate")).guess.fit
+    # the parser's --fit-guess / --no-fit-guess, absent: the problem's own
+    from musclefinger.cli import build_parser
+
+    parser, _ = build_parser()
+    assert parser.parse_args(["solve", "grasp", "--no-fit-guess"]).fit_guess is False
+    assert parser.parse_args(["solve", "grasp", "--fit-guess"]).fit_guess is True
+    assert parser.parse_args(["solve", "grasp"]).fit_guess is None
     with pytest.raises(OCPError, match=r"guess\.fit.*'interpolate'"):
-        apply_overrides(grasp, _cli_args(guess="interpolate", fit_guess=True))
+        apply_overrides(plain, _cli_args(guess="interpolate", fit_guess=True))

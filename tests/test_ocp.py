@@ -79,6 +79,8 @@ SUMMARY_KEYS = {"status", "success", "objective", "objective_weights", "objectiv
 # helpers
 # --------------------------------------------------------------------------------------
 def _guess(model, muscles, nodes, ga=PAPER_GUESS_ACTIVATION, **kw):
+    """The plain forward run at activations ``ga`` (no fit), on the quick instances' step."""
+    kw.setdefault("guess_fit", False)
     return DMOCC(model, muscles, GraspProblem(nodes=nodes, dt_s=DT, guess_activation=ga,
                                               compile=False, print_level=0, **kw)
                  ).initial_guess()[0]
@@ -93,6 +95,13 @@ def _box(tip, shift=(0.0, 0.0), half=2e-3):
 def _solve(model, muscles, **kw):
     kw.setdefault("dt_s", DT)
     kw.setdefault("print_level", 0)
+    # the quick instances start from their own guesses as given, the objective unscaled
+    # (GraspProblem's defaults fit the guess and scale the objective: tested in
+    # test_guess_fit.py), so that their boxes, made from those guesses' runs, and their
+    # pinned counts keep their meaning
+    kw.setdefault("guess_fit", False)
+    kw.setdefault("objective_scaling", 1.0)
+    kw.setdefault("objective_scaling_target", 1.0)
     # the same derivative code on every machine, whatever the compiled-function cache holds
     kw.setdefault("compile", False)
     oc = DMOCC(model, muscles, GraspProblem(**kw))

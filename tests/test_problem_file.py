@@ -92,13 +92,12 @@ def test_grasp_file_is_the_grasp():
 
 
 def test_grasp_passive_file_is_the_grasp_with_passive_properties():
-    """``grasp_passive.toml`` is the grasp with the finger's passive set and the objective
-    scaled at the guess, nothing else changed."""
+    """``grasp_passive.toml`` is the grasp with the finger's passive set, nothing else
+    changed."""
     import dataclasses
 
     p = load_problem("grasp_passive")
-    ref = GraspProblem(passive="finger", objective_scaling="guess",
-                       objective_scaling_target=3.0).to_problem()
+    ref = GraspProblem(passive="finger").to_problem()
     assert dataclasses.replace(p, source=None, name="grasp") == ref
     model, muscles = load_problem_models(p)
     assert muscles.passive is not None

@@ -37,9 +37,11 @@ def add_parser(sub: argparse._SubParsersAction):
     p.add_argument("--no-joint-bounds", action="store_true", help="drop the joint bounds")
     p.add_argument("--guess", default=None,
                    help="'forward', 'interpolate' or a previous solution.npz")
-    p.add_argument("--fit-guess", action="store_true",
+    p.add_argument("--fit-guess", action=argparse.BooleanOptionalAction, default=None,
                    help="search the forward guess's constant activations for the run that "
-                   "best meets the target and joint bounds (Guess.fit; not the paper's guess)")
+                   "best meets the target and joint bounds (Guess.fit; grasp.toml does); "
+                   "--no-fit-guess: take the guess's activations as they are (for the "
+                   "grasp the paper's guess)")
     p.add_argument("--passive", default=None, metavar="NAME|FILE|none",
                    help="passive joint properties for the problem's muscle set: a bundled "
                    "set (e.g. finger, kamper2002), a passive or muscle file, or none")
@@ -108,8 +110,9 @@ def apply_overrides(problem, args: argparse.Namespace):
             print(f"note: --guess {args.guess} replaces the problem's fitted forward guess "
                   "(guess.fit applies to a forward guess only)", file=sys.stderr)
         g = Guess(args.guess, g.activation, g.torque, g.fit and keep)
-    if getattr(args, "fit_guess", False):
-        g = Guess(g.kind, g.activation, g.torque, True)  # typed error unless forward
+    fit = getattr(args, "fit_guess", None)
+    if fit is not None:
+        g = Guess(g.kind, g.activation, g.torque, fit)  # fit: typed error unless forward
     changes["guess"] = g
     solver = problem.solver
     if args.max_iter is not None:

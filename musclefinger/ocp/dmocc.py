@@ -43,6 +43,7 @@ from .problem import (
     Problem,
     SolverOptions,
     TranscriptionOptions,
+    _bool,
 )
 from .solver import SolveReport, solve_nlp
 from .spiral import fit_spiral, spiral_through_endpoints
@@ -95,8 +96,15 @@ class GraspProblem:
         The CC state between nodes (:class:`~.problem.MuscleOptions`): ``backward_euler``
         (default) or the paper's ``trapezoid`` (eq. 22).
     guess, guess_activation:
-        ``"forward"`` or a previous ``solution.npz``; the guess's constant activations
-        (default: the paper's, flexors fully on and the extensor at A0).
+        ``"forward"`` or a previous ``solution.npz``; the forward guess's constant
+        activations, or with ``guess_fit`` where its search starts (default: the paper's,
+        flexors fully on and the extensor at A0).
+    guess_fit:
+        Search the forward guess's constant activations for the run that best meets the
+        target and the joint bounds (:attr:`~.problem.Guess.fit`; the default). False keeps
+        ``guess_activation`` as it is: the paper's guess, which overshoots the box and drives
+        the DIP past its bound. Applies to a forward guess only (a ``solution.npz`` guess
+        is taken as it is).
     passive:
         Passive joint properties (:attr:`~.problem.Problem.passive`): None (the default,
         the paper's finger without them) or e.g. ``"finger"`` (``finger_passive.toml``).
@@ -108,12 +116,15 @@ class GraspProblem:
     max_iter, tol, print_level, hessian, compile, ipopt_options:
         Solver settings (:class:`~.problem.SolverOptions`).
     objective_scaling, objective_scaling_target:
-        IPOPT's objective scaling (:class:`~.problem.SolverOptions`); unscaled by default.
-        Scaled to 3 at the guess (``"guess"``, 3.0) the benchmark battery needs fewer
-        iterations (3177 against 3603 in all, the default grasp 43 against 65,
-        ``docs/bench/ocp_scaled.json``), but its weighted-objective problem then ends in
-        a false ``Infeasible_Problem_Detected`` where the unscaled solve succeeds; a
-        false infeasibility weighs more than the iterations.
+        IPOPT's objective scaling (:class:`~.problem.SolverOptions`): by default scaled to
+        magnitude 2 at the guess (``"guess"``, 2.0). The grasp's weighted objective is of
+        order 1e-3, far below the barrier terms of the first barrier problems. With the
+        fitted guess and this scaling the benchmark battery's finger problems take fewest
+        iterations of the settings measured (``docs/bench/ocp.json``; targets 1, 1.5, 3
+        and 10 in ``docs/bench/ocp_target_*.json``; scaled without the fit, the weighted
+        objective ended in a false infeasibility, ``docs/bench/ocp_scaled.json``). 1.0
+        leaves the objective as it is (with ``guess_fit=False``: the defaults before the
+        fit, ``docs/bench/ocp_paper_guess.json``).
     """
 
     nodes: int = 101
@@ -128,6 +139,7 @@ class GraspProblem:
     muscle_rule: str = "backward_euler"
     guess: str | Path = "forward"
     guess_activation: tuple[float, ...] | None = PAPER_GUESS_ACTIVATION
+    guess_fit: bool = True
     passive: str | None = None
     max_shortening: float | None = None
     momenta: bool | str = "auto"
@@ -135,8 +147,8 @@ class GraspProblem:
     tol: float = 1e-9
     print_level: int = 0
     hessian: str = "exact"
-    objective_scaling: float | str = SolverOptions.objective_scaling
-    objective_scaling_target: float = SolverOptions.objective_scaling_target
+    objective_scaling: float | str = "guess"
+    objective_scaling_target: float = 2.0
     compile: bool | str = "auto"
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
 
@@ -190,7 +202,9 @@ class GraspProblem:
             muscle=MuscleOptions(smooth=self.smooth, rate_limit=self.activation_rate_limit,
                                  rule=self.muscle_rule, max_shortening=self.max_shortening),
             transcription=TranscriptionOptions(momenta=self.momenta),
-            guess=Guess(kind=str(self.guess), activation=self.guess_activation),
+            guess=Guess(kind=str(self.guess), activation=self.guess_activation,
+                        fit=_bool(self.guess_fit, "guess_fit")
+                        and str(self.guess) == "forward"),
             solver=SolverOptions(max_iter=self.max_iter, tol=self.tol,
                                  print_level=self.print_level, hessian=self.hessian,
                                  objective_scaling=self.objective_scaling,

@@ -554,9 +554,11 @@ class Guess:
         guess of a problem with muscles only. It changes the start, so it may change the
         local optimum found. The paper's guess (every flexor fully active) overshoots the
         grasp's box and drives the DIP past its bound; a fitted guess starts inside the joint
-        bounds and at or near the target (``docs/bench/ocp_guess_fit.json``; with the
-        objective scaled at the guess, :attr:`SolverOptions.objective_scaling`, the
-        benchmark battery's fastest setting: ``docs/bench/ocp_guess_fit_scaled.json``).
+        bounds and at or near the target (``docs/bench/ocp_guess_fit.json``). False by
+        default here; the grasp (:class:`~musclefinger.ocp.GraspProblem`, ``grasp.toml``)
+        has it, with the objective scaled at the guess
+        (:attr:`SolverOptions.objective_scaling`): the benchmark battery's fastest setting
+        (``docs/bench/ocp.json``).
     """
 
     kind: str = "auto"

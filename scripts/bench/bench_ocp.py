@@ -43,8 +43,9 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
         grasp_N51 grasp_N101 grasp_N201 grasp_N501 grasp_N1001
     python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001 \
         grasp_N1001_ipopt_default   # the second fails (see LARGE_GRASP_IPOPT)
-    # the forward guesses' activations fitted to each problem's terms (Guess.fit)
-    python scripts/bench/bench_ocp.py --guess-fit
+    # the muscle problems' forward guesses as given (the grasp's: the paper's guess, no
+    # Guess.fit) and their objectives unscaled: GraspProblem's defaults before the fit
+    python scripts/bench/bench_ocp.py --paper-guess
 """
 
 from __future__ import annotations
@@ -285,12 +286,20 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
 
 
 def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | None = None,
-                   momenta: bool | str | None = None, guess_fit: bool = False) -> Problem:
+                   momenta: bool | str | None = None, guess_fit: bool = False,
+                   paper_guess: bool = False) -> Problem:
     """The problem with IPOPT options and SolverOptions fields over its own, with
     ``TranscriptionOptions(momenta=momenta)`` unless ``momenta`` is None (the problem's
     own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes), and
     with ``guess_fit`` its forward guess fitted (``Guess.fit``) where it has muscles and
-    a forward guess (the swing-ups keep their interpolated guesses)."""
+    a forward guess (the swing-ups keep their interpolated guesses). ``paper_guess``
+    undoes :class:`GraspProblem`'s defaults where the guess is a forward run of muscles:
+    the guess's activations as given (no fit; for the grasp the paper's guess) and the
+    objective unscaled (``SolverOptions`` fields in ``solver`` still apply over that)."""
+    if paper_guess and fittable(problem):
+        problem = replace(problem, guess=replace(problem.guess, fit=False),
+                          solver=replace(problem.solver, objective_scaling=1.0,
+                                         objective_scaling_target=1.0))
     if guess_fit and fittable(problem):
         problem = replace(problem, guess=replace(problem.guess, fit=True))
     if ipopt:
@@ -384,7 +393,10 @@ def main(argv: list[str] | None = None) -> dict:
     add_momenta_argument(ap)
     ap.add_argument("--guess-fit", action="store_true",
                     help="fit the forward guesses' activations to the problems' terms "
-                         "(Guess.fit)")
+                         "(Guess.fit; GraspProblem's problems have it by default)")
+    ap.add_argument("--paper-guess", action="store_true",
+                    help="the muscle problems' forward guesses as given (no Guess.fit; the "
+                         "grasp's is the paper's) and their objectives unscaled")
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
     momenta = args.momenta
@@ -394,7 +406,8 @@ def main(argv: list[str] | None = None) -> dict:
         problems = [p for p in problems if p.name in args.only]
     rows = []
     for p in problems:
-        p = with_overrides(p, overrides, solver_fields, momenta, args.guess_fit)
+        p = with_overrides(p, overrides, solver_fields, momenta, args.guess_fit,
+                           args.paper_guess)
         row = run(p, args.print_level, comp)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
@@ -405,7 +418,8 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": versions(),
            "ipopt_overrides": overrides,
            "solver_overrides": solver_fields, "passive": args.passive,
-           "momenta": momenta, "guess_fit": args.guess_fit, "runs": rows,
+           "momenta": momenta, "guess_fit": args.guess_fit,
+           "paper_guess": args.paper_guess, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",
                        "build (warm)": "<= 0.3 s"}}
     forms = {r["momenta_variables"] for r in rows if re.fullmatch(r"grasp_N\d+", r["problem"])}

@@ -29,7 +29,7 @@ neighbouring grid targets (the issue's "neighbours within 2x", on medians).
 
     python scripts/bench/bench_sensitivity.py [--seeds 4] [--eps 1e-12] [--max-nodes 101]
         [--only grid_00 grid_01] [--passive finger --solver objective_scaling=guess
-        objective_scaling_target=3] [--ipopt mu_init=1e-5] [--guess-fit]
+        objective_scaling_target=3] [--ipopt mu_init=1e-5] [--guess-fit] [--paper-guess]
         [--out docs/bench/sensitivity.json]
 """
 
@@ -173,7 +173,10 @@ def main(argv: list[str] | None = None) -> dict:
     bench_ocp.add_momenta_argument(ap)
     ap.add_argument("--guess-fit", action="store_true",
                     help="fit the forward guesses' activations to the problems' terms "
-                         "(Guess.fit)")
+                         "(Guess.fit; GraspProblem's problems have it by default)")
+    ap.add_argument("--paper-guess", action="store_true",
+                    help="the muscle problems' forward guesses as given (no Guess.fit) and "
+                         "their objectives unscaled (bench_ocp.with_overrides)")
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
@@ -187,7 +190,8 @@ def main(argv: list[str] | None = None) -> dict:
     seeds = list(range(args.seeds))
     rows = []
     for p in problems:
-        p = bench_ocp.with_overrides(p, ipopt, fields, momenta, args.guess_fit)
+        p = bench_ocp.with_overrides(p, ipopt, fields, momenta, args.guess_fit,
+                                     args.paper_guess)
         row = run(p, seeds, args.eps, comp)
         rows.append(row)
         print(json.dumps({"problem": row["problem"],
@@ -198,7 +202,7 @@ def main(argv: list[str] | None = None) -> dict:
            "python": platform.python_version(), "versions": bench_ocp.versions(),
            "eps": args.eps, "seeds": seeds,
            "passive": args.passive, "solver_overrides": fields, "ipopt_overrides": ipopt,
-           "momenta": momenta, "guess_fit": args.guess_fit,
+           "momenta": momenta, "guess_fit": args.guess_fit, "paper_guess": args.paper_guess,
            "target": f"Solve_Succeeded, <= {MAX_ITERATIONS} iterations, no restoration",
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
