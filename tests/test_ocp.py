@@ -801,7 +801,8 @@ def test_vector_objective_rejected(finger, muscles, tiny_box):
 # the command line end to end
 # --------------------------------------------------------------------------------------
 def test_cli_solve_grasp(tmp_path, finger, muscles):
-    # the command's guess is the paper's (flexors fully active): a box about its final tip
+    # a box about the final tip of the paper's guess (flexors fully active), from which the
+    # command's guess is fitted (grasp.toml's default)
     box = _box(_guess(finger, muscles, 11).fingertip_m[-1])
     out_dir = tmp_path / "grasp"
     out = subprocess.run(
