@@ -923,6 +923,32 @@ def test_iteration_counts_stay_bounded(swingups, tiny_case):
     assert sol.iterations <= 31
 
 
+def test_normalized_objective_is_what_the_solver_minimises(tiny_case):
+    """``objective_normalized`` is the NLP's objective (IPOPT's, before its scaling) at the
+    optimum; recomputed here from the reported term integrals, their nominal scales and
+    the duration, sum_k w_k J_k / (T scale_k), at the optimum and at the guess. The
+    reported ``objective`` (sum_k w_k J_k in the terms' units) is another number."""
+    oc, sol = tiny_case
+    T = sol.problem.horizon.duration_s
+    weights, scales = dict(sol.problem.objective), oc.tr.objective_scales
+
+    def normalized(terms):
+        return sum(w * terms[k] / (T * scales[k]) for k, w in weights.items())
+
+    assert sol.objective_normalized == pytest.approx(normalized(sol.objective_terms),
+                                                     rel=1e-10)
+    assert sol.objective_normalized == pytest.approx(sol.report.objective_scaled, rel=1e-12)
+    x0, par = oc.start_point(sol.guess, sol.guess_torques)
+    j0, terms0 = oc.objective_value(x0, par)
+    assert j0 == pytest.approx(sol.initial_objective, rel=1e-12)
+    assert sol.initial_objective_normalized == pytest.approx(normalized(terms0), rel=1e-10)
+    assert sol.objective_normalized < sol.initial_objective_normalized
+    s = sol.summary()
+    assert s["objective_normalized"] == sol.objective_normalized
+    assert s["initial_objective_normalized"] == sol.initial_objective_normalized
+    assert abs(sol.objective_normalized / sol.objective - 1.0) > 1e-3  # not the same number
+
+
 def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tiny_box,
                                                            tiny_case):
     """IPOPT's objective scaling ("guess": the scaled objective has magnitude 1 at the

@@ -232,8 +232,17 @@ class Solution:
         The optimum and the initial guess, node by node.
     torques, guess_torques:
         Actuator torques (N + 1, nu) [N m or N] of the optimum and of the guess.
+    objective, initial_objective:
+        The weighted sum of the objective terms' integrals in their own units,
+        ``sum_k w_k J_k`` (e.g. N^2 s for ``forces``), at the optimum and at the guess.
     objective_terms:
         Each objective term's integral in its own unit, e.g. ``forces`` [N^2 s].
+    objective_normalized, initial_objective_normalized:
+        What the solver minimises: ``sum_k w_k J_k / (T scale_k)``, each term over its
+        nominal scale and the duration (:mod:`.objectives`; dimensionless), at the
+        optimum and at the guess. Its ratio to ``objective`` depends on the weights, so
+        the two change by different factors between two solutions; IPOPT's objective
+        scaling (``"guess"``) sets the scaled form of this one.
     build_time_s:
         Building the transcription and its functions (compilation included).
     muscles_omitted:
@@ -257,6 +266,8 @@ class Solution:
     objective: float
     initial_objective: float
     objective_terms: dict[str, float]
+    objective_normalized: float = math.nan
+    initial_objective_normalized: float = math.nan
     build_time_s: float = 0.0
     verify_time_s: float = 0.0
     spiral: dict = field(default_factory=dict)
@@ -279,6 +290,8 @@ class Solution:
         out = {
             "problem": p.name, "status": self.status, "success": bool(self.success),
             "objective": self.objective, "initial_objective": self.initial_objective,
+            "objective_normalized": self.objective_normalized,
+            "initial_objective_normalized": self.initial_objective_normalized,
             "objective_weights": dict(p.objective),
             "objective_terms": self.objective_terms,
             "iterations": self.report.iterations,
@@ -683,6 +696,7 @@ class DMOCC:
                            value=gtraj.q.shape, valid=f"({self.tr.N + 1}, {self.tr.nq})")
         x0, par = self.start_point(gtraj, gtau)
         j0, _ = self.objective_value(x0, par)
+        f0 = float(self.nlp.f(x0, par))
         report = solve_nlp(self.nlp, x0, par, self.lbx, self.ubx, self.lbg, self.ubg,
                            self.problem.solver)
         t0 = time.perf_counter()
@@ -697,6 +711,8 @@ class DMOCC:
                         report=report, verification=ver, trajectory=traj, guess=gtraj,
                         torques=tau, guess_torques=gtau, actuated_dofs=dof_names,
                         objective=obj, initial_objective=j0, objective_terms=terms,
+                        objective_normalized=float(self.nlp.f(report.x, par)),
+                        initial_objective_normalized=f0,
                         build_time_s=self.build_time_s,
                         verify_time_s=time.perf_counter() - t0, spiral=spiral,
                         muscles_omitted=tuple(getattr(self.muscles, "omitted", ()) or ()),
