@@ -118,6 +118,39 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
         ap.parse_args(["--momenta", "yes"])
 
 
+def test_paper_guess_and_guess_fit_overrides():
+    """``--paper-guess`` undoes the grasp's fitted guess and scaled objective on a muscle
+    problem with a forward guess and leaves a swing-up's interpolated guess alone;
+    ``--guess-fit`` fits only where a forward guess of muscles is (``auto`` with a final
+    configuration is an interpolation)."""
+    import argparse
+
+    from musclefinger.ocp.dmocc import GraspProblem
+    from musclefinger.ocp.problem import Guess
+
+    ocp = load_script("bench/bench_ocp")
+    ap = argparse.ArgumentParser()
+    ocp.add_guess_arguments(ap)
+    args = ap.parse_args(["--paper-guess"])
+    assert args.paper_guess and not args.guess_fit
+    grasp = GraspProblem(nodes=11, compile=False).to_problem()
+    assert grasp.guess.fit and grasp.solver.objective_scaling == "guess"
+    paper = ocp.with_overrides(grasp, paper_guess=True)
+    assert not paper.guess.fit
+    assert (paper.solver.objective_scaling, paper.solver.objective_scaling_target) == (1.0, 1.0)
+    assert paper.guess.activation == grasp.guess.activation
+    # SolverOptions fields given beside it still apply over it
+    scaled = ocp.with_overrides(grasp, solver={"objective_scaling": "guess"}, paper_guess=True)
+    assert scaled.solver.objective_scaling == "guess" and not scaled.guess.fit
+    assert ocp.with_overrides(paper, guess_fit=True).guess.fit
+    swing = ocp.swingup("double_pendulum", 11)
+    assert swing.guess_kind == "interpolate" and not ocp.fittable(swing)
+    assert ocp.with_overrides(swing, paper_guess=True, guess_fit=True) == swing
+    auto = swing.replace(guess=Guess("auto"))
+    assert auto.guess_kind == "interpolate"
+    assert grasp.replace(guess=Guess("auto")).guess_kind == "forward"
+
+
 def test_growth_exponent_fits_one_form_at_a_time():
     """Made-up rows whose time per iteration grows as N^2 in one form and as N in the
     other: each form's fit finds its own exponent, the variants' rows are left out."""

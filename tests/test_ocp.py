@@ -937,7 +937,6 @@ def test_normalized_objective_is_what_the_solver_minimises(tiny_case):
 
     assert sol.objective_normalized == pytest.approx(normalized(sol.objective_terms),
                                                      rel=1e-10)
-    assert sol.objective_normalized == pytest.approx(sol.report.objective_scaled, rel=1e-12)
     x0, par = oc.start_point(sol.guess, sol.guess_torques)
     j0, terms0 = oc.objective_value(x0, par)
     assert j0 == pytest.approx(sol.initial_objective, rel=1e-12)

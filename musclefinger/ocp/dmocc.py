@@ -431,9 +431,7 @@ class DMOCC:
     def initial_guess(self) -> tuple[Trajectory, np.ndarray]:
         """The guess trajectory on the nodes, and its torques (N + 1, nu)."""
         g = self.problem.guess
-        kind = g.kind
-        if kind == "auto":
-            kind = "interpolate" if self.problem.terms_of(FinalConfiguration) else "forward"
+        kind = self.problem.guess_kind
         if g.fit and kind != "forward":
             raise OCPError("only a forward guess is fitted, and guess.kind 'auto' is "
                            "'interpolate' for a problem with a final configuration",
@@ -711,7 +709,7 @@ class DMOCC:
                         report=report, verification=ver, trajectory=traj, guess=gtraj,
                         torques=tau, guess_torques=gtau, actuated_dofs=dof_names,
                         objective=obj, initial_objective=j0, objective_terms=terms,
-                        objective_normalized=float(self.nlp.f(report.x, par)),
+                        objective_normalized=report.objective_scaled,
                         initial_objective_normalized=f0,
                         build_time_s=self.build_time_s,
                         verify_time_s=time.perf_counter() - t0, spiral=spiral,

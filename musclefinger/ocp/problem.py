@@ -873,6 +873,15 @@ class Problem:
         """Whether the problem ends at rest."""
         return bool(self.terms_of(FinalRest))
 
+    @property
+    def guess_kind(self) -> str:
+        """The guess's kind with ``"auto"`` resolved: ``"interpolate"`` where a final
+        configuration is given, else ``"forward"`` (or a ``solution.npz`` path)."""
+        kind = self.guess.kind
+        if kind == "auto":
+            return "interpolate" if self.terms_of(FinalConfiguration) else "forward"
+        return kind
+
     def replace(self, **changes: Any) -> Problem:
         """A copy with fields replaced (unknown names refused with a suggestion)."""
         names = {f.name for f in fields(self)}

@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--problem", default="grasp",
                     help="a bundled problem or a problem file (default: the main job's grasp)")
     args = ap.parse_args(argv)
-    problem = args.problem if args.problem == "grasp" else str(Path(args.problem).resolve()) \
-        if Path(args.problem).is_file() else args.problem
+    # a file by its absolute path (the command runs in a temporary folder), else a name
+    problem = str(Path(args.problem).resolve()) if Path(args.problem).is_file() else args.problem
     speed = [calibration_s()]
     with tempfile.TemporaryDirectory(prefix="bench-main-") as tmp:
         folder = Path(tmp)

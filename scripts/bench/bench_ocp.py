@@ -314,10 +314,17 @@ def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | N
 
 def fittable(problem: Problem) -> bool:
     """Whether ``problem``'s guess is a forward run of a muscle set (``Guess.fit`` applies)."""
-    kind = problem.guess.kind
-    if kind == "auto":
-        kind = "interpolate" if problem.terms_of(FinalConfiguration) else "forward"
-    return problem.muscles is not None and kind == "forward"
+    return problem.muscles is not None and problem.guess_kind == "forward"
+
+
+def add_guess_arguments(ap) -> None:
+    """The benchmarks' ``--guess-fit`` and ``--paper-guess`` (:func:`with_overrides`)."""
+    ap.add_argument("--guess-fit", action="store_true",
+                    help="fit the forward guesses' activations to the problems' terms "
+                         "(Guess.fit; GraspProblem's problems have it by default)")
+    ap.add_argument("--paper-guess", action="store_true",
+                    help="the muscle problems' forward guesses as given (no Guess.fit; the "
+                         "grasp's is the paper's) and their objectives unscaled")
 
 
 #: ``--momenta`` of the benchmarks: the choice as given on the command line -> the value of
@@ -391,12 +398,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
     add_momenta_argument(ap)
-    ap.add_argument("--guess-fit", action="store_true",
-                    help="fit the forward guesses' activations to the problems' terms "
-                         "(Guess.fit; GraspProblem's problems have it by default)")
-    ap.add_argument("--paper-guess", action="store_true",
-                    help="the muscle problems' forward guesses as given (no Guess.fit; the "
-                         "grasp's is the paper's) and their objectives unscaled")
+    add_guess_arguments(ap)
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
     momenta = args.momenta

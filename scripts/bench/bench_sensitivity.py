@@ -171,12 +171,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="IPOPT options over the problems' own, to compare settings")
     bench_ocp.add_momenta_argument(ap)
-    ap.add_argument("--guess-fit", action="store_true",
-                    help="fit the forward guesses' activations to the problems' terms "
-                         "(Guess.fit; GraspProblem's problems have it by default)")
-    ap.add_argument("--paper-guess", action="store_true",
-                    help="the muscle problems' forward guesses as given (no Guess.fit) and "
-                         "their objectives unscaled (bench_ocp.with_overrides)")
+    bench_ocp.add_guess_arguments(ap)
     ap.add_argument("--compile", choices=("auto", "true", "false"), default="auto")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
