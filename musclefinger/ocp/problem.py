@@ -462,10 +462,10 @@ class MuscleOptions:
 
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
 #: this get the discrete momenta as variables. Up to 501 nodes the momentum form is no
-#: cheaper on the grasp: per iteration 7.0 against 5.4 ms at 26 nodes, 182 against 88 ms
+#: cheaper on the grasp: per iteration 6.3 against 5.6 ms at 26 nodes, 112 against 77 ms
 #: at 501 (``docs/bench/ocp_momenta.json``, run beside other benchmarks, and
-#: ``docs/bench/ocp.json``, run alone; an earlier pair of runs: 106 against 91 ms, 14.6
-#: against 15.7 s of solve at 501). At 1001 the positions-only form's factorisation takes 5.6 s
+#: ``docs/bench/ocp.json``, run alone; an earlier pair of runs from the paper's guess: 106
+#: against 91 ms, 14.6 against 15.7 s of solve at 501). At 1001 the positions-only form's factorisation takes 5.6 s
 #: per iteration against 0.22 s (``docs/bench/ocp_grasp_N1001.json``,
 #: ``docs/bench/ocp_grasp_momenta_scaling.json``), and from IPOPT's own start (its
 #: estimate of the first multipliers) it fails or does not finish its first iteration in
@@ -497,8 +497,8 @@ class TranscriptionOptions:
         from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
         N = 1001 IPOPT + MUMPS takes 0.22 s per iteration instead of 5.6 s (100 iterations
         instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
-        It costs nv more variables and rows per node (per iteration 38 against 15 ms at
-        101 nodes, 182 against 88 ms at 501 in the batteries' runs, the momentum one
+        It costs nv more variables and rows per node (per iteration 25 against 18 ms at
+        101 nodes, 112 against 77 ms at 501 in the batteries' runs, the momentum one
         beside other jobs), and iteration counts move as any change of the NLP moves them
         (``docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
         horizons of more than :data:`AUTO_MOMENTA_NODES` nodes, else ``False``, so every
@@ -550,7 +550,7 @@ class Guess:
         scaled units; in the momentum form final rest is a variable bound, not a row),
         ties broken by the target rows' distance from their boxes' centres
         (:meth:`musclefinger.ocp.DMOCC.initial_guess`). One forward run per level tried (a
-        few dozen: 0.5-1.3 s for the grasp at 26-501 nodes in the benchmark). A forward
+        few dozen: 0.5-1.3 s over the benchmark battery, 0.6 s for the grasp at 101 nodes). A forward
         guess of a problem with muscles only. It changes the start, so it may change the
         local optimum found. The paper's guess (every flexor fully active) overshoots the
         grasp's box and drives the DIP past its bound; a fitted guess starts inside the joint
