@@ -1,9 +1,23 @@
 """musclefinger: structure-preserving simulation and optimal control of muscle-driven movement.
 
-The data flow runs one way: :mod:`.model` (URDF or MJCF -> Pinocchio, ball-joint fusion) ->
-:mod:`.symbolic` (CasADi mirror) -> :mod:`.muscles` (paths, Hill [CC] model, muscle files)
--> :mod:`.dynamics` (discrete mechanics, variational and classic integrators, balances) ->
-:mod:`.ocp` (DMOCC problems) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
+The data flow runs one way, model -> muscles -> dynamics -> optimal control -> results ->
+views, and so do the imports. Layers, lowest first (a module imports from its own layer
+and the ones below, never from one above; no import cycles, an import inside a function
+counting like one at the top; ``tests/test_layers.py`` reads this list and checks every
+import statement of the package against it):
+
+0. errors, fileio, _version: the exception hierarchy, files written atomically and read safely
+1. checks, lie, joints, codegen: shared validation, Lie groups, joint kinds, compiled functions
+2. model: sources (bundled, URDF, MJCF, MyoSuite), ball-joint fusion, locking
+3. symbolic, passive: the CasADi mirror of a model, passive joint elements
+4. muscles: paths and wraps, the Hill-type model, muscle-set files
+5. dynamics: discrete mechanics, variational and classic integrators, balances
+6. ocp: problems, transcription, solving, verification, solutions
+7. coordination: analysis of joint coordination
+8. viz: plots, the Meshcat scene and animation, result folders read back
+9. runs, experiments, batch: solves and simulations written to folders, sweeps
+10. commands, cli: the command line
+11. __init__: this public API
 """
 
 import warnings as _warnings

@@ -16,6 +16,7 @@ nodes is not rounded to either), naming both values and the two nearest valid en
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
 import os
 from collections.abc import Sequence
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import MuscleFingerError, ParameterError, ResultError
+from .errors import MissingDependencyError, MuscleFingerError, ParameterError, ResultError
 
 __all__ = [
     "GRID_RTOL",
@@ -313,10 +314,6 @@ def check_dependency_versions(version_of=None) -> list[str]:
     :class:`~musclefinger.errors.MissingDependencyError` naming the package, the version
     found and the range the suite runs on.
     """
-    import importlib.metadata
-
-    from .errors import MissingDependencyError
-
     get = version_of or importlib.metadata.version
     notes = []
     for name, oldest, untested in TESTED_VERSIONS:

@@ -11,18 +11,20 @@ Every sub-command is a thin layer over the public API; errors of the
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from ._version import __version__
+from .commands import export, info, problem, simulate, solve, sweep, view
 from .errors import MuscleFingerError
 
 __all__ = ["main", "build_parser"]
 
 Command = Callable[[argparse.Namespace], int]
 
-#: Modules defining the sub-commands, each with ``add_parser(subparsers) -> runner``.
-_SUBCOMMAND_MODULES = ("info", "simulate", "solve", "problem", "sweep", "view", "export")
+#: Modules defining the sub-commands, each with ``add_parser(subparsers) -> runner``, in
+#: the order ``musclefinger --help`` lists them.
+_SUBCOMMANDS = (info, simulate, solve, problem, sweep, view, export)
 
 
 # --------------------------------------------------------------------------------------
@@ -30,8 +32,6 @@ _SUBCOMMAND_MODULES = ("info", "simulate", "solve", "problem", "sweep", "view", 
 # --------------------------------------------------------------------------------------
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     """The argument parser and the runner of each sub-command."""
-    from . import __version__
-
     ap = argparse.ArgumentParser(
         prog="musclefinger",
         description="Structure-preserving simulation and optimal control of muscle-driven "
@@ -40,9 +40,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
     ap.add_argument("--version", action="version", version=f"musclefinger {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     runners: dict[str, Command] = {}
-    for name in _SUBCOMMAND_MODULES:
-        mod = importlib.import_module(f"musclefinger.commands.{name}")
-        runners[name] = mod.add_parser(sub)
+    for mod in _SUBCOMMANDS:
+        runners[mod.__name__.rsplit(".", 1)[1]] = mod.add_parser(sub)
     return ap, runners
 
 

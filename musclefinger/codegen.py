@@ -56,6 +56,9 @@ from pathlib import Path
 
 import casadi as ca
 
+from ._version import __version__
+from .errors import ParameterError
+
 __all__ = ["COMPILE_FLAGS", "CACHE_KEEP", "MAX_WORKERS", "compiled_function",
            "compile_functions", "has_compiler", "compiler", "cache_dir", "prune_cache",
            "code_digest", "definition_key", "load_compiled", "cached_function"]
@@ -168,8 +171,6 @@ def _source(fn: ca.Function) -> str:
 
 
 def _version() -> str:
-    from . import __version__
-
     return __version__
 
 
@@ -259,8 +260,6 @@ def compile_functions(fns: Sequence[ca.Function], *, keys: Sequence[str | None] 
     fns = list(fns)
     keys = [None] * len(fns) if keys is None else list(keys)
     if len(keys) != len(fns):
-        from .errors import ParameterError
-
         raise ParameterError("one key per function is needed", field="keys", value=len(keys),
                              valid=f"{len(fns)} keys (or None)")
     cc = compiler()

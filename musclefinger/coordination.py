@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from .errors import ParameterError
 from .joints import JointKind, joint_kind
+from .ocp.spiral import fit_spiral
 
 __all__ = ["flexion_angles", "Coordination", "coordination", "speed_peaks",
            "FINGER_JOINTS", "ONSET_FRACTION"]
@@ -153,8 +154,6 @@ def coordination(model, t_s: np.ndarray, q: np.ndarray, fingertip_m: np.ndarray,
                  onset_fraction: float = ONSET_FRACTION) -> Coordination:
     """The measures of a movement: times ``t_s`` (n), configurations (n, nq), fingertip
     positions (n, 3) [m]; ``joints`` proximal to distal, containing ``pip`` and ``dip``."""
-    from .ocp.spiral import fit_spiral
-
     t = np.asarray(t_s, dtype=float)
     tip = np.asarray(fingertip_m, dtype=float)
     if t.ndim != 1 or t.size < 4 or tip.shape != (t.size, 3):

@@ -71,9 +71,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError, UnknownNameError
+from .errors import MuscleFileError, MuscleFingerError, ParameterError, UnknownNameError, closest
 from .joints import JointKind, joint_kind
 from .lie import quaternion_to_matrix
+from .symbolic import SymbolicModel
 
 __all__ = ["PassiveDof", "PassiveJoints", "DOFS", "limit_moment", "limit_potential",
            "spherical_angles"]
@@ -347,8 +348,6 @@ class PassiveJoints:
         elastic moment in the tangent space (what the classic integrators add to the
         joint torques; the variational integrator takes V_p into its Lagrangian).
         """
-        from .symbolic import SymbolicModel
-
         sym = SymbolicModel(self.pin)
         q, e = ca.SX.sym("q", self.pin.nq), ca.SX.sym("e", self.pin.nv)
         tau = -ca.substitute(ca.gradient(self.potential_sx(sym.integrate(q, e)), e), e,
@@ -367,8 +366,6 @@ def passive_from_tables(model, tables: Sequence[Any], *, file: Any = None) -> Pa
     Raises :class:`~musclefinger.errors.ParameterError` (or UnknownNameError) naming the
     file, the entry and the field.
     """
-    from .errors import MuscleFileError, MuscleFingerError, closest
-
     dofs = []
     for k, t in enumerate(tables):
         where = f"passive[{k}]"

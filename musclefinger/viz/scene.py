@@ -45,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import MuscleFingerError, ViewerError
+from ..muscles.path import PathPoint
 
 with warnings.catch_warnings():  # pyzmq deprecates an ioloop meshcat still imports
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -153,8 +154,6 @@ def _span_sizes(muscle: Any, n_points: int) -> list[int]:
     A span is 1 vertex (its first point), or a whole wrap when it has a wrapping cylinder:
     the point, two tangent points and the arc between them.
     """
-    from ..muscles.path import PathPoint
-
     sizes: list[int] = []
     wrap = False
     for element in muscle.points[1:]:
