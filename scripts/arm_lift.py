@@ -60,8 +60,9 @@ from typing import Any
 import numpy as np
 
 from musclefinger.checks import check_output_dir
+from musclefinger.codegen import has_compiler
 from musclefinger.dynamics.trajectory import Trajectory
-from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
+from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import MuscleFingerError, ParameterError
 from musclefinger.experiments import (
     INTEGRATORS,

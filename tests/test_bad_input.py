@@ -25,7 +25,7 @@ from musclefinger.checks import check_output_dir, time_grid
 from musclefinger.dynamics.classic import simulate_classic
 from musclefinger.dynamics.schedules import JointTorqueSchedule
 from musclefinger.dynamics.trajectory import ActivationSchedule, Trajectory
-from musclefinger.dynamics.variational import VariationalIntegrator, check_time_grid
+from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.experiments import prepare_experiment, run_simulation, simulate
 from musclefinger.muscles import Muscle, MuscleSet, PathPoint, load_muscles
 from musclefinger.results import load_json, load_npz
@@ -349,7 +349,6 @@ CASES = [
     ("grid-dt-bool", lambda ctx: time_grid(True, 1.0), PE, ["dt_s", "True"]),
     ("grid-t-end-inf", lambda ctx: time_grid(1e-4, float("inf")), PE, ["t_end_s", "inf"]),
     ("grid-t-end-none", lambda ctx: time_grid(1e-4, None), PE, ["t_end_s", "None"]),
-    ("grid-alias", lambda ctx: check_time_grid(1e-3, 2.5e-3), PE, ["whole number", "0.0025"]),
     ("grid-variational", vi_run(t_end=1.5e-4), PE, ["whole number", "0.00015", "0.0002"]),
     ("grid-rk45", classic_run(t_end_s=1.5e-4), PE, ["whole number", "0.00015", "0.0002"]),
     ("grid-rk8", classic_run(method="rk8", t_end_s=1.5e-4), PE, ["whole number", "0.00015"]),

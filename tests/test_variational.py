@@ -15,9 +15,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from musclefinger.codegen import has_compiler
 from musclefinger.dynamics.balance import balance
 from musclefinger.dynamics.trajectory import ActivationSchedule
-from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
+from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import ConvergenceError, ParameterError
 from musclefinger.muscles import MuscleSet
 
@@ -242,9 +243,9 @@ def test_step_functions_are_kept_by_their_definition(finger, finger_muscles, fle
 
 
 def test_auto_without_compiler_uses_vm(finger, finger_muscles, flexors, run, monkeypatch):
-    import musclefinger.dynamics.variational as var
+    import musclefinger.dynamics.variational_step as step
 
-    monkeypatch.setattr(var, "has_compiler", lambda: False)
+    monkeypatch.setattr(step, "has_compiler", lambda: False)
     tr = VariationalIntegrator(finger, finger_muscles, H, compile="auto",
                                compile_threshold=10).run(flexors, 0.01)
     assert not tr.info["compiled"]

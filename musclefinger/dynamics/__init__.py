@@ -1,7 +1,8 @@
 """Forward dynamics: discrete mechanics (:mod:`.discrete`), the variational integrator
-(:mod:`.variational`), classic Runge-Kutta comparators (:mod:`.classic`), the trajectory
-container (:mod:`.trajectory`), joint-torque schedules (:mod:`.schedules`), the residual
-scales (:mod:`.scales`) and balance diagnostics (:mod:`.balance`)."""
+(:mod:`.variational`, running the step built in :mod:`.variational_step`), classic
+Runge-Kutta comparators (:mod:`.classic`), the trajectory container (:mod:`.trajectory`),
+joint-torque schedules (:mod:`.schedules`), the residual scales (:mod:`.scales`) and
+balance diagnostics (:mod:`.balance`)."""
 
 from .balance import Balance, balance, balance_joint
 from .classic import simulate_classic

@@ -45,8 +45,9 @@ import casadi as ca
 import numpy as np
 
 import musclefinger as mf
+from musclefinger.codegen import has_compiler
 from musclefinger.dynamics.trajectory import ActivationSchedule
-from musclefinger.dynamics.variational import VariationalIntegrator, has_compiler
+from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import MuscleFingerError
 from musclefinger.experiments import STIMULATED
 from musclefinger.muscles import load_muscles
