@@ -858,7 +858,7 @@ class SymbolicModel:
         weighted, _ = self._com_terms(self.kinematics_sx(q))
         return -ca.dot(weighted, ca.DM(self._gravity))
 
-    def center_of_mass_sx(self, q: Any) -> Any:
+    def centre_of_mass_sx(self, q: Any) -> Any:
         """Centre of mass of the whole model [m] (3x1, ``pin.centerOfMass``).
 
         Raises
@@ -948,7 +948,7 @@ class SymbolicModel:
         return ca.Function("mass_matrix", [self._q], [ca.densify(hess)], ["q"], ["M"])
 
     @cached_property
-    def center_of_mass(self) -> ca.Function:
+    def centre_of_mass(self) -> ca.Function:
         """``q -> c[3]`` [m], equal to ``pin.centerOfMass``.
 
         Raises
@@ -960,7 +960,7 @@ class SymbolicModel:
         if total <= 0.0:
             raise ModelError("the model has no mass; its centre of mass is undefined")
         return ca.Function(
-            "center_of_mass", [self._q], [_densify(weighted / total)], ["q"], ["com"]
+            "centre_of_mass", [self._q], [_densify(weighted / total)], ["q"], ["com"]
         )
 
     def _tag(self, kind: str, index: int, names: Sequence[str]) -> str:

@@ -10,12 +10,8 @@ from scipy.integrate import solve_ivp
 import musclefinger
 from musclefinger.dynamics import classic
 from musclefinger.dynamics.balance import balance, balance_joint
-from musclefinger.dynamics.classic import (
-    ClassicODE,
-    ConfigurationRate,
-    angular_momentum_about,
-    simulate_classic,
-)
+from musclefinger.dynamics.classic import ClassicODE, ConfigurationRate, simulate_classic
+from musclefinger.dynamics.momentum import angular_momentum_about
 from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.errors import (
     ConvergenceError,
@@ -98,13 +94,12 @@ def test_unsupported_joint_raises(joint):
 
 def test_angular_momentum_matches_centroidal_momentum(finger):
     model = finger
-    data = model.pin.createData()
     rng = np.random.default_rng(2)
     point = np.array([0.01, -0.02, 0.03])  # any point: checks the shift as well
     for _ in range(5):
         q = pin.integrate(model.pin, model.neutral(), rng.normal(size=model.nv))
         v = rng.normal(size=model.nv)
-        L = angular_momentum_about(model.pin, data, q, v, point)
+        L = angular_momentum_about(model.pin, q, v, point)[0]
         hg = pin.computeCentroidalMomentum(model.pin, model.pin.createData(), q, v)
         com = pin.centerOfMass(model.pin, model.pin.createData(), q)
         expected = hg.angular + np.cross(com - point, hg.linear)

@@ -312,7 +312,7 @@ def case(request: pytest.FixtureRequest) -> Case:
     ts = [0.0, 1.0] + list(rng.uniform(0.0, 1.0, N_SAMPLES - 2))
     sym = SymbolicModel(model)
     core = ("integrate", "difference", "interpolate", "kinetic_energy", "potential_energy")
-    for attr in (*core, "mass_matrix", "center_of_mass"):
+    for attr in (*core, "mass_matrix", "centre_of_mass"):
         getattr(sym, attr)
     for f in range(model.nframes):
         sym.frame_placement(f)
@@ -420,10 +420,10 @@ def test_mass_matrix(case: Case) -> None:
         assert np.array_equal(got, got.T)
 
 
-def test_center_of_mass(case: Case) -> None:
+def test_centre_of_mass(case: Case) -> None:
     m, d = case.model, case.data
     for q in case.qs:
-        assert_close("centre of mass [m]", case.sym.center_of_mass(q), pin.centerOfMass(m, d, q))
+        assert_close("centre of mass [m]", case.sym.centre_of_mass(q), pin.centerOfMass(m, d, q))
 
 
 def _scaled_velocity(case: Case, k: int, scale: float) -> np.ndarray:
@@ -819,7 +819,7 @@ def test_zero_mass_model_has_no_centre_of_mass() -> None:
     sym = SymbolicModel(model)
     assert_close("potential energy [J]", sym.potential_energy(np.zeros(1)), 0.0)
     with pytest.raises(ModelError):
-        sym.center_of_mass  # noqa: B018
+        sym.centre_of_mass  # noqa: B018
 
 
 def test_model_without_joints() -> None:
@@ -850,7 +850,7 @@ def test_sx_building_blocks_compose(all_joints: tuple[pin.Model, SymbolicModel])
             ca.vertcat(*[ca.reshape(r, 9, 1) for r, _ in placements]),
             ca.vertcat(*[ca.vertcat(*vel) for vel in velocities]),
             sym.kinetic_energy_sx(q, v) + sym.potential_energy_sx(q),
-            sym.center_of_mass_sx(q),
+            sym.centre_of_mass_sx(q),
             sym.mass_matrix_sx(q),
             sym.integrate_sx(q, v),
             sym.difference_sx(q, sym.integrate_sx(q, v)),

@@ -124,6 +124,7 @@ from ..errors import (
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import HillSmoothing, activation, evaluate_node
 from .balance import balance_joint
+from .momentum import angular_momentum_about
 from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
 from .trajectory import ActivationSchedule, Trajectory
 from .wrenches import check_wrenches
@@ -137,7 +138,6 @@ __all__ = [
     "activation_function",
     "ConfigurationRate",
     "METHODS",
-    "angular_momentum_about",
     "configuration_rate",
     "simulate_classic",
 ]
@@ -242,23 +242,6 @@ class ConfigurationRate:
 def configuration_rate(model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``q_dot`` from ``v`` (see :class:`ConfigurationRate`; builds it on every call)."""
     return ConfigurationRate(model)(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
-
-
-def angular_momentum_about(
-    model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, point_m: np.ndarray
-) -> np.ndarray:
-    """Angular momentum of the moving bodies about a world point, world frame [N m s].
-
-    ``sum_i oMi[i].act(I_i v_i)`` is the spatial momentum about the world origin; its
-    angular part is moved to ``point_m`` with ``L_c = L_O - c x p`` (``p`` the linear
-    momentum). Runs ``pin.forwardKinematics(model, data, q, v)``.
-    """
-    pin.forwardKinematics(model, data, q, v)
-    h = pin.Force.Zero()
-    for i in range(1, model.njoints):
-        h += data.oMi[i].act(model.inertias[i] * data.v[i])
-    c = np.asarray(point_m, dtype=float)
-    return h.angular - np.cross(c, h.linear)
 
 
 # --------------------------------------------------------------------------------------
@@ -714,7 +697,6 @@ def _nodes(ode: ClassicODE, ys: np.ndarray, t: np.ndarray) -> dict[str, Any]:
     tip = np.empty((nn, 3)) if tip_id is not None else None
     mom = point = None
     if ode.joint is not None:
-        mom = np.empty((nn, 3))
         pin.forwardKinematics(mdl, data, ys[0, lay.q])
         point = data.oMi[ode.joint].translation.copy()  # fixed: the joint hangs on the base
     for i in range(nn):
@@ -730,11 +712,11 @@ def _nodes(ode: ClassicODE, ys: np.ndarray, t: np.ndarray) -> dict[str, Any]:
         pot[i] = pin.computePotentialEnergy(mdl, data, qi)
         if ode._passive is not None:
             pot[i] += float(ode._passive[0](qi))
-        if mom is not None:
-            mom[i] = angular_momentum_about(mdl, data, qi, v, point)
         if tip is not None:
             pin.forwardKinematics(mdl, data, qi)
             tip[i] = pin.updateFramePlacement(mdl, data, tip_id).translation
+    if point is not None:
+        mom = angular_momentum_about(mdl, q, ys[:, lay.v], point)
     return {"q": q, "act": act, "kin": kin, "pot": pot, "tip": tip, "mom": mom,
             "point": point, **res}
 
