@@ -123,6 +123,7 @@ from ..errors import (
 )
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import HillSmoothing, activation, evaluate_node
+from ..muscles.path import MuscleSet
 from .balance import balance_joint
 from .momentum import angular_momentum_about
 from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
@@ -131,7 +132,6 @@ from .wrenches import check_wrenches
 
 if TYPE_CHECKING:
     from ..model import Model
-    from ..muscles.path import MuscleSet
 
 __all__ = [
     "ClassicODE",
@@ -830,8 +830,6 @@ def simulate_classic(
     if gravity is not None:
         model = model.with_gravity(gravity)
     if muscles is None:
-        from ..muscles.path import MuscleSet
-
         muscles = MuscleSet(model, [])
     activation_on_grid(schedule, len(muscles), np.zeros(1))  # checks type and size
     if schedule is None:

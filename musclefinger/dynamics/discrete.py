@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import ParameterError
 from ..lie import (
     BETA,
     COS,
@@ -510,8 +511,6 @@ class DiscreteMechanics:
         w = ca.sum1(0.5 * (qf0 + qf1) * u)
         if self.damping is not None:
             if h_s is None:
-                from ..errors import ParameterError
-
                 raise ParameterError("the work of the damping forces needs the step",
                                      field="h_s", value=None, valid="the step h [s]")
             w = w - ca.sum1(u * ca.mtimes(self.damping, u)) / float(h_s)

@@ -30,8 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from ..checks import finite_array, tuple_of
 from ..errors import ParameterError, ResultError
 from ..muscles.hill import HillParameters, activation
+from .momentum import centre_of_mass, spatial_momentum
 
 __all__ = ["ActivationSchedule", "Trajectory", "NODE_FIELDS", "TRAJECTORY_FIELDS"]
 
@@ -88,8 +90,6 @@ class ActivationSchedule:
     @classmethod
     def sampled(cls, t_s: Any, values: Any, params: Any) -> ActivationSchedule:
         """Piecewise-linear activation through node values (shape (n_nodes, n_muscles))."""
-        from ..checks import finite_array
-
         params = cls._params(params)
         t = finite_array(t_s, "t_s", (None,), unit="s")
         if t.size < 1 or np.any(np.diff(t) <= 0):
@@ -104,8 +104,6 @@ class ActivationSchedule:
 
     @staticmethod
     def _params(params: Any) -> tuple[HillParameters, ...]:
-        from ..checks import tuple_of
-
         return tuple_of(params, HillParameters, "params",
                         "muscles.hill (a tuple of the muscles' HillParameters)")
 
@@ -236,8 +234,6 @@ class Trajectory:
         world point ``point_m``, default the origin), ``angular_about_com_nms`` (about the
         centre of mass) and ``com_m`` (N+1, 3); see :mod:`musclefinger.dynamics.momentum`.
         """
-        from .momentum import centre_of_mass, spatial_momentum
-
         lin, ang = spatial_momentum(model, self.q, self.v)
         com = centre_of_mass(model, self.q)
         point = np.zeros(3) if point_m is None else np.asarray(point_m, dtype=float)
