@@ -69,9 +69,9 @@ _MIN_CHUNK = 16
 class VariationalIntegrator(VariationalStep):
     """A built-once stepper for one model, muscle set and time step.
 
-    The step functions are those of :class:`~musclefinger.dynamics.variational_step.
-    VariationalStep` (its attributes, e.g. :attr:`step` and :attr:`definition_key`);
-    this class runs them.
+    The step functions are those of
+    :class:`~musclefinger.dynamics.variational_step.VariationalStep` (its attributes, e.g.
+    :attr:`step` and :attr:`definition_key`); this class runs them.
 
     Parameters
     ----------

@@ -213,8 +213,8 @@ class VariationalStep:
     Builds (on first use) and owns the CasADi functions of one step ``(X, A) -> (X_next,
     Y)`` (module docstring): the fast unrolled step :attr:`step` (compiled or in the
     virtual machine), the fallbacks :attr:`step_deep` and :attr:`step_robust`, the coupled
-    :attr:`residual` and the node outputs; :class:`~musclefinger.dynamics.variational.
-    VariationalIntegrator` runs them.
+    :attr:`residual` and the node outputs;
+    :class:`~musclefinger.dynamics.variational.VariationalIntegrator` runs them.
 
     Parameters
     ----------
