@@ -11,14 +11,19 @@ here, so the docstring is the one place it is written.
 from __future__ import annotations
 
 import ast
+import io
 import re
 import sys
+import tokenize
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "musclefinger"
+
+#: Most lines of code a module may have (docstrings, comments and blank lines not counted).
+MAX_LINES_OF_CODE = 700
 
 #: Imported only inside the functions that need them: an install without the extra works.
 OPTIONAL = ("dask", "distributed", "mujoco", "myo_sim", "IPython", "opensim")
@@ -210,6 +215,36 @@ def test_package_imports_at_module_top():
 def test_optional_dependencies_only_inside_functions():
     top = [f"{m} line {n}: {t}" for m, t, n, f in EXTERNAL if t in OPTIONAL and not f]
     assert not top, "optional dependencies imported at module level:\n" + "\n".join(top)
+
+
+def lines_of_code(text: str) -> int:
+    """Lines holding code: not blank, not only a comment, not part of a docstring."""
+    docstrings: set[int] = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            first = node.body[0] if node.body else None
+            if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                    and isinstance(first.value.value, str)):
+                docstrings.update(range(first.lineno, first.end_lineno + 1))
+    skip = {tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
+            tokenize.ENDMARKER}
+    lines: set[int] = set()
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type not in skip:
+            lines.update(n for n in range(tok.start[0], tok.end[0] + 1) if n not in docstrings)
+    return len(lines)
+
+
+def test_no_module_over_the_size_limit():
+    big = {m: n for m, p in _modules().items()
+           if (n := lines_of_code(p.read_text(encoding="utf-8"))) > MAX_LINES_OF_CODE}
+    assert not big, f"modules over {MAX_LINES_OF_CODE} lines of code: {big}"
+
+
+def test_lines_of_code_counts_code_only():
+    text = '"""Doc\nstring."""\n\n# a comment\nx = (1,\n     2)  # trailing\n\n' \
+           'def f():\n    """One."""\n    return x\n'
+    assert lines_of_code(text) == 4  # x = (1, / 2) / def f(): / return x
 
 
 # ---- the checker itself, on a small package written here ---------------------------------
