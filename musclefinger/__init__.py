@@ -28,8 +28,7 @@ from .dynamics import (  # noqa: E402
     simulate_variational,
 )
 from .errors import ConvergenceError  # noqa: E402
-from .locking import acting_muscles, lock_joints  # noqa: E402
-from .model import FusedBallJoint, Model, load_model  # noqa: E402
+from .model import FusedBallJoint, Model, load_model, lock_joints  # noqa: E402
 from .muscles import (  # noqa: E402
     HillParameters,
     Muscle,
@@ -84,5 +83,4 @@ __all__ = [
     "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
     "ConvergenceError", "ExternalWrenchSchedule", "PassiveDof", "PassiveJoints",
     "load_passive", "sweep", "SweepResult", "WrapSurface", "Pulley", "lock_joints",
-    "acting_muscles",
 ]

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import MuscleFingerError, ResultError
+from .model import lock_joints
 
 if TYPE_CHECKING:
     from .dynamics.trajectory import Trajectory
@@ -267,7 +268,7 @@ def _model_of(name: str, directory: Path, summary: Mapping[str, Any]) -> Model:
     locked = summary.get("locked_joints")
     if locked:
         try:
-            return model.lock(locked)
+            return lock_joints(model, locked)
         except MuscleFingerError as exc:
             raise ResultError(f"the recorded locked joints do not fit the model: {exc.message}",
                               file=directory / "summary.json", field="locked_joints",
@@ -351,9 +352,7 @@ def load_result(directory: str | os.PathLike, *, muscles: str | os.PathLike | bo
         elif default_muscle_file(model) is not None:
             mset = load_muscles(model)
         if mset is not None and summary.get("muscles_omitted"):
-            from .locking import acting_muscles
-
-            mset = acting_muscles(mset)
+            mset = mset.acting()
     box = None
     raw = summary.get("target_box")
     if raw is not None:

@@ -1,4 +1,4 @@
-"""Locked joints (musclefinger.locking): a model with joints welded at values.
+"""Locked joints (musclefinger.model.locking): a model with joints welded at values.
 
 Checked against the full model in numeric Pinocchio: at the locked values every frame of
 the reduced model is where the full model puts it, its mass matrix and gravity torques are
@@ -20,8 +20,7 @@ import pytest
 
 import musclefinger as mf
 from musclefinger.errors import OCPError, ParameterError, ProblemFileError, UnknownNameError
-from musclefinger.locking import acting_muscles
-from musclefinger.myo import myo_available
+from musclefinger.model.myo import myo_available
 from musclefinger.ocp import problem_file as pf
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.problem import check_against_model
@@ -38,7 +37,7 @@ def finger():
 
 @pytest.fixture(scope="module")
 def locked(finger):
-    return finger.lock({"pip": PIP})
+    return mf.lock_joints(finger, {"pip": PIP})
 
 
 def _full_samples(full: mf.Model, n: int, seed: int) -> list[np.ndarray]:
@@ -85,12 +84,12 @@ def test_locked_model_agrees_with_the_full_model(finger, locked):
 def test_load_model_locked_and_relocking(finger, locked):
     again = mf.load_model("finger", locked={"pip": PIP})
     assert again.joint_names == locked.joint_names and again.locked_joints == {"pip": (PIP,)}
-    both = locked.lock({"dip": 0.2})  # locks the full model at the union
+    both = mf.lock_joints(locked, {"dip": 0.2})  # locks the full model at the union
     assert both.joint_names == ("mcp",) and both.full is finger
     assert both.locked_joints == {"pip": (PIP,), "dip": (0.2,)}
     assert both.summary()["locked_joints"] == {"pip": [PIP], "dip": [0.2]}
     with pytest.raises(ParameterError, match="every joint is locked"):
-        both.lock({"mcp": [0.0, 0.0, 0.0, 1.0]})
+        mf.lock_joints(both, {"mcp": [0.0, 0.0, 0.0, 1.0]})
 
 
 def test_locked_visual_geometry_is_placed_as_the_full_models(finger, locked):
@@ -125,8 +124,8 @@ def test_muscles_crossing_no_free_joint_are_left_out(finger):
     has zero DIP moment arm on the full model at every sampled posture, and is the one
     left out."""
     full_set = mf.load_muscles(finger, "finger")
-    model = finger.lock({"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
-    acting = acting_muscles(mf.load_muscles(model, "finger"))
+    model = mf.lock_joints(finger, {"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
+    acting = mf.load_muscles(model, "finger").acting()
     assert acting.omitted == ("MFDS",) and acting.names == ("MFDP", "MED")
     dip = finger.joint_tangent_slices()["dip"]
     arms = np.array([full_set.moment_arms(q)[:, dip] for q in _full_samples(finger, 6, 11)])
@@ -151,7 +150,7 @@ def test_muscles_crossing_no_free_joint_are_left_out(finger):
         "ball-not-unit", "empty", "all"])
 def test_bad_locks(finger, locked, error, fragments):
     with pytest.raises(error) as info:
-        finger.lock(locked)
+        mf.lock_joints(finger, locked)
     for f in fragments:
         assert f in str(info.value), (f, str(info.value))
 
@@ -228,8 +227,8 @@ def test_result_of_a_locked_model_loads_locked(tmp_path, finger):
 
     from musclefinger.results import load_result
 
-    model = finger.lock({"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
-    mset = acting_muscles(mf.load_muscles(model, "finger"))
+    model = mf.lock_joints(finger, {"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
+    mset = mf.load_muscles(model, "finger").acting()
     sched = mf.ActivationSchedule.constant([0.1, 0.01], mset.hill)
     traj = mf.simulate_variational(model, mset, sched, t_end_s=2e-3, dt_s=1e-3, compile=False)
     traj.save(tmp_path / "trajectory.npz")

@@ -8,8 +8,9 @@ import pytest
 
 import musclefinger as mf
 from musclefinger.errors import MissingDependencyError, MJCFParseError, ModelError
-from musclefinger.mjcf import pinocchio_mjcf_quirks, read_mjcf
-from musclefinger.myo import myo_available
+from musclefinger.model.mjcf import read_mjcf
+from musclefinger.model.mjcf_pinocchio import pinocchio_mjcf_quirks
+from musclefinger.model.myo import myo_available
 
 DATA = Path(__file__).parent / "data" / "mjcf"
 needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra (myo-sim)")
@@ -104,7 +105,7 @@ def test_myo_models_match_mujoco(name):
 
 
 def test_myo_names_without_the_extra(monkeypatch):
-    import musclefinger.myo as myo
+    import musclefinger.model.myo as myo
 
     monkeypatch.setattr(myo, "myo_available", lambda: False)
     with pytest.raises(MissingDependencyError, match=r"musclefinger\[myo\]"):
@@ -225,7 +226,7 @@ def test_myohand_flat_file_points_into_this_installation(tmp_path, monkeypatch):
 
     import myo_sim
 
-    from musclefinger.myo import myo_model_path
+    from musclefinger.model.myo import myo_model_path
 
     monkeypatch.setenv("MUSCLEFINGER_CACHE_DIR", str(tmp_path))
     here = myo_model_path("myohand")

@@ -9,8 +9,8 @@ import pytest
 
 import musclefinger as mf
 from musclefinger.errors import MJCFParseError
+from musclefinger.model.myo import myo_available
 from musclefinger.muscles import wrap_state_changes
-from musclefinger.myo import myo_available
 
 mujoco = pytest.importorskip("mujoco")
 DATA = Path(__file__).parent / "data" / "mjcf"

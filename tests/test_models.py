@@ -313,9 +313,9 @@ def test_unknown_frame_suggests():
 
 
 def test_robot_name_without_extra_gives_install_hint(monkeypatch):
-    from musclefinger import model as model_mod
+    from musclefinger.model import sources
 
-    monkeypatch.setattr(model_mod, "_example_robot_index", lambda: None)
+    monkeypatch.setattr(sources, "_example_robot_index", lambda: None)
     with pytest.raises(errors.MissingDependencyError) as exc:
         load_model("panda")
     assert "musclefinger[robots]" in str(exc.value)

@@ -1,6 +1,7 @@
 """Reading MuJoCo MJCF files: the document, prepared for Pinocchio's parser.
 
-One job: turning an MJCF file into an :class:`MJCFDocument`, the flat XML that
+One job: turning an MJCF file into an
+:class:`~musclefinger.model.mjcf_document.MJCFDocument`, the flat XML that
 ``pinocchio.buildModelFromMJCF`` reads plus what Pinocchio drops (sites of the world body,
 wrapping geoms, spatial tendons, muscle actuators), each placed in its body's frame.
 
@@ -14,9 +15,11 @@ What Pinocchio 4.1.0 needs around its MJCF parser (each measured on myoHand):
 * ``childclass`` is refused: it is replaced by an explicit ``class`` on every descendant
   element that has none (what ``childclass`` means), and removed;
 * the root body's own pose is dropped and sites on bodies without joints lose rotations
-  (both fixed after 4.1.0): :func:`pinocchio_mjcf_quirks` detects them on a two-body probe
-  file, and :mod:`musclefinger.model` places the sites from their bodies' frames, and
-  inserts a pose-free wrapper body above a posed root body, only where they occur.
+  (both fixed after 4.1.0):
+  :func:`~musclefinger.model.mjcf_pinocchio.pinocchio_mjcf_quirks` detects them on a
+  two-body probe file, and :mod:`musclefinger.model.mjcf_pinocchio` places the sites from
+  their bodies' frames, and inserts a pose-free wrapper body above a posed root body, only
+  where they occur.
 
 Written by hand because Pinocchio keeps none of the tendon data and has no public MJCF
 document model; the XML is read with the standard library (no DTDs or entities: a
@@ -25,32 +28,27 @@ document type declaration is refused, so entity expansion cannot be abused).
 
 from __future__ import annotations
 
-import functools
 import math
 import os
-import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import MJCFParseError
+from ..checks import read_utf8
+from ..errors import MJCFParseError
+from .mjcf_document import (
+    GEOM_TYPES,
+    MJCFDocument,
+    MJCFGeom,
+    MJCFMuscle,
+    MJCFSite,
+    MJCFTendon,
+    MJCFTendonElement,
+)
 
-__all__ = [
-    "build_pinocchio",
-    "build_pinocchio_geometry",
-    "pinocchio_xml",
-    "MJCFSite",
-    "MJCFGeom",
-    "MJCFTendonElement",
-    "MJCFTendon",
-    "MJCFMuscle",
-    "MJCFDocument",
-    "read_mjcf",
-    "is_mjcf",
-    "pinocchio_mjcf_quirks",
-]
+__all__ = ["read_mjcf", "is_mjcf"]
 
 #: Element types whose attributes come from ``<default>`` classes and whose pose a
 #: ``<frame>`` moves.
@@ -60,119 +58,6 @@ _CLASSED = ("geom", "site", "joint", "camera", "light", "general", "muscle", "mo
             "equality", "pair")
 _SECTIONS = ("worldbody", "tendon", "actuator", "asset", "contact", "equality", "sensor",
              "keyframe", "default", "extension", "custom", "deformable")
-#: Geom types that wrap tendons (MuJoCo's mjWRAP_SPHERE and mjWRAP_CYLINDER).
-WRAP_TYPES = ("sphere", "cylinder")
-GEOM_TYPES = ("plane", "hfield", "sphere", "capsule", "ellipsoid", "cylinder", "box",
-              "mesh", "sdf")
-
-
-# --------------------------------------------------------------------------------------
-# the document
-# --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class MJCFSite:
-    """A site: a point fixed in a body (``body`` "world" for the world body) [m]."""
-
-    name: str
-    body: str
-    position_m: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class MJCFGeom:
-    """A geom fixed in a body: type, MuJoCo size, and its pose in the body frame.
-
-    ``rotation`` is the 3x3 matrix (row-major tuple of rows) from the geom frame to the
-    body frame; a cylinder's axis is the geom frame's z axis and its radius ``size[0]``.
-    """
-
-    name: str
-    body: str
-    type: str
-    size: tuple[float, ...]
-    position_m: tuple[float, float, float]
-    rotation: tuple[tuple[float, float, float], ...]
-
-
-@dataclass(frozen=True)
-class MJCFTendonElement:
-    """One element of a spatial tendon: ``site``, ``geom`` (with ``sidesite``) or ``pulley``."""
-
-    kind: str
-    name: str = ""
-    sidesite: str = ""
-    divisor: float = 1.0
-
-
-@dataclass(frozen=True)
-class MJCFTendon:
-    """A spatial tendon: its elements in order."""
-
-    name: str
-    elements: tuple[MJCFTendonElement, ...]
-
-
-@dataclass(frozen=True)
-class MJCFMuscle:
-    """A muscle actuator (``<muscle>``, or ``<general>`` with muscle gain and bias).
-
-    Attributes follow MuJoCo's muscle parameters (``gainprm``): ``range`` (operating
-    length range of the fibre in units of its optimal length L0), ``force`` [N] (-1: use
-    ``scale``), ``scale``, ``lmin``, ``lmax``, ``vmax`` [L0/s], ``fpmax``, ``fvmax``,
-    ``timeconst`` (activation, deactivation) [s], ``lengthrange`` [m] (0 0: not given).
-    """
-
-    name: str
-    tendon: str
-    range: tuple[float, float]
-    force_n: float
-    scale: float
-    lmin: float
-    lmax: float
-    vmax: float
-    fpmax: float
-    fvmax: float
-    timeconst_s: tuple[float, float]
-    lengthrange_m: tuple[float, float]
-
-
-@dataclass(frozen=True, eq=False)
-class MJCFDocument:
-    """An MJCF model read and prepared for Pinocchio.
-
-    Attributes
-    ----------
-    path:
-        The main file.
-    name:
-        The ``<mujoco model=...>`` name (the file stem if absent).
-    xml:
-        The flat document (includes inlined, frames folded, classes explicit).
-    bodies:
-        Body name -> (parent body name, "world" for the top level).
-    sites, geoms:
-        By name. Unnamed geoms are left out (tendons can only name named ones).
-    tendons:
-        Spatial tendons by name, in file order.
-    fixed_tendons:
-        Names of fixed (joint-coupling) tendons, which are not imported.
-    muscles:
-        Muscle actuators in file order.
-    meshdir:
-        Absolute mesh folder.
-    """
-
-    path: Path
-    name: str
-    xml: str
-    bodies: dict[str, str]
-    sites: dict[str, MJCFSite]
-    geoms: dict[str, MJCFGeom]
-    tendons: dict[str, MJCFTendon]
-    fixed_tendons: tuple[str, ...]
-    muscles: tuple[MJCFMuscle, ...]
-    meshdir: Path
-    root_poses: dict[str, tuple] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------------------
@@ -199,7 +84,7 @@ def _describe(el: ET.Element) -> str:
     return f"<{el.tag} name={name!r}>" if name else f"<{el.tag}>"
 
 
-def _quat_matrix(q) -> np.ndarray:
+def quat_matrix(q) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -261,7 +146,7 @@ def _orientation(el: ET.Element, comp: _Compiler, path: Path) -> np.ndarray | No
         if np.linalg.norm(q) < 1e-12:
             raise MJCFParseError("a quaternion must not be zero", file=path,
                                  element=_describe(el), field="quat", value=el.get("quat"))
-        return _quat_matrix(q)
+        return quat_matrix(q)
     if el.get("axisangle") is not None:
         a = _floats(el, "axisangle", 4, path)
         return _axis_angle(a[:3], a[3] * unit)
@@ -305,8 +190,6 @@ def is_mjcf(path: Path) -> bool:
 
 
 def _parse(path: Path) -> ET.Element:
-    from .checks import read_utf8
-
     text = read_utf8(path, MJCFParseError, "MJCF file", "an MJCF (XML) file encoded as UTF-8")
     if "<!DOCTYPE" in text or "<!ENTITY" in text:
         raise MJCFParseError(
@@ -740,124 +623,3 @@ def _split_multi_joint_bodies(wb: ET.Element | None) -> None:
             w.append(j)
             inner_parent = w
         inner_parent.append(body)
-
-
-def pinocchio_xml(xml: str, wrap_roots: tuple[str, ...] = ()) -> str:
-    """The document as Pinocchio is given it: ``wrap_roots`` (top-level bodies) each put
-    inside a pose-free wrapper body ``<name>__world`` (the root pose quirk of 4.1.0)."""
-    if wrap_roots:
-        root = ET.fromstring(xml)
-        wb = root.find("worldbody")
-        for i, k in enumerate(list(wb)):
-            if k.tag == "body" and k.get("name") in wrap_roots:
-                wrapper = ET.Element("body", {"name": f"{k.get('name')}__world"})
-                wb.remove(k)
-                wrapper.append(k)
-                wb.insert(i, wrapper)
-        xml = ET.tostring(root, encoding="unicode")
-    return xml
-
-
-def build_pinocchio(xml: str, path: Path, wrap_roots: tuple[str, ...] = ()):
-    """``pinocchio.buildModelFromMJCF`` on an XML text (Pinocchio reads files only)."""
-    import pinocchio as pin
-
-    xml = pinocchio_xml(xml, wrap_roots)
-    with tempfile.TemporaryDirectory() as tmp:
-        f = Path(tmp) / "model.xml"
-        f.write_text(xml, encoding="utf-8")
-        try:
-            return pin.buildModelFromMJCF(str(f))
-        except (RuntimeError, ValueError, IndexError, TypeError) as exc:
-            raise MJCFParseError(f"Pinocchio rejected the MJCF: {exc}", file=path,
-                                 valid="an MJCF model Pinocchio's parser reads") from exc
-
-
-def build_pinocchio_geometry(model, xml: str, path: Path):
-    """The visual geometry (meshes and primitives) of an MJCF model, by Pinocchio.
-
-    Meshes in MuJoCo's own binary format (``.msh``), which Pinocchio's mesh loader does
-    not read, are left out with a warning (myoHand's scene has two), and so are planes
-    and height fields (floors: unbounded in Pinocchio's geometry).
-    """
-    import warnings
-
-    import pinocchio as pin
-
-    root = ET.fromstring(xml)
-    dropped = set()
-    for asset in root.findall("asset"):
-        for mesh in list(asset.findall("mesh")):
-            if mesh.get("file", "").lower().endswith(".msh"):
-                dropped.add(mesh.get("name") or Path(mesh.get("file")).stem)
-                asset.remove(mesh)
-    n = 0
-    for parent in list(root.iter()):
-        for g in list(parent):
-            if g.tag == "geom" and g.get("type") in ("plane", "hfield"):
-                parent.remove(g)
-            elif g.tag == "geom" and g.get("mesh") in dropped:
-                parent.remove(g)
-                n += 1
-    if dropped:
-        warnings.warn(f"{n} geoms with MuJoCo .msh meshes ({', '.join(sorted(dropped))}) are "
-                      "not drawn: Pinocchio does not read that format", RuntimeWarning,
-                      stacklevel=3)
-    xml = ET.tostring(root, encoding="unicode")
-    with tempfile.TemporaryDirectory() as tmp:
-        f = Path(tmp) / "model.xml"
-        f.write_text(xml, encoding="utf-8")
-        try:
-            return pin.buildGeomFromMJCF(model, str(f), pin.GeometryType.VISUAL)
-        except (RuntimeError, ValueError, IndexError, TypeError) as exc:
-            raise MJCFParseError(f"Pinocchio could not build the geometry: {exc}", file=path,
-                                 valid="an MJCF model whose meshes Pinocchio reads") from exc
-
-
-_Q1 = (0.9238795325112867, 0.3826834323650898, 0.0, 0.0)
-_Q2 = (0.9238795325112867, 0.0, 0.3826834323650898, 0.0)
-_Q3 = (0.9238795325112867, 0.0, 0.0, 0.3826834323650898)
-
-
-def _q(q) -> str:
-    return " ".join(repr(x) for x in q)
-
-
-#: a posed root body, a jointed body, and two nested bodies without joints carrying a site
-_PROBE = f"""<mujoco><compiler angle="radian"/><worldbody>
-<body name="a" pos="0.1 0.2 0.3" quat="{_q(_Q1)}">
-  <body name="c" pos="0 0 0.1" quat="{_q(_Q2)}"><joint name="j" type="hinge" axis="0 0 1"/>
-    <geom type="sphere" size="0.01" mass="1"/>
-    <body name="b" pos="0 0.1 0" quat="{_q(_Q3)}">
-      <body name="e" pos="0 0.1 0" quat="{_q(_Q1)}"><site name="s" pos="0.01 0.02 0.03"/></body>
-    </body>
-  </body>
-</body></worldbody></mujoco>"""
-
-
-@functools.lru_cache(maxsize=1)
-def pinocchio_mjcf_quirks() -> dict[str, bool]:
-    """Which known MJCF-parser bugs the installed Pinocchio has, measured on a probe file.
-
-    ``root_pose_dropped``: the root body's own pos/quat is ignored (Pinocchio 4.1.0,
-    upstream issue 2782); ``sites_misplaced``: a site on a body without joints below
-    another such body loses the intermediate rotations (4.1.0). Both are fixed upstream
-    after 4.1.0 (pull request 2934); measuring rather than comparing version strings
-    keeps each workaround off wherever it is not needed.
-    """
-    import pinocchio as pin
-
-    m = build_pinocchio(_PROBE, Path("<probe>"))
-    d = m.createData()
-    pin.framesForwardKinematics(m, d, pin.neutral(m))
-    got_a = d.oMf[m.getFrameId("a", pin.FrameType.BODY)].translation
-    root_dropped = bool(np.linalg.norm(got_a - np.array([0.1, 0.2, 0.3])) > 1e-9)
-    # the site relative to the jointed body c, independent of the root quirk
-    oc = d.oMf[m.getFrameId("c", pin.FrameType.BODY)]
-    os_ = d.oMf[m.getFrameId("s")]
-    r3, r1 = _quat_matrix(_Q3), _quat_matrix(_Q1)
-    want = np.array([0, 0.1, 0]) + r3 @ (np.array([0, 0.1, 0])
-                                         + r1 @ np.array([0.01, 0.02, 0.03]))
-    rel = oc.rotation.T @ (os_.translation - oc.translation)
-    sites_bad = bool(np.linalg.norm(rel - want) > 1e-9)
-    return {"root_pose_dropped": root_dropped, "sites_misplaced": sites_bad}

@@ -20,7 +20,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from .errors import MissingDependencyError, UnknownNameError
+from ..codegen import cache_dir
+from ..errors import MissingDependencyError, UnknownNameError
 
 __all__ = ["MYO_MODELS", "myo_model_path", "myo_available"]
 
@@ -41,8 +42,6 @@ def _cache_root() -> Path:
     """The package's cache folder (:func:`musclefinger.codegen.cache_dir`); with the disk
     cache turned off (``MUSCLEFINGER_CACHE_DIR=""``) a per-user temporary folder, since the
     flat file must exist for MuJoCo and Pinocchio to read it."""
-    from .codegen import cache_dir
-
     folder = cache_dir()
     return folder if folder is not None else \
         Path(tempfile.gettempdir()) / f"musclefinger-{os.getuid()}"

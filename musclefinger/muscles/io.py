@@ -254,8 +254,8 @@ def default_muscle_file(model: Model) -> Path | None:
 def _is_mjcf_source(model: Model, src) -> bool:
     """Whether the muscles come from the model's MJCF tendons: no file and an MJCF model,
     the model's own MJCF file, or its MyoSuite name."""
-    from ..mjcf import is_mjcf
-    from ..myo import MYO_MODELS
+    from ..model.mjcf import is_mjcf
+    from ..model.myo import MYO_MODELS
 
     doc = getattr(model, "mjcf", None)
     if src is None:
@@ -291,16 +291,14 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
         its MJCF file or its MyoSuite name (``"myohand"``) import its spatial tendons
         and muscle actuators (:mod:`musclefinger.muscles.mjcf_tendons`).
 
-    For a model with locked joints (``Model.lock``) the set is loaded for its full model
-    and carried over (:func:`musclefinger.locking.transfer_muscles`): the same muscles and
-    parameters whichever joints are locked.
+    For a model with locked joints (:func:`~musclefinger.lock_joints`) the set is loaded
+    for its full model and carried over (:meth:`MuscleSet.on_model`): the same muscles
+    and parameters whichever joints are locked.
     """
     from ..model import BUNDLED, bundled_path
 
     if getattr(model, "full", None) is not None:
-        from ..locking import transfer_muscles
-
-        return transfer_muscles(load_muscles(model.full, path_or_bundled_name), model)
+        return load_muscles(model.full, path_or_bundled_name).on_model(model)
 
     if _is_mjcf_source(model, path_or_bundled_name):
         from .mjcf_tendons import mjcf_muscles

@@ -59,6 +59,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import (
+    ModelError,
     MuscleFingerError,
     MusclePathError,
     ParameterError,
@@ -440,8 +441,7 @@ class MuscleSet:
         integrator and the optimal control problem apply them.
     omitted:
         Names of muscles of the set this one was made from that were left out (by
-        :func:`musclefinger.locking.acting_muscles`: they cross no free joint); a record
-        for results, empty by default.
+        :meth:`acting`: they cross no free joint); a record for results, empty by default.
     """
 
     def __init__(self, model: Model, muscles: Sequence[Muscle], *, passive=None,
@@ -597,6 +597,88 @@ class MuscleSet:
                         value=getattr(self.model, "name", None),
                         valid=f"muscles loaded for model {model.name!r}",
                         hint="load them with musclefinger.muscles.load_muscles(model, ...)")
+
+    def on_model(self, model: Model) -> MuscleSet:
+        """These muscles, loaded for a full model, acting on its locked ``model``.
+
+        Same muscles and parameters; passive properties of locked joints are dropped
+        (:mod:`musclefinger.model.locking`).
+
+        Parameters
+        ----------
+        model:
+            A model with locked joints (:func:`musclefinger.lock_joints`) whose full model
+            (``model.full``) this set :meth:`fits`.
+
+        Returns
+        -------
+        MuscleSet
+            The set bound to ``model``.
+
+        Raises
+        ------
+        ModelError
+            ``model`` has no locked joints, or this set was loaded for another model than
+            its full model.
+        """
+        if model.full is None or not self.fits(model.full):
+            raise ModelError("the muscle set was loaded for another model than this locked "
+                             "model's full model", field="muscles", value=self.model.name,
+                             valid=f"muscles loaded for model {model.name!r} without locks")
+        passive = None
+        if self.passive is not None:
+            passive = [d for d in self.passive.dofs if d.joint not in model.locked_joints]
+            passive = passive or None
+        return MuscleSet(model, self.muscles, passive=passive)
+
+    def acting(self) -> MuscleSet:
+        """The muscles of this set whose path crosses at least one joint of its model.
+
+        A muscle all of whose frames (points, wrapping surfaces, side points) move with one
+        joint has a constant path length, so zero moment arms on every degree of freedom
+        at every configuration; it is left out (on a model with locked joints, its force
+        would do no work and move nothing).
+
+        Returns
+        -------
+        MuscleSet
+            This set itself when nothing is left out; otherwise a new set whose
+            :attr:`omitted` names the muscles left out (after any this set had omitted
+            already).
+
+        Raises
+        ------
+        ModelError
+            No muscle of the set crosses a joint.
+        """
+        frames = self.model.pin.frames
+        keep, drop = [], []
+        for m in self.muscles:
+            joints = {frames[self.model.frame_id(name)].parentJoint
+                      for name in self._path_frames(m)}
+            (keep if len(joints) > 1 else drop).append(m)
+        if not drop:
+            return self
+        if not keep:
+            raise ModelError("no muscle of the set crosses a free joint of the model",
+                             field="muscles", value=list(self.names),
+                             valid="a muscle set with a muscle spanning two moving bodies")
+        passive = self.passive.dofs if self.passive is not None else None
+        return MuscleSet(self.model, keep, passive=passive,
+                         omitted=tuple(self.omitted) + tuple(m.name for m in drop))
+
+    @staticmethod
+    def _path_frames(muscle: Muscle) -> list[str]:
+        """Names of the frames a muscle's path is attached to (points, surfaces, sides)."""
+        names = []
+        for p in muscle.points:
+            frame = getattr(p, "frame", None)
+            if frame:
+                names.append(frame)
+            side = getattr(p, "side_frame", None)
+            if side:
+                names.append(side)
+        return names
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -247,7 +247,7 @@ class Solution:
         Building the transcription and its functions (compilation included).
     muscles_omitted:
         Muscles of the problem's set left out because they cross no free joint (a problem
-        with locked joints, :func:`~musclefinger.locking.acting_muscles`).
+        with locked joints, :meth:`~musclefinger.MuscleSet.acting`).
     guess_fit:
         With ``guess.fit``, the fitted guess's record (its activations, term violation,
         forward runs and time [s]; ``summary.json``'s ``guess_fit``); empty otherwise.
@@ -347,15 +347,15 @@ def load_problem_models(problem: Problem):
     the passive joint properties the problem names (:func:`with_problem_passive`).
 
     With ``problem.locked`` the model has those joints locked and the muscle set keeps
-    the muscles that cross a free joint (:func:`musclefinger.locking.acting_muscles`;
+    the muscles that cross a free joint (:meth:`musclefinger.MuscleSet.acting`;
     the others are named in its ``omitted``)."""
-    from ..model import load_model
+    from ..model import load_model, lock_joints
     from ..muscles import load_muscles
 
     model = load_model(_resolve_path(problem, problem.model))
     if problem.locked:
         try:
-            model = model.lock(problem.locked)
+            model = lock_joints(model, problem.locked)
         except MuscleFingerError as exc:
             field = exc.field if isinstance(exc.field, str) and exc.field.startswith("locked") \
                 else "locked"
@@ -366,9 +366,7 @@ def load_problem_models(problem: Problem):
         muscles = load_muscles(model, _resolve_path(problem, problem.muscles))
         muscles = with_problem_passive(problem, model, muscles)
         if problem.locked:
-            from ..locking import acting_muscles
-
-            muscles = acting_muscles(muscles)
+            muscles = muscles.acting()
     return model, muscles
 
 

@@ -776,7 +776,7 @@ class Problem:
         Joints of the model welded at given values, joint name -> value [rad or m] (a
         tuple of ``nq`` numbers for a joint with more than one coordinate); empty: none.
         The problem is posed on the model with these joints locked
-        (:mod:`musclefinger.locking`): its configurations (start, final) are the free
+        (:mod:`musclefinger.model.locking`): its configurations (start, final) are the free
         joints' only, and muscles that cross no free joint are left out of its set.
     """
 

@@ -18,7 +18,7 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
                                          # passive or muscle file, or "none" (default:
                                          # the muscle set's own [[passive]] tables)
     locked = { pip = 0.5 }               # joints welded at values [rad or m] (optional;
-                                         # see musclefinger.locking): q, v and the muscle
+                                         # see musclefinger.model.locking): q, v and the muscle
                                          # set are then the free joints' and muscles'
     [horizon]
     nodes = 101                          # time nodes (>= 3)

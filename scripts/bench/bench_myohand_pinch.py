@@ -3,7 +3,7 @@
 What it measures
 ----------------
 The example problem (the ``myo`` extra): myoHand with the wrist and the middle, ring and
-little fingers locked (:mod:`musclefinger.locking`), the index finger and the thumb free,
+little fingers locked (:mod:`musclefinger.model.locking`), the index finger and the thumb free,
 their tips to two boxes about a common pinch point, least activation, 20 nodes. Reported:
 
 * ``free_dofs``, ``locked_joints``, ``muscles`` (the set of the problem) and
@@ -36,7 +36,7 @@ import time
 import warnings
 from pathlib import Path
 
-from musclefinger.myo import myo_available
+from musclefinger.model.myo import myo_available
 from musclefinger.ocp.dmocc import DMOCC
 from musclefinger.ocp.problem_file import load_checked_problem
 

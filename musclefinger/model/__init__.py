@@ -1,0 +1,42 @@
+"""The model layer: skeletal models from URDF or MJCF in Pinocchio.
+
+One module per job, lowest first (each imports only those before it):
+
+* :mod:`~musclefinger.model.sources`: the bundled models and example-robot-data's robots
+  by name; :mod:`~musclefinger.model.myo`: MyoSuite's models by name;
+* :mod:`~musclefinger.model.urdf`: reading a URDF and checking its numbers, and the
+  inertias Pinocchio built;
+* :mod:`~musclefinger.model.mjcf`: reading an MJCF document;
+  :mod:`~musclefinger.model.mjcf_pinocchio`: building it with Pinocchio's parser;
+* :mod:`~musclefinger.model.reduction`: Pinocchio's model reduction (welded joints);
+* :mod:`~musclefinger.model.core`: :class:`Model` and :class:`FusedBallJoint`;
+* :mod:`~musclefinger.model.fusion`: three revolute joints at one point -> a ball joint;
+* :mod:`~musclefinger.model.locking`: a model with joints locked at values
+  (:func:`lock_joints`);
+* :mod:`~musclefinger.model.load`: :func:`load_model`.
+"""
+
+from .core import FusedBallJoint, Model
+from .load import load_model
+from .locking import lock_joints
+from .sources import (
+    BUNDLED,
+    bundled_dir,
+    bundled_models,
+    bundled_path,
+    example_robot_names,
+    example_robot_urdf,
+)
+
+__all__ = [
+    "Model",
+    "FusedBallJoint",
+    "load_model",
+    "lock_joints",
+    "BUNDLED",
+    "bundled_models",
+    "bundled_path",
+    "bundled_dir",
+    "example_robot_names",
+    "example_robot_urdf",
+]
