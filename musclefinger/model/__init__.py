@@ -6,7 +6,8 @@ One module per job, lowest first (each imports only those before it):
   by name; :mod:`~musclefinger.model.myo`: MyoSuite's models by name;
 * :mod:`~musclefinger.model.urdf`: reading a URDF and checking its numbers, and the
   inertias Pinocchio built;
-* :mod:`~musclefinger.model.mjcf`: reading an MJCF document;
+* :mod:`~musclefinger.model.mjcf_document`: the records of an MJCF document;
+  :mod:`~musclefinger.model.mjcf`: reading one;
   :mod:`~musclefinger.model.mjcf_pinocchio`: building it with Pinocchio's parser;
 * :mod:`~musclefinger.model.reduction`: Pinocchio's model reduction (welded joints);
 * :mod:`~musclefinger.model.core`: :class:`Model` and :class:`FusedBallJoint`;

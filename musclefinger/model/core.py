@@ -84,11 +84,12 @@ class Model:
     free_flyer:
         Whether a free-flyer root joint was added.
     full:
-        For a model with locked joints (:meth:`lock`): the model without them (None
-        otherwise). Muscle sets and visual geometry are built on it and carried over.
+        For a model with locked joints (:func:`~musclefinger.model.locking.lock_joints`):
+        the model without them (None otherwise). Muscle sets and visual geometry are built
+        on it and carried over.
     locked_joints:
         Joint name -> its values in the full model's configuration [rad or m], for the
-        joints :meth:`lock` welded (empty otherwise).
+        joints :func:`~musclefinger.model.locking.lock_joints` welded (empty otherwise).
     """
 
     pin: pin.Model
