@@ -3,7 +3,8 @@
 The data flow runs one way: :mod:`.model` (URDF or MJCF -> Pinocchio, ball-joint fusion) ->
 :mod:`.symbolic` (CasADi mirror) -> :mod:`.muscles` (paths, Hill [CC] model, muscle files)
 -> :mod:`.dynamics` (discrete mechanics, variational and classic integrators, balances) ->
-:mod:`.ocp` (DMOCC problems) -> :mod:`.results` -> :mod:`.viz` (viewer, plots) / :mod:`.cli`.
+:mod:`.ocp` (DMOCC problems) -> :mod:`.viz` (viewer, plots, result folders) / :mod:`.cli`;
+files are written and read through :mod:`.fileio`.
 """
 
 import warnings as _warnings

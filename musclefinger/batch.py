@@ -65,7 +65,7 @@ from .errors import (
     SweepError,
     closest,
 )
-from .results import atomic_write_json, atomic_write_text
+from .fileio import atomic_replace, atomic_write_json, atomic_write_text, parse_toml
 
 __all__ = ["sweep", "SweepResult", "SweepTask", "parse_grid", "parse_grid_values",
            "read_task_list", "expand_tasks", "build_task_problem", "run_task", "task_id",
@@ -114,11 +114,9 @@ def _split_top_level(text: str) -> list[str]:
 
 def _toml_value(text: str) -> Any:
     """A TOML value (number, boolean, array, inline table, quoted string), else the text."""
-    from .ocp.problem_file import tomllib
-
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+        return parse_toml(f"v = {text}", SweepError, what="grid value")["v"]
+    except SweepError:
         return text
 
 
@@ -428,7 +426,7 @@ def run_task(problem_text: str, source: str | None, overrides: Mapping[str, Any]
                                          "problem_source": source})
     atomic_write_json(tmp / _ROW_FILE, row)
     try:
-        os.replace(tmp, final)  # atomic: the folder appears complete or not at all
+        atomic_replace(tmp, final)  # the folder appears complete or not at all
     except OSError:  # the task finished elsewhere meanwhile (same id, same result)
         shutil.rmtree(tmp, ignore_errors=True)
     return row

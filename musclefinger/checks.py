@@ -36,6 +36,7 @@ __all__ = [
     "quaternion_slices",
     "check_unit_quaternions",
     "check_output_dir",
+    "check_target_box",
     "read_utf8",
     "check_mass_matrix",
     "tuple_of",
@@ -249,6 +250,26 @@ def check_output_dir(path: Any, field: str = "--out") -> Path:
         raise ResultError("the output folder is not writable", file=p, field=field,
                           value=str(probe), valid="a folder you can write to")
     return p
+
+
+def check_target_box(box: Any, *, error: type[MuscleFingerError] = ResultError,
+                     **context: Any) -> tuple[float, float, float, float]:
+    """Return a target box ``(xmin, xmax, zmin, zmax)`` [m] as four floats.
+
+    Raises ``error`` (with ``context``, e.g. ``file=``) unless the box is four finite
+    numbers with ``xmin < xmax`` and ``zmin < zmax``.
+    """
+    valid = "(xmin, xmax, zmin, zmax) in metres, finite, with xmin < xmax and zmin < zmax"
+    try:
+        vals = tuple(float(v) for v in box)
+    except (TypeError, ValueError) as exc:
+        raise error("target_box must be four numbers", field="target_box", value=box,
+                    valid=valid, **context) from exc
+    if len(vals) != 4 or not all(math.isfinite(v) for v in vals) \
+            or not (vals[0] < vals[1] and vals[2] < vals[3]):
+        raise error("invalid target box", field="target_box", value=box, valid=valid,
+                    **context)
+    return vals  # type: ignore[return-value]
 
 
 def read_utf8(path: Path, error: type[MuscleFingerError], what: str, valid: str) -> str:

@@ -56,6 +56,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from .fileio import atomic_path, atomic_replace
+
 __all__ = ["COMPILE_FLAGS", "CACHE_KEEP", "MAX_WORKERS", "compiled_function",
            "compile_functions", "has_compiler", "compiler", "cache_dir", "prune_cache",
            "code_digest", "definition_key", "load_compiled", "cached_function"]
@@ -227,7 +229,7 @@ def _compile(job: _Job, cc: str) -> None:
         if proc.returncode != 0 or not out.exists():
             job.error = proc.stderr.strip()[:300] or f"exit status {proc.returncode}"
             return
-        os.replace(out, job.lib)  # atomic: concurrent processes never load a partial file
+        atomic_replace(out, job.lib)  # concurrent processes never load a partial file
 
 
 def compile_functions(fns: Sequence[ca.Function], *, keys: Sequence[str | None] | None = None,
@@ -383,15 +385,9 @@ def cached_function(name: str, key: str, build) -> ca.Function:
     fn = build()
     if path is not None:
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}-", suffix=_SERIAL_SUFFIX)
-            os.close(fd)
-            try:
-                fn.save(tmp)
-                os.replace(tmp, path)  # atomic: other processes never load a partial file
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            # atomic: other processes never load a partial file
+            with atomic_path(path, prefix=f".{name}-", suffix=_SERIAL_SUFFIX) as tmp:
+                fn.save(str(tmp))
             prune_cache(folder)
         except (OSError, RuntimeError) as exc:
             _warn_once(f"serial:{folder}", f"could not cache {name} in {folder}: {exc}")

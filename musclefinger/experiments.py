@@ -29,9 +29,9 @@ from .checks import check_output_dir, time_grid
 from .dynamics.balance import balance
 from .dynamics.trajectory import ActivationSchedule, Trajectory
 from .errors import ConvergenceError, UnknownNameError
-from .model import Model, load_model
+from .fileio import atomic_write_json
+from .model import Model, load_model, model_identity
 from .muscles import MuscleSet, load_muscles, load_passive
-from .results import atomic_write_json, model_identity
 
 __all__ = ["Experiment", "EXPERIMENTS", "INTEGRATORS", "prepare_experiment", "simulate",
            "simulate_keeping_partial", "run_simulation", "ProgressBar"]

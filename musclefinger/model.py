@@ -983,3 +983,20 @@ def _copy_limits(src: pin.Model, dst: pin.Model, pairs: list[tuple[int, int | No
         eff[d.idx_v : d.idx_v + d.nv] = src.effortLimit[s.idx_v : s.idx_v + s.nv]
     dst.lowerPositionLimit, dst.upperPositionLimit = lo_q, hi_q
     dst.velocityLimit, dst.effortLimit = vel, eff
+
+
+def model_identity(model: Model) -> dict[str, str | None]:
+    """Which model file a model was loaded from: ``name``, ``file`` and its ``sha256``.
+
+    ``file`` is the absolute path of the URDF (None for a model built in memory) and
+    ``sha256`` the hex SHA-256 of its bytes (None without a readable file), so that a
+    result can tell a custom URDF from a bundled one whose robot has the same name.
+    """
+    import hashlib
+
+    source = getattr(model, "source", None)
+    path = None if source is None else Path(source).resolve()
+    digest = None
+    if path is not None and path.is_file():
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return {"name": model.name, "file": None if path is None else str(path), "sha256": digest}

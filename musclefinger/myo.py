@@ -21,6 +21,7 @@ import warnings
 from pathlib import Path
 
 from .errors import MissingDependencyError, UnknownNameError
+from .fileio import atomic_write_text
 
 __all__ = ["MYO_MODELS", "myo_model_path", "myo_available"]
 
@@ -48,18 +49,6 @@ def _cache_root() -> Path:
         Path(tempfile.gettempdir()) / f"musclefinger-{os.getuid()}"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def myo_model_path(name: str) -> Path:
     """The MJCF file of a MyoSuite model by name (``"myofinger"``, ``"myohand"``)."""
     if name not in MYO_MODELS:
@@ -83,5 +72,5 @@ def myo_model_path(name: str) -> Path:
             # myo-sim attaches its fragments with an empty prefix, which MuJoCo warns about
             warnings.simplefilter("ignore", UserWarning)
             xml = myo_sim.load_spec(name).to_xml()
-        _write_atomic(out, xml)
+        atomic_write_text(out, xml)
     return out

@@ -71,7 +71,7 @@ from musclefinger.experiments import (
     simulate_keeping_partial,
     summarize,
 )
-from musclefinger.results import atomic_write_bytes, atomic_write_json, to_jsonable
+from musclefinger.fileio import atomic_write_bytes, atomic_write_json, to_jsonable
 
 warnings.filterwarnings("ignore", category=FutureWarning)  # casadi's numpy notice
 
@@ -287,7 +287,7 @@ def _deviation_plot(trajs: dict[str, Trajectory], ref: Trajectory, path: Path,
 
 def run(setup: ArmLift, out: Path) -> dict:
     """Run everything, write the files into ``out`` and return the summary."""
-    from musclefinger import plots
+    from musclefinger.viz import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -45,11 +45,11 @@ from pathlib import Path
 import numpy as np
 
 import musclefinger as mf
+from musclefinger.fileio import atomic_write_json
 from musclefinger.muscles.hill import regularization_active
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.problem import JointBounds
 from musclefinger.ocp.solver import solve_nlp
-from musclefinger.results import atomic_write_json
 
 #: Eigenvalues counted as negative: below this share of the largest magnitude.
 NEGATIVE_TOL = 1e-12

@@ -55,13 +55,13 @@ from musclefinger.experiments import (
     simulate_keeping_partial,
     summarize,
 )
+from musclefinger.fileio import atomic_write_json, to_jsonable
 from musclefinger.ocp.spiral import (
     Spiral,
     fit_spiral,
     path_distances_mm,
     spiral_through_endpoints,
 )
-from musclefinger.results import atomic_write_json, to_jsonable
 
 warnings.filterwarnings("ignore", category=FutureWarning)  # casadi's numpy notice
 
@@ -146,7 +146,7 @@ def run_integrator(setup: FingerForward, name: str) -> Trajectory:
 
 def run(setup: FingerForward, out: Path) -> dict:
     """Run the integrators, write the files into ``out`` and return the summary."""
-    from musclefinger import plots
+    from musclefinger.viz import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -389,7 +389,7 @@ def run_generator(files: Callable[[], dict[str, str]], out_dir: Path, descriptio
     ap.add_argument("--check", action="store_true",
                     help="only compare with the files on disk; exit 1 if they differ")
     args = ap.parse_args(argv)
-    from musclefinger.results import sync_generated
+    from musclefinger.fileio import sync_generated
 
     changed = sync_generated(files(), args.out, check=args.check)
     if args.check and changed:

@@ -527,7 +527,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=OUT_DIR)
     ap.add_argument("--check", action="store_true", help="compare only; exit 1 on a difference")
     args = ap.parse_args(argv)
-    from musclefinger.results import sync_generated
+    from musclefinger.fileio import sync_generated
 
     changed = sync_generated(generate(), args.out, check=args.check)
     if args.check and changed:

@@ -272,8 +272,8 @@ def figures(config: Config, recs: list[dict], docs: Path) -> list[str]:
     import musclefinger as mf
     from musclefinger.batch import TASKS_DIR
     from musclefinger.coordination import flexion_angles
+    from musclefinger.fileio import atomic_write_bytes
     from musclefinger.ocp.spiral import fit_spiral
-    from musclefinger.results import atomic_write_bytes
 
     model = mf.load_model(config.model)
     labels = list(config.objectives)
@@ -338,7 +338,7 @@ def _markdown(rows: list[dict]) -> str:
 def report(config: Config, recs: list[dict], targets, docs: Path) -> Path:
     """Write docs: README.md (the table and the set-up), results.csv, the figures."""
     import musclefinger as mf
-    from musclefinger.results import atomic_write_text
+    from musclefinger.fileio import atomic_write_text
 
     docs.mkdir(parents=True, exist_ok=True)
     rows = table(config, recs)

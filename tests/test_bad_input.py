@@ -13,7 +13,6 @@ import json
 import subprocess
 import sys
 import types
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +26,8 @@ from musclefinger.dynamics.schedules import JointTorqueSchedule
 from musclefinger.dynamics.trajectory import ActivationSchedule, Trajectory
 from musclefinger.dynamics.variational import VariationalIntegrator, check_time_grid
 from musclefinger.experiments import prepare_experiment, run_simulation, simulate
+from musclefinger.fileio import load_json
 from musclefinger.muscles import Muscle, MuscleSet, PathPoint, load_muscles
-from musclefinger.results import load_json, load_npz
 
 PE, MFE, URE, RE = (errors.ParameterError, errors.MuscleFileError, errors.URDFParseError,
                     errors.ResultError)
@@ -118,39 +117,9 @@ def altered(ctx, name: str, **changes) -> Path:
     return write_bytes(ctx, name, npz_bytes(**arrays))
 
 
-def huge_member(ctx) -> Path:
-    """A zip whose member declares shape (10**12,) float64 but holds 16 bytes."""
-    header = io.BytesIO()
-    np.lib.format.write_array_header_1_0(
-        header, {"descr": "<f8", "fortran_order": False, "shape": (10 ** 12,)})
-    data = header.getvalue() + b"\0" * 16  # the header writer writes the magic too
-    path = ctx.tmp / "huge.npz"
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("t_s.npy", data)
-    return path
-
-
-def not_npy_member(ctx) -> Path:
-    path = ctx.tmp / "odd.npz"
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("notes.txt", "hello")
-    return path
-
-
 def truncated(ctx) -> Path:
     data = ctx.traj_bytes
     return write_bytes(ctx, "cut.npz", data[: len(data) // 2])
-
-
-def corrupt_member(ctx) -> Path:
-    path = ctx.tmp / "bad.npz"
-    with zipfile.ZipFile(path, "w") as zf:
-        zf.writestr("t_s.npy", b"\x93NUMPY garbage")
-    return path
-
-
-def pickled(ctx) -> Path:
-    return write_bytes(ctx, "pickle.npz", npz_bytes(t_s=np.array([{"a": 1}], dtype=object)))
 
 
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -262,9 +231,9 @@ CASES = [
      MFE, ["UTF-8", "m.toml", "0xe9"]),
     ("toml-nested-arrays", load_mfile('format = "musclefinger-muscles"\nx = '
                                       + "[" * 5000 + "]" * 5000 + "\n"),
-     MFE, ["nests", "depth 5000", "m.toml"]),
+     MFE, ["nested too deeply", "depth 5000", "m.toml"]),
     ("toml-nested-tables", load_mfile("x = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n"),
-     MFE, ["nests", "m.toml"]),
+     MFE, ["nested too deeply", "m.toml"]),
     ("toml-malformed", load_mfile("format = = 3"), MFE, ["malformed TOML", "m.toml"]),
     ("toml-wrong-format", load_mfile('format = "other"\n'), MFE, ["format", "'other'"]),
     ("toml-unknown-top-key", load_mfile("muscels = 1\n" + MUSCLES.format(**GOOD_M)), MFE,
@@ -305,12 +274,6 @@ CASES = [
     ("npz-empty-file", lambda ctx: Trajectory.load(write_bytes(ctx, "e.npz", b"")), RE,
      ["e.npz"]),
     ("npz-truncated", lambda ctx: Trajectory.load(truncated(ctx)), RE, ["cut.npz"]),
-    ("npz-corrupt-member", lambda ctx: load_npz(corrupt_member(ctx)), RE,
-     ["bad.npz", "t_s", "corrupt"]),
-    ("npz-huge-shape", lambda ctx: load_npz(huge_member(ctx)), RE,
-     ["huge.npz", "t_s", "1000000000000"]),
-    ("npz-not-an-array", lambda ctx: load_npz(not_npy_member(ctx)), RE, ["odd.npz", "notes"]),
-    ("npz-pickle", lambda ctx: load_npz(pickled(ctx)), RE, ["pickle", "t_s"]),
     ("npz-missing-arrays", lambda ctx: Trajectory.load(write_bytes(
         ctx, "few.npz", npz_bytes(t_s=np.zeros(2)))), RE, ["few.npz", "q"]),
     ("npz-times-decreasing", lambda ctx: Trajectory.load(altered(
@@ -323,20 +286,6 @@ CASES = [
         ctx, "nan.npz", v=np.full((2, 5), np.nan))), RE, ["nan.npz", "field: v"]),
     ("npz-missing-file", lambda ctx: Trajectory.load(ctx.tmp / "nothing.npz"), RE,
      ["nothing.npz", "not found"]),
-    ("json-list", lambda ctx: load_json(write_bytes(ctx, "s.json", b"[1, 2]")), RE,
-     ["s.json", "object", "list"]),
-    ("json-string", lambda ctx: load_json(write_bytes(ctx, "s.json", b'"x"')), RE,
-     ["s.json", "str"]),
-    ("json-number", lambda ctx: load_json(write_bytes(ctx, "s.json", b"3")), RE,
-     ["s.json", "int"]),
-    ("json-null", lambda ctx: load_json(write_bytes(ctx, "s.json", b"null")), RE,
-     ["s.json", "NoneType"]),
-    ("json-not-utf8", lambda ctx: load_json(write_bytes(ctx, "s.json", b'{"a": "\xff"}')), RE,
-     ["s.json", "UTF-8", "0xff"]),
-    ("json-malformed", lambda ctx: load_json(write_bytes(ctx, "s.json", b"{1}")), RE,
-     ["s.json", "malformed"]),
-    ("json-deep", lambda ctx: load_json(write_bytes(ctx, "s.json", b"[" * 200000)), RE,
-     ["s.json"]),
     # ---------------------------------------------------------------- the time grid
     ("grid-not-whole", lambda ctx: time_grid(1e-4, 1.5e-4), PE,
      ["whole number", "0.00015", "0.0001", "0.0002"]),

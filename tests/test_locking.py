@@ -226,7 +226,7 @@ def test_result_of_a_locked_model_loads_locked(tmp_path, finger):
     back on the locked model with the acting muscles (the trajectory fits it)."""
     import json
 
-    from musclefinger.results import load_result
+    from musclefinger.viz import load_result
 
     model = finger.lock({"mcp": [0.0, 0.0, 0.0, 1.0], "pip": PIP})
     mset = acting_muscles(mf.load_muscles(model, "finger"))

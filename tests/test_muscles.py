@@ -40,7 +40,7 @@ from numpy.polynomial.legendre import leggauss
 from scipy.spatial.transform import Rotation
 from scripts_loader import load_script
 
-from musclefinger import errors, results
+from musclefinger import errors, fileio
 from musclefinger.muscles import (
     HillParameters,
     Muscle,
@@ -52,6 +52,7 @@ from musclefinger.muscles import (
     read_muscle_file,
     save_muscles,
 )
+from musclefinger.muscles import io as muscle_io
 
 REPO = Path(__file__).resolve().parents[1]
 URDF_DIR = REPO / "models" / "urdf"
@@ -413,13 +414,13 @@ def test_save_when_the_shared_hill_table_alone_is_not_valid(finger_muscles, tmp_
 def test_save_is_atomic(finger_muscles, tmp_path, monkeypatch):
     mset = finger_muscles
     calls = []
-    real = results.atomic_write_text
+    real = fileio.atomic_write_text
 
     def spy(path, text):
         calls.append(Path(path))
         return real(path, text)
 
-    monkeypatch.setattr(results, "atomic_write_text", spy)
+    monkeypatch.setattr(muscle_io, "atomic_write_text", spy)
     target = tmp_path / "m.toml"
     save_muscles(mset, target)
     assert calls == [target]
@@ -428,7 +429,7 @@ def test_save_is_atomic(finger_muscles, tmp_path, monkeypatch):
     def fail(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(results.os, "replace", fail)
+    monkeypatch.setattr(fileio.os, "replace", fail)
     other = dataclasses.replace(mset.muscles[0], description="changed")
     with pytest.raises(OSError, match="disk full"):
         save_muscles([other], target)

@@ -21,11 +21,10 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-import musclefinger.results
+import musclefinger.fileio
 from musclefinger import errors, load_model
 from musclefinger.cli import main
 from musclefinger.dynamics.trajectory import Trajectory
-from musclefinger.results import load_result
 from musclefinger.viz import (
     BACKGROUND_COLOR,
     HIGH_COLOR,
@@ -34,6 +33,7 @@ from musclefinger.viz import (
     MuscleViewer,
     choose_slowdown,
     level_color,
+    load_result,
     write_animation_html,
 )
 
@@ -126,14 +126,6 @@ def test_choose_slowdown():
         choose_slowdown(0.0)
 
 
-def test_old_module_path_still_works():
-    import musclefinger.viewer as old
-
-    assert old.write_animation_html is write_animation_html
-    assert old.MuscleViewer is MuscleViewer and old.load_result is load_result
-    assert set(old.__all__) >= {"MuscleViewer", "write_animation_html", "load_result"}
-
-
 def test_level_colors():
     assert level_color(0.0) == pytest.approx(LOW_COLOR)
     assert level_color(1.0) == pytest.approx(HIGH_COLOR)
@@ -195,7 +187,7 @@ def test_write_animation_html_is_atomic(finger, finger_muscles, tmp_path, monkey
     def broken_replace(src, dst):
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(musclefinger.results.os, "replace", broken_replace)
+    monkeypatch.setattr(musclefinger.fileio.os, "replace", broken_replace)
     with pytest.raises(OSError, match="simulated"):
         write_animation_html(model, muscles, traj, out, slowdown=10.0)
     assert out.read_bytes() == first  # the old page is intact
@@ -536,7 +528,7 @@ def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_
 
 def test_result_folder_is_shown_with_the_model_file_it_was_made_from(finger, tmp_path):
     """A custom URDF whose robot is called ``finger`` is not shown as the bundled finger."""
-    from musclefinger.results import model_identity
+    from musclefinger.model import model_identity
 
     urdf = tmp_path / "custom.urdf"
     urdf.write_text(textwrap.dedent(BARE_URDF).replace('robot name="bare"', 'robot name="finger"'))

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..dynamics.trajectory import Trajectory
 from ..errors import ParameterError, ResultError
-from ..results import atomic_write_text
+from ..fileio import atomic_write_text
 
 __all__ = ["FORMATS", "add_parser", "coordinate_table", "export_result", "format_table"]
 

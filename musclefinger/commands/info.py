@@ -43,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
     if passive:
         info["passive"] = passive
     if args.json:  # strict JSON: a non-finite number is written as null, never Infinity
-        from ..results import to_jsonable
+        from ..fileio import to_jsonable
 
         print(json.dumps(to_jsonable(info), indent=2, allow_nan=False))
         return 0

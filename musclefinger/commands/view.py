@@ -57,7 +57,7 @@ def _scene(args: argparse.Namespace) -> dict[str, Any]:
     from ..errors import ResultError
     from ..model import bundled_models, load_model
     from ..muscles import default_muscle_file, load_muscles
-    from ..results import load_result
+    from ..viz.results import load_result
 
     target = Path(args.target).expanduser()
     muscles: Any = False if args.no_muscles else (args.muscles or True)

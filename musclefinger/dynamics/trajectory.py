@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError, ResultError
+from ..fileio import atomic_save_npz, load_npz
 from ..muscles.hill import HillParameters, activation
 
 __all__ = ["ActivationSchedule", "Trajectory", "NODE_FIELDS", "TRAJECTORY_FIELDS"]
@@ -285,8 +286,6 @@ class Trajectory:
 
     def save(self, path: Path) -> Path:
         """Write ``trajectory.npz`` (atomically)."""
-        from ..results import atomic_save_npz
-
         meta = np.array([self.model, self.integrator, self.message], dtype=str)
         return atomic_save_npz(Path(path), meta=meta, dt_s=np.array(self.dt_s),
                                converged=np.array(self.converged), **self.arrays())
@@ -320,8 +319,6 @@ class Trajectory:
     @classmethod
     def load(cls, path: Path) -> Trajectory:
         """Read a ``trajectory.npz`` written by :meth:`save`."""
-        from ..results import load_npz
-
         required = ("t_s", "q", "v", "meta")
         z = load_npz(Path(path), required)
         names = {f.name for f in fields(cls)}

@@ -53,19 +53,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import MuscleFileError, MuscleFingerError, closest
+from ..fileio import atomic_write_text, read_toml
 from .hill import HillParameters
 from .path import Muscle, MuscleSet, PathPoint, WrapCylinder
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 if TYPE_CHECKING:
     from ..model import Model
@@ -80,38 +75,6 @@ _MUSCLE = {"name", "role", "description", "tendon_length_m", "hill", "points"}
 _POINT = {"frame", "position_m"}
 _WRAP = {"frame", "wrap_radius_m", "axis", "side", "centre_m"}
 _HILL = {f.name for f in dataclasses.fields(HillParameters)}
-
-
-#: Deepest nesting of arrays and inline tables a muscle file may have (the schema needs 4).
-MAX_NESTING = 32
-
-
-def _nesting_depth(text: str) -> int:
-    """Upper bound of the bracket/brace nesting depth of a TOML text (strings skipped)."""
-    depth = deepest = 0
-    quote = None
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if quote:
-            if c == "\\" and quote == '"':
-                i += 2
-                continue
-            if c == quote:
-                quote = None
-        elif c in "\"'":
-            quote = c
-        elif c == "#":
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-            continue
-        elif c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif c in "]}":
-            depth = max(depth - 1, 0)
-        i += 1
-    return deepest
 
 
 def _check_keys(table: dict, allowed: set[str], where: str, file: Path | None) -> None:
@@ -168,20 +131,7 @@ def read_muscle_file(path: str | os.PathLike) -> list[Muscle]:
 
 def _read(path: Path) -> tuple[list[Muscle], list]:
     """The muscles of a muscle file and its ``[[passive]]`` tables (unchecked)."""
-    from ..checks import read_utf8
-
-    text = read_utf8(path, MuscleFileError, "muscle file", "a TOML file encoded as UTF-8")
-    depth = _nesting_depth(text)
-    if depth > MAX_NESTING:
-        raise MuscleFileError("the muscle file nests arrays or tables too deeply", file=path,
-                              value=f"depth {depth}", valid=f"at most {MAX_NESTING} levels")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MuscleFileError(f"malformed TOML: {exc}", file=path) from exc
-    except RecursionError as exc:  # nesting the pre-check did not see (inside strings?)
-        raise MuscleFileError("the muscle file nests too deeply to read", file=path,
-                              valid=f"at most {MAX_NESTING} levels") from exc
+    doc = read_toml(path, MuscleFileError, "muscle file")
     fmt = _require(doc, "format", "the file", path)
     if fmt != FORMAT:
         raise MuscleFileError("not a musclefinger muscle file", file=path, field="format",
@@ -383,8 +333,6 @@ def save_muscles(
     """
     if passive is None and isinstance(muscles, MuscleSet) and muscles.passive is not None:
         passive = muscles.passive.dofs
-    from ..results import atomic_write_text
-
     ms = tuple(muscles.muscles if isinstance(muscles, MuscleSet) else muscles)
     table1 = HillParameters()
     diffs = [_hill_diff(m.hill, table1) for m in ms]
@@ -454,7 +402,6 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
     :data:`BUNDLED_PASSIVE_SETS` (``"kamper2002"``: the published set for ``finger`` and
     ``index7``). Use them with ``muscles.with_passive(load_passive(model, ...))``.
     """
-    from ..checks import read_utf8
     from ..model import BUNDLED, bundled_dir, bundled_path
     from ..passive import passive_from_tables
 
@@ -479,11 +426,7 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
                                   field="path_or_bundled_name", value=name,
                                   valid="a .toml path or " + ", ".join(BUNDLED
                                                                        + BUNDLED_PASSIVE_SETS))
-    text = read_utf8(path, MuscleFileError, "passive file", "a TOML file encoded as UTF-8")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MuscleFileError(f"malformed TOML: {exc}", file=path) from exc
+    doc = read_toml(path, MuscleFileError, "passive file")
     fmt = _require(doc, "format", "the file", path)
     if fmt == FORMAT:
         tables = _read(path)[1]
@@ -509,8 +452,6 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
 def save_passive(passive, path: str | os.PathLike, *, model_name: str = "",
                  header: str = "") -> Path:
     """Write passive joint properties (PassiveDof sequence) to a passive file, atomically."""
-    from ..results import atomic_write_text
-
     dofs = passive.dofs if hasattr(passive, "dofs") else tuple(passive)
     lines = [f"# {line}" for line in header.splitlines()] if header else []
     lines += [f'format = "{PASSIVE_FORMAT}"', f"version = {VERSION}"]

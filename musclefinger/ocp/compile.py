@@ -17,9 +17,6 @@ above :data:`~.problem.AUTO_MOMENTA_NODES` nodes has the momentum form's own fun
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import casadi as ca
 import numpy as np
 
@@ -30,6 +27,7 @@ from ..codegen import (
     has_compiler,
     load_compiled,
 )
+from ..fileio import atomic_save_npz
 
 __all__ = ["compiled_stages", "stage_key", "integrator_compile"]
 
@@ -92,15 +90,9 @@ def _write(key: str, names: list[str], index: dict) -> None:
         arrays[f"{n}.rows"] = np.asarray(rows, dtype=np.int64)
         arrays[f"{n}.cols"] = np.asarray(cols, dtype=np.int64)
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".dmocc-stages-", suffix=".npz")
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, folder / _MANIFEST.format(key[:24]))
+        atomic_save_npz(folder / _MANIFEST.format(key[:24]), compressed=False, **arrays)
     except OSError:  # a read-only cache: the next build differentiates again
-        try:
-            os.unlink(tmp)
-        except (OSError, UnboundLocalError):
-            pass
+        pass
 
 
 def compiled_stages(tr, *, cached_only: bool = False

@@ -617,7 +617,7 @@ class DMOCC:
 
     def _previous_guess(self, path: Path) -> tuple[Trajectory, np.ndarray]:
         """A previous solution.npz (and its controls.npz), resampled onto the nodes."""
-        from ..results import load_npz
+        from ..fileio import load_npz
 
         tr = self.tr
         z = load_npz(path, ("t_s", "q", "dl_cc_m", "v_cc_m_s", "activation"))

@@ -108,13 +108,13 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from ..errors import MuscleFingerError, ProblemFileError, UnknownNameError, closest
+from ..fileio import atomic_write_text, parse_toml, read_toml
 from ..muscles.io import toml_value
 from .objectives import objective_names
 from .problem import (
@@ -135,19 +135,9 @@ from .problem import (
     check_against_model,
 )
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 __all__ = ["load_problem", "loads_problem", "dump_problem", "save_problem", "bundled_problems",
-           "bundled_problem_path", "load_checked_problem", "MAX_FILE_BYTES", "MAX_NESTING",
+           "bundled_problem_path", "load_checked_problem",
            "parse_problem_data", "problem_from_data", "resolve_problem_path", "muscle_set_file"]
-
-#: Problem files larger than this are refused before parsing [bytes].
-MAX_FILE_BYTES = 1_000_000
-#: Arrays and inline tables nested deeper than this are refused before parsing.
-MAX_NESTING = 16
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "problem": ("name",),
@@ -234,16 +224,7 @@ def load_problem(path_or_bundled_name: str | os.PathLike) -> Problem:
     if path.is_dir():
         raise ProblemFileError("is a folder, not a problem file", file=path,
                                valid="a .toml file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ProblemFileError("the file is too large for a problem file", file=path,
-                                   value=f"{size} bytes", valid=f"<= {MAX_FILE_BYTES} bytes")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ProblemFileError(f"cannot read the problem file: {exc.strerror}",
-                               file=path) from exc
-    return _loads(data, path)
+    return _Reader(path).problem(read_toml(path, ProblemFileError, "problem file"))
 
 
 def loads_problem(text: str | bytes, source: str | os.PathLike | None = None) -> Problem:
@@ -286,76 +267,9 @@ def _loads(data: str | bytes, path: Path | None) -> Problem:
 
 
 def _parse(data: str | bytes, path: Path | None) -> dict:
-    size = len(data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data)
-    if size > MAX_FILE_BYTES:
-        raise ProblemFileError("the text is too large for a problem file", file=path,
-                               value=f"{size} bytes", valid=f"<= {MAX_FILE_BYTES} bytes")
-    if isinstance(data, bytes):
-        try:
-            data = data.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            line = data[:exc.start].count(b"\n") + 1
-            raise ProblemFileError(
-                f"the file is not UTF-8 text (byte {exc.start}, line {line})", file=path,
-                value=data[exc.start:exc.end], valid="UTF-8 encoded TOML") from exc
-    depth, line = _nesting(data)
-    if depth > MAX_NESTING:
-        raise ProblemFileError(f"arrays or tables nested too deeply (line {line})", file=path,
-                               value=f"depth {depth}", valid=f"<= {MAX_NESTING} levels")
-    try:
-        doc = tomllib.loads(data)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemFileError(f"malformed TOML: {exc}", file=path,
-                               element=_line_column(exc)) from exc
-    except RecursionError as exc:  # pragma: no cover - the nesting check comes first
-        raise ProblemFileError("arrays or tables nested too deeply", file=path) from exc
-    return doc
-
-
-def _line_column(exc: Exception) -> str | None:
-    line, col = getattr(exc, "lineno", None), getattr(exc, "colno", None)
-    if line is None:
-        m = re.search(r"line (\d+), column (\d+)", str(exc))
-        if m is None:
-            return None
-        line, col = m.groups()
-    return f"line {line}, column {col}"
-
-
-def _nesting(text: str) -> tuple[int, int]:
-    """The deepest nesting of ``[`` and ``{`` outside strings and comments, and its line."""
-    depth = best = 0
-    best_line = line = 1
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if c == "\n":
-            line += 1
-        elif c == "#":
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-            continue
-        elif c in "\"'":
-            quote = c * 3 if text.startswith(c * 3, i) else c
-            j = i + len(quote)
-            while j < n and not text.startswith(quote, j):
-                if c == '"' and text[j] == "\\":
-                    j += 1
-                elif text[j] == "\n":
-                    if len(quote) == 1:
-                        break  # unterminated: let the parser report it
-                    line += 1
-                j += 1
-            i = j + len(quote)
-            continue
-        elif c in "[{":
-            depth += 1
-            if depth > best:
-                best, best_line = depth, line
-        elif c in "]}":
-            depth = max(depth - 1, 0)
-        i += 1
-    return best, best_line
+    """The TOML document of a problem text (:func:`musclefinger.fileio.parse_toml`: size,
+    encoding and nesting checked)."""
+    return parse_toml(data, ProblemFileError, what="problem file", file=path)
 
 
 class _Reader:
@@ -782,7 +696,5 @@ def dump_problem(problem: Problem) -> str:
 
 def save_problem(problem: Problem, path: str | os.PathLike) -> Path:
     """Write :func:`dump_problem`'s text to a file (atomically)."""
-    from ..results import atomic_write_text
-
     return atomic_write_text(Path(path), dump_problem(problem))
 

@@ -30,7 +30,8 @@ import numpy as np
 
 from ..checks import check_output_dir
 from ..errors import OCPError, ViewerError
-from ..results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
+from ..fileio import atomic_save_npz, atomic_write_bytes, atomic_write_json
+from ..model import model_identity
 from .dmocc import DMOCC, GraspProblem, Solution, load_problem_models
 from .problem import FrameTarget, Problem
 from .spiral import Spiral

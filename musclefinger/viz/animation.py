@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from ..checks import check_target_box
 from ..errors import ViewerError
-from ..results import check_target_box
 from .scene import MuscleScene, level_color, segment_pose
 
 with warnings.catch_warnings():  # pyzmq deprecates an ioloop meshcat still imports

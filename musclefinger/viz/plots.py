@@ -26,7 +26,7 @@ from matplotlib.patches import Rectangle
 
 from ..dynamics.balance import balance
 from ..dynamics.trajectory import Trajectory
-from ..results import atomic_write_bytes
+from ..fileio import atomic_write_bytes
 
 __all__ = ["plot_muscles", "plot_fingertip", "plot_balance", "plot_joints"]
 

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import ViewerError
-from ..results import atomic_write_text, model_identity
+from ..fileio import atomic_write_text
+from ..model import model_identity
 from .animation import DEFAULT_FPS, animate_scene
 from .meshcat_compat import SceneRecorder, ViewerWindow, connect, shutdown, start_server
 from .page import static_page
@@ -76,7 +77,7 @@ class MuscleViewer:
         The :class:`~musclefinger.viz.scene.MuscleScene`.
     info:
         What is shown: ``model`` (with ``model_file`` and ``model_sha256``, see
-        :func:`musclefinger.results.model_identity`), ``visual_geometry`` and
+        :func:`musclefinger.model.model_identity`), ``visual_geometry`` and
         ``frames_drawn`` (a model without visuals is drawn as frames), ``n_muscles``,
         ``url``, ``camera`` (``target``, ``position``, ``up``, ``fov_deg``; model
         coordinates), and after :meth:`animate` ``slowdown``, ``duration_s``,

@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out is not None:
         from pathlib import Path
 
-        from musclefinger.results import atomic_write_json
+        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(Path(args.out), out)
     return out

@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--guess-fit", action="store_true",
                     help="fit the forward guesses' activations to the terms (Guess.fit)")
     args = ap.parse_args(argv)
-    from musclefinger.results import atomic_write_json
+    from musclefinger.fileio import atomic_write_json
 
     rows: list[dict] = []
     out = {"benchmark": "index7_problems", "machine": platform.machine(),

@@ -437,7 +437,7 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.results import atomic_write_json
+        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(args.out, out)
     return out

@@ -202,7 +202,7 @@ def main(argv: list[str] | None = None) -> dict:
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
     if args.out is not None:
-        from musclefinger.results import atomic_write_json
+        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(args.out, out)
     return out

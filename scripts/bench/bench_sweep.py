@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> dict:
     result["targets"] = {"speedup_2_over_1": ">= 1.8 (grasp workload)"}
     print(json.dumps(result, indent=2))
     if args.out is not None:
-        from musclefinger.results import atomic_write_json
+        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(args.out, result)
     return result
