@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import zipfile
 from pathlib import Path
 
@@ -43,7 +44,9 @@ def test_atomic_write_replaces_and_leaves_no_temporary(tmp_path):
     assert atomic_write_text(path, "one\n") == path  # the folder is created
     atomic_write_text(path, "two\n")
     assert path.read_text() == "two\n" and _files(path.parent) == ["a.txt"]
-    assert path.stat().st_mode & 0o777 != 0o600  # an ordinary file, not mkstemp's 0600
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
 
 
 def test_failed_json_write_keeps_the_old_file(tmp_path):
