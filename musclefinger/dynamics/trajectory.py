@@ -32,6 +32,7 @@ import numpy as np
 
 from ..checks import finite_array, tuple_of
 from ..errors import ParameterError, ResultError
+from ..fileio import atomic_save_npz, load_npz
 from ..muscles.hill import HillParameters, activation
 from .momentum import centre_of_mass, spatial_momentum
 
@@ -281,8 +282,6 @@ class Trajectory:
 
     def save(self, path: Path) -> Path:
         """Write ``trajectory.npz`` (atomically)."""
-        from ..results import atomic_save_npz
-
         meta = np.array([self.model, self.integrator, self.message], dtype=str)
         return atomic_save_npz(Path(path), meta=meta, dt_s=np.array(self.dt_s),
                                converged=np.array(self.converged), **self.arrays())
@@ -316,8 +315,6 @@ class Trajectory:
     @classmethod
     def load(cls, path: Path) -> Trajectory:
         """Read a ``trajectory.npz`` written by :meth:`save`."""
-        from ..results import load_npz
-
         required = ("t_s", "q", "v", "meta")
         z = load_npz(Path(path), required)
         names = {f.name for f in fields(cls)}

@@ -10,14 +10,15 @@ One module per job, lowest first (each imports only those before it):
   :mod:`~musclefinger.model.mjcf`: reading one;
   :mod:`~musclefinger.model.mjcf_pinocchio`: building it with Pinocchio's parser;
 * :mod:`~musclefinger.model.reduction`: Pinocchio's model reduction (welded joints);
-* :mod:`~musclefinger.model.core`: :class:`Model` and :class:`FusedBallJoint`;
+* :mod:`~musclefinger.model.core`: :class:`Model`, :class:`FusedBallJoint` and
+  :func:`model_identity` (which file a model came from);
 * :mod:`~musclefinger.model.fusion`: three revolute joints at one point -> a ball joint;
 * :mod:`~musclefinger.model.locking`: a model with joints locked at values
   (:func:`lock_joints`);
 * :mod:`~musclefinger.model.load`: :func:`load_model`.
 """
 
-from .core import FusedBallJoint, Model
+from .core import FusedBallJoint, Model, model_identity
 from .load import load_model
 from .locking import lock_joints
 from .sources import (
@@ -34,6 +35,7 @@ __all__ = [
     "FusedBallJoint",
     "load_model",
     "lock_joints",
+    "model_identity",
     "BUNDLED",
     "bundled_models",
     "bundled_path",

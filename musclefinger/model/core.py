@@ -10,6 +10,7 @@ joint fused from three revolute joints.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -290,4 +291,18 @@ class Model:
             "locked_joints": {k: list(v) for k, v in self.locked_joints.items()},
         }
 
+
+def model_identity(model: Model) -> dict[str, str | None]:
+    """Which model file a model was loaded from: ``name``, ``file`` and its ``sha256``.
+
+    ``file`` is the absolute path of the URDF (None for a model built in memory) and
+    ``sha256`` the hex SHA-256 of its bytes (None without a readable file), so that a
+    result can tell a custom URDF from a bundled one whose robot has the same name.
+    """
+    source = getattr(model, "source", None)
+    path = None if source is None else Path(source).resolve()
+    digest = None
+    if path is not None and path.is_file():
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return {"name": model.name, "file": None if path is None else str(path), "sha256": digest}
 
