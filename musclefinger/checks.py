@@ -38,7 +38,6 @@ __all__ = [
     "check_unit_quaternions",
     "check_output_dir",
     "check_target_box",
-    "read_utf8",
     "check_mass_matrix",
     "tuple_of",
     "piecewise_linear",
@@ -271,23 +270,6 @@ def check_target_box(box: Any, *, error: type[MuscleFingerError] = ResultError,
         raise error("invalid target box", field="target_box", value=box, valid=valid,
                     **context)
     return vals  # type: ignore[return-value]
-
-
-def read_utf8(path: Path, error: type[MuscleFingerError], what: str, valid: str) -> str:
-    """The text of a UTF-8 file; ``error`` (naming the file) if missing, unreadable or not
-    UTF-8 (with the offending byte and its offset)."""
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError as exc:
-        raise error(f"{what} not found", file=path) from exc
-    except OSError as exc:
-        raise error(f"cannot read the {what}: {exc.strerror}", file=path) from exc
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(f"the {what} is not UTF-8 text", file=path,
-                    value=f"byte 0x{raw[exc.start]:02x} at offset {exc.start}",
-                    valid=valid) from exc
 
 
 def check_mass_matrix(pin_model, q: np.ndarray, mass: np.ndarray, field: str = "q0") -> None:

@@ -57,6 +57,7 @@ __all__ = [
     "atomic_save_npz",
     "atomic_path",
     "atomic_replace",
+    "read_utf8",
     "sync_generated",
     "to_jsonable",
     "MAX_ARRAY_BYTES",
@@ -268,10 +269,10 @@ def load_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray
     return out
 
 
-def _read_utf8(path: Path, error: type[MuscleFingerError], what: str, valid: str) -> str:
+def read_utf8(path: Path, error: type[MuscleFingerError], what: str, valid: str) -> str:
     """The text of a UTF-8 file; ``error`` (naming the file) if missing, unreadable or not
-    UTF-8 (with the offending byte and its offset). The JSON reader's; XML files are read
-    with :func:`musclefinger.checks.read_utf8`."""
+    UTF-8 (with the offending byte and its offset). JSON summaries, URDF and MJCF files
+    are read through it."""
     try:
         raw = Path(path).read_bytes()
     except FileNotFoundError as exc:
@@ -291,7 +292,7 @@ def load_json(path: Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ResultError("summary file not found", file=path)
-    text = _read_utf8(path, ResultError, "summary file", "a JSON file encoded as UTF-8")
+    text = read_utf8(path, ResultError, "summary file", "a JSON file encoded as UTF-8")
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -10,8 +10,8 @@ joint fused from three revolute joints.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import functools
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path

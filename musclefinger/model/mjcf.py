@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..checks import read_utf8
 from ..errors import MJCFParseError
+from ..fileio import read_utf8
 from .mjcf_document import (
     GEOM_TYPES,
     MJCFDocument,

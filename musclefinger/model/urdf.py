@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..checks import read_utf8
 from ..errors import ModelFileError, URDFParseError
+from ..fileio import read_utf8
 
 __all__ = ["read_urdf", "check_built_model", "links_with_visuals"]
 
