@@ -43,7 +43,8 @@ def prepare(nodes: int, changes: dict | None = None):
     changes = {"momenta": False, **(changes or {})}
 
     import musclefinger as mf  # noqa: F401  (registers the bundled models)
-    from musclefinger.ocp.dmocc import DMOCC, GraspProblem, load_problem_models
+    from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+    from musclefinger.ocp.grasp import GraspProblem
 
     problem = replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1),
                                    **changes).to_problem(),

@@ -104,7 +104,7 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
     sets "auto". The problem's own choice here is True, so that absent and auto differ."""
     import argparse
 
-    from musclefinger.ocp.dmocc import GraspProblem
+    from musclefinger.ocp.grasp import GraspProblem
 
     ocp = load_script("bench/bench_ocp")
     ap = argparse.ArgumentParser()
@@ -125,7 +125,7 @@ def test_paper_guess_and_guess_fit_overrides():
     configuration is an interpolation)."""
     import argparse
 
-    from musclefinger.ocp.dmocc import GraspProblem
+    from musclefinger.ocp.grasp import GraspProblem
     from musclefinger.ocp.problem import Guess
 
     ocp = load_script("bench/bench_ocp")

@@ -22,7 +22,9 @@ import pytest
 import musclefinger as mf
 from musclefinger.commands.solve import apply_overrides
 from musclefinger.errors import OCPError
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem, load_problem_models
+from musclefinger.ocp import guess as guess_mod
+from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.grasp import GraspProblem
 from musclefinger.ocp.problem import (
     FIT_LEVELS,
     FinalConfiguration,
@@ -162,21 +164,21 @@ def test_failed_forward_runs_are_skipped(fitted, monkeypatch):
     typed error naming guess.fit."""
     model, muscles, _, _ = fitted
     oc = DMOCC(model, muscles, _problem(True))
-    real = oc._forward_run
+    real = guess_mod.forward_run
 
-    def flaky(levels, tau, dl=None):
+    def flaky(model, tr, levels, tau, dl=None):
         if levels[0] > 0.5:  # MFDP above 0.5: "fails"
             raise OCPError("forward run failed (test)", field="guess.kind", value="forward")
-        return real(levels, tau, dl)
+        return real(model, tr, levels, tau, dl)
 
-    monkeypatch.setattr(oc, "_forward_run", flaky)
+    monkeypatch.setattr(guess_mod, "forward_run", flaky)
     oc.initial_guess()
     assert oc.guess_fit["activation"][0] <= 0.5  # from (1, 1, 0.01), which failed
 
-    def broken(levels, tau, dl=None):
+    def broken(model, tr, levels, tau, dl=None):
         raise OCPError("forward run failed (test)", field="guess.kind", value="forward")
 
-    monkeypatch.setattr(oc, "_forward_run", broken)
+    monkeypatch.setattr(guess_mod, "forward_run", broken)
     with pytest.raises(OCPError, match=r"no forward simulation.*guess\.fit"):
         oc.initial_guess()
 

@@ -19,7 +19,8 @@ import pinocchio as pin
 import pytest
 import scipy.sparse as sp
 
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+from musclefinger.ocp.dmocc import DMOCC
+from musclefinger.ocp.grasp import GraspProblem
 
 NODES, DT = 21, 5e-4
 

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import musclefinger as mf
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+from musclefinger.ocp.dmocc import DMOCC
+from musclefinger.ocp.grasp import GraspProblem
 from musclefinger.ocp.problem import (
     AUTO_MOMENTA_NODES,
     FinalConfiguration,

@@ -50,7 +50,8 @@ from musclefinger.errors import OCPError, ParameterError, UnknownNameError
 from musclefinger.muscles import MuscleSet
 from musclefinger.ocp import objectives as obj_mod
 from musclefinger.ocp import solver as solver_mod
-from musclefinger.ocp.dmocc import DMOCC, PAPER_GUESS_ACTIVATION, GraspProblem
+from musclefinger.ocp.dmocc import DMOCC
+from musclefinger.ocp.grasp import PAPER_GUESS_ACTIVATION, GraspProblem
 from musclefinger.ocp.objectives import (
     Node,
     Objective,

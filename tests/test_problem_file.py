@@ -18,7 +18,8 @@ import musclefinger as mf
 from musclefinger.errors import OCPError, ProblemFileError, UnknownNameError
 from musclefinger.muscles import load_muscles
 from musclefinger.ocp import problem_file as pf
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem, load_problem_models
+from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.grasp import GraspProblem
 from musclefinger.ocp.problem import (
     FinalConfiguration,
     FinalRest,

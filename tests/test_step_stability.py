@@ -124,7 +124,8 @@ def test_stability_only_where_the_replay_departs(finger):
     does not reproduce the solution: a tiny grasp whose replay ends within round-off
     carries no ``step_*`` keys; asked, it carries the numbers forward_step_stability
     gives."""
-    from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+    from musclefinger.ocp.dmocc import DMOCC
+    from musclefinger.ocp.grasp import GraspProblem
 
     muscles = mf.load_muscles(finger, "finger")
     oc = DMOCC(finger, muscles, GraspProblem(nodes=6, dt_s=5e-4, compile=False))

@@ -2,20 +2,14 @@
 
 Declare (:mod:`.problem`, :mod:`.problem_file`, :mod:`.objectives`), transcribe
 (:mod:`.transcription`, :mod:`.assembly`, :mod:`.compile`), solve (:mod:`.solver`),
-verify (:mod:`.verify`); :mod:`.dmocc` ties them together and :mod:`.run` writes results.
+verify (:mod:`.verify`); :mod:`.dmocc` ties them together from an initial guess
+(:mod:`.guess`) into a :class:`~.solution.Solution`, and :mod:`.grasp` states the paper's
+grasp in short form.
 :mod:`.spiral` analyses fingertip paths against logarithmic spirals.
 """
 
-from .dmocc import (
-    DEFAULT_TARGET_BOX_M,
-    DMOCC,
-    GraspProblem,
-    GraspSolution,
-    Solution,
-    load_problem_models,
-    solve_grasp,
-    solve_problem,
-)
+from .dmocc import DMOCC, load_problem_models, solve_problem
+from .grasp import DEFAULT_TARGET_BOX_M, GraspProblem, solve_grasp
 from .objectives import (
     Node,
     Objective,
@@ -43,12 +37,13 @@ from .problem import (
 )
 from .problem_file import bundled_problems, dump_problem, load_problem, loads_problem
 from .run import run_grasp, run_problem, write_solution
+from .solution import Solution
 from .solver import SolveReport
 from .spiral import Spiral, fit_spiral, spiral_through_endpoints
 from .verify import Verification
 
 __all__ = [
-    "DEFAULT_TARGET_BOX_M", "DMOCC", "GraspProblem", "GraspSolution", "Solution",
+    "DEFAULT_TARGET_BOX_M", "DMOCC", "GraspProblem", "Solution",
     "load_problem_models", "solve_grasp", "solve_problem", "Node", "Objective", "Scales",
     "get_objective", "objective_names", "register_objective", "weighted",
     "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",

@@ -11,7 +11,7 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 * ``problem.toml``: the problem solved, as a problem file (solve it again with
   ``musclefinger solve problem.toml``);
 * ``summary.json``: status, iterations, times, objective terms and every verification
-  number (:meth:`~.dmocc.Solution.summary`), and the model file's identity;
+  number (:meth:`~.solution.Solution.summary`), and the model file's identity;
 * ``fingertip.png`` (Fig. 8, where the problem targets the fingertip), ``muscles.png``
   (Fig. 9: l_MTC, F_MTC, v_CC and A of each muscle), ``joints.png`` (coordinates and
   torques, for torque-driven problems);
@@ -31,8 +31,10 @@ import numpy as np
 from ..checks import check_output_dir
 from ..errors import OCPError, ViewerError
 from ..results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
-from .dmocc import DMOCC, GraspProblem, Solution, load_problem_models
+from .dmocc import DMOCC, load_problem_models
+from .grasp import GraspProblem
 from .problem import FrameTarget, Problem
+from .solution import Solution
 from .spiral import Spiral
 
 __all__ = ["run_problem", "run_grasp", "write_solution"]

@@ -62,7 +62,8 @@ from pathlib import Path
 import numpy as np
 
 import musclefinger as mf
-from musclefinger.ocp.dmocc import DMOCC, GraspProblem
+from musclefinger.ocp.dmocc import DMOCC
+from musclefinger.ocp.grasp import GraspProblem
 from musclefinger.ocp.objectives import objective_names
 from musclefinger.ocp.problem import (
     AUTO_MOMENTA_NODES,
