@@ -20,13 +20,13 @@ import pinocchio as pin
 import pytest
 
 import musclefinger as mf
-from musclefinger.ocp import problem_file as pf
+from musclefinger.ocp.dmocc import load_checked_problem
 
 
 @pytest.mark.parametrize("name", ["index7_grasp_rest", "index7_reach_radial",
                                   "index7_reach_ulnar"])
 def test_index7_problems_load_with_passive_joints(name):
-    problem, model, muscles = pf.load_checked_problem(name)
+    problem, model, muscles = load_checked_problem(name)
     assert model.name == "index7" and len(muscles) == 7
     assert muscles.passive is not None and len(muscles.passive) == 5
     assert problem.objective == {"forces": 1.0, "activations": 0.01}
@@ -34,7 +34,7 @@ def test_index7_problems_load_with_passive_joints(name):
 
 @pytest.mark.parametrize("name", ["index7_reach_radial", "index7_reach_ulnar"])
 def test_lateral_targets_need_abduction(name):
-    problem, model, _ = pf.load_checked_problem(name)
+    problem, model, _ = load_checked_problem(name)
     target = problem.terms_of(mf.FrameTarget)[0]
     i = target.components.index("y")
     assert min(abs(target.lower_m[i]), abs(target.upper_m[i])) >= 0.01
@@ -54,7 +54,7 @@ def test_lateral_targets_need_abduction(name):
 @pytest.mark.slow
 def test_index7_rest_to_rest_solves():
     """21 nodes, compile=False (about 70 s on a loaded 2-core machine)."""
-    problem, model, muscles = pf.load_checked_problem("index7_grasp_rest")
+    problem, model, muscles = load_checked_problem("index7_grasp_rest")
     small = dataclasses.replace(
         problem, horizon=mf.Horizon(nodes=21, dt_s=problem.horizon.duration_s / 20),
         solver=dataclasses.replace(problem.solver, compile=False))

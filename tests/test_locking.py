@@ -23,7 +23,7 @@ from musclefinger.errors import OCPError, ParameterError, ProblemFileError, Unkn
 from musclefinger.locking import acting_muscles
 from musclefinger.myo import myo_available
 from musclefinger.ocp import problem_file as pf
-from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.dmocc import DMOCC, load_checked_problem, load_problem_models
 from musclefinger.ocp.problem import check_against_model
 
 needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra (myo-sim)")
@@ -216,7 +216,7 @@ def test_locked_checked_against_the_model(tmp_path, new, fragments):
     path = tmp_path / "bad.toml"
     path.write_text(BASE.replace("locked = { pip = 0.5 }", new), encoding="utf-8")
     with pytest.raises(ProblemFileError) as info:
-        pf.load_checked_problem(path)
+        load_checked_problem(path)
     for f in [str(path)] + fragments:
         assert f in str(info.value), (f, str(info.value))
 
@@ -248,7 +248,7 @@ def test_result_of_a_locked_model_loads_locked(tmp_path, finger):
 def test_myohand_pinch_solves():
     """The example: 8 free degrees of freedom, 12 muscles; IPOPT converges, both tips in
     their boxes, the DEL holds at the solution and its re-simulation retraces it."""
-    problem, model, muscles = pf.load_checked_problem(REPO / "examples" / "myohand_pinch.toml")
+    problem, model, muscles = load_checked_problem(REPO / "examples" / "myohand_pinch.toml")
     sol = DMOCC(model, muscles, problem).solve()
     summary = sol.summary()
     assert summary["status"] == "Solve_Succeeded" and summary["in_target"]

@@ -18,7 +18,7 @@ import musclefinger as mf
 from musclefinger.errors import OCPError, ProblemFileError, UnknownNameError
 from musclefinger.muscles import load_muscles
 from musclefinger.ocp import problem_file as pf
-from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.dmocc import DMOCC, load_checked_problem, load_problem_models
 from musclefinger.ocp.grasp import GraspProblem
 from musclefinger.ocp.problem import (
     FinalConfiguration,
@@ -124,12 +124,12 @@ def test_torque_driven_files_match_their_spec():
 
 @pytest.mark.parametrize("name", BUNDLED)
 def test_bundled_names_match_their_models(name):
-    problem, model, muscles = pf.load_checked_problem(name)
+    problem, model, muscles = load_checked_problem(name)
     check_against_model(problem, model, muscles)  # no error
 
 
 def test_arm_lift_builds():
-    problem, model, muscles = pf.load_checked_problem("arm_lift")
+    problem, model, muscles = load_checked_problem("arm_lift")
     assert problem.model == "arm" and problem.muscles == "arm"
     assert problem.terms_of(FrameTarget)[0].frame == "arm_tip"
     dm = DMOCC(model, muscles, problem)
@@ -140,7 +140,7 @@ def test_arm_lift_builds():
 @pytest.mark.parametrize("name", ["arm_lift", "cartpole_swingup", "double_pendulum_swingup"])
 def test_bundled_problem_solves(name):
     """Each solves in a few seconds (the grasp, 40 s, is solved by the OCP tests)."""
-    problem, model, muscles = pf.load_checked_problem(name)
+    problem, model, muscles = load_checked_problem(name)
     sol = DMOCC(model, muscles, problem).solve()
     assert sol.status == "Solve_Succeeded" and sol.success
     if problem.terms_of(FrameTarget):
@@ -588,7 +588,7 @@ def test_load_checked_problem_names_the_file(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(sub('frame = "fingertip"', 'frame = "fingertop"'))
     with pytest.raises(ProblemFileError, match="target\\[0\\].frame"):
-        pf.load_checked_problem(path)
+        load_checked_problem(path)
 
 
 def test_unknown_muscle_in_activation_when_the_set_is_not_found(tmp_path, finger):

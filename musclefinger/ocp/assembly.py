@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import OCPError
 from .transcription import Transcription
 
 __all__ = ["NLPFunctions", "assemble", "lagrangian_windows", "stage_derivatives"]
@@ -238,8 +239,6 @@ def assemble(tr: Transcription, *, compile_fn: Callable[[list[ca.Function]],
     for span, fn in getattr(tr, "windows", {}).items():
         count = N + 2 - span
         if count < 1:
-            from ..errors import OCPError
-
             raise OCPError(f"an objective over {span} consecutive nodes needs at least "
                            f"{span} nodes", field="horizon.nodes", value=N + 1,
                            valid=f">= {span}")

@@ -30,8 +30,9 @@ from ..codegen import (
     has_compiler,
     load_compiled,
 )
+from .assembly import stage_derivatives
 
-__all__ = ["compiled_stages", "stage_key", "integrator_compile"]
+__all__ = ["compiled_stages", "stage_key"]
 
 _MANIFEST = "dmocc_stages_{}.npz"
 #: The modules that build the derivative functions from the stage functions.
@@ -118,8 +119,6 @@ def compiled_stages(tr, *, cached_only: bool = False
     hit = _load(tr, key)
     if hit is not None or cached_only:
         return hit
-    from .assembly import stage_derivatives
-
     fns, index = stage_derivatives(tr)
     names = [f.name() for f in fns]
     out = compile_functions(fns, keys=[_function_key(key, n) for n in names])
@@ -128,11 +127,3 @@ def compiled_stages(tr, *, cached_only: bool = False
     _write(key, names, index)
     return dict(zip(names, out, strict=True)), index
 
-
-def integrator_compile(problem) -> bool:
-    """Whether the forward runs of a problem (guess, re-simulation) use compiled steps.
-
-    As the problem's own functions: compiled unless ``solver.compile`` is False or there
-    is no C compiler (the integrator's step functions are cached on disk the same way).
-    """
-    return problem.solver.compile is not False and has_compiler()

@@ -6,7 +6,8 @@ once, and :meth:`DMOCC.solve` runs the solver (:mod:`.solver`) from an initial g
 (:mod:`.guess`), turns the optimum into a
 :class:`~musclefinger.dynamics.trajectory.Trajectory`, verifies it (:mod:`.verify`) and
 returns a :class:`~.solution.Solution`. :func:`solve_problem` does all of it from a
-problem alone; :func:`load_problem_models` loads the model and muscle set a problem names.
+problem alone; :func:`load_problem_models` loads the model and muscle set a problem names
+(:func:`load_checked_problem`: a problem file's, its names checked against them).
 
 ``success`` is true only when the solver reports ``Solve_Succeeded`` (or the acceptable
 level) *and* every verification check holds (targets reached, bounds kept, discrete
@@ -15,6 +16,7 @@ equations at round-off); the solver's status is reported as it is.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -24,15 +26,21 @@ import pinocchio as pin
 
 from ..dynamics.trajectory import Trajectory
 from ..errors import MuscleFingerError, OCPError, ProblemFileError
+from ..locking import acting_muscles
+from ..model import load_model
+from ..muscles import load_muscles, load_passive
 from .assembly import NLPFunctions, assemble
+from .compile import compiled_stages
 from .guess import initial_guess, start_point
-from .problem import FrameTarget, Problem
+from .problem import FrameTarget, Problem, check_against_model
+from .problem_file import load_problem
 from .solution import Solution, dof_name, spiral_summary
 from .solver import solve_nlp
 from .transcription import Transcription
 from .verify import verify_solution
 
-__all__ = ["DMOCC", "solve_problem", "load_problem_models", "with_problem_passive"]
+__all__ = ["DMOCC", "solve_problem", "load_problem_models", "load_checked_problem",
+           "with_problem_passive"]
 
 
 def _resolve_path(problem: Problem, name: str) -> str:
@@ -51,9 +59,6 @@ def load_problem_models(problem: Problem):
     With ``problem.locked`` the model has those joints locked and the muscle set keeps
     the muscles that cross a free joint (:func:`musclefinger.locking.acting_muscles`;
     the others are named in its ``omitted``)."""
-    from ..model import load_model
-    from ..muscles import load_muscles
-
     model = load_model(_resolve_path(problem, problem.model))
     if problem.locked:
         try:
@@ -68,18 +73,33 @@ def load_problem_models(problem: Problem):
         muscles = load_muscles(model, _resolve_path(problem, problem.muscles))
         muscles = with_problem_passive(problem, model, muscles)
         if problem.locked:
-            from ..locking import acting_muscles
-
             muscles = acting_muscles(muscles)
     return model, muscles
+
+
+def load_checked_problem(path_or_bundled_name: str | os.PathLike):
+    """Read a problem file, load its model and muscle set and check the names against them.
+
+    Returns ``(problem, model, muscles)`` (``muscles`` None for a torque-driven problem),
+    ready for ``DMOCC(model, muscles, problem)``; a joint, frame or muscle the model lacks is
+    a :class:`~musclefinger.errors.ProblemFileError` naming the file.
+    """
+    problem = load_problem(path_or_bundled_name)
+    model, muscles = load_problem_models(problem)
+    try:
+        check_against_model(problem, model, muscles)
+    except ProblemFileError:
+        raise
+    except MuscleFingerError as exc:
+        raise ProblemFileError(exc.message, file=problem.source, field=exc.field,
+                               value=exc.value, valid=exc.valid, hint=exc.hint) from exc
+    return problem, model, muscles
 
 
 def with_problem_passive(problem: Problem, model, muscles):
     """``muscles`` with the passive joint properties ``problem.passive`` names: unchanged
     when it names none, without any for ``"none"``, else those of the file or bundled name
     (:func:`musclefinger.load_passive`, a path relative to the problem's file)."""
-    from ..muscles import load_passive
-
     name = problem.passive
     if name is None or muscles is None:
         return muscles
@@ -116,8 +136,6 @@ class DMOCC:
         self.sym = self.tr.sym
         stages = None
         if problem.solver.compile is not False:
-            from .compile import compiled_stages
-
             stages = compiled_stages(self.tr)
             self.compiled = stages is not None
         self.nlp: NLPFunctions = assemble(self.tr, stages=stages)

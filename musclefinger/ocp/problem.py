@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..codegen import has_compiler
 from ..errors import OCPError, closest
+from .objectives import get_objective
 
 __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
@@ -465,12 +467,12 @@ class MuscleOptions:
 #: cheaper on the grasp: per iteration 6.3 against 5.6 ms at 26 nodes, 112 against 77 ms
 #: at 501 (``docs/bench/ocp_momenta.json``, run beside other benchmarks, and
 #: ``docs/bench/ocp.json``, run alone; an earlier pair of runs from the paper's guess: 106
-#: against 91 ms, 14.6 against 15.7 s of solve at 501). At 1001 the positions-only form's factorisation takes 5.6 s
-#: per iteration against 0.22 s (``docs/bench/ocp_grasp_N1001.json``,
-#: ``docs/bench/ocp_grasp_momenta_scaling.json``), and from IPOPT's own start (its
-#: estimate of the first multipliers) it fails or does not finish its first iteration in
-#: 30 minutes unless ``constr_mult_init_max = 0`` skips the estimate, where the momentum
-#: form solves from IPOPT's own start
+#: against 91 ms, 14.6 against 15.7 s of solve at 501). At 1001 the positions-only form's
+#: factorisation takes 5.6 s per iteration against 0.22 s
+#: (``docs/bench/ocp_grasp_N1001.json``, ``docs/bench/ocp_grasp_momenta_scaling.json``),
+#: and from IPOPT's own start (its estimate of the first multipliers) it fails or does not
+#: finish its first iteration in 30 minutes unless ``constr_mult_init_max = 0`` skips the
+#: estimate, where the momentum form solves from IPOPT's own start
 #: (``docs/bench/ocp_grasp_N1001_auto.json``).
 AUTO_MOMENTA_NODES = 501
 
@@ -550,9 +552,9 @@ class Guess:
         scaled units; in the momentum form final rest is a variable bound, not a row),
         ties broken by the target rows' distance from their boxes' centres
         (:meth:`musclefinger.ocp.DMOCC.initial_guess`). One forward run per level tried (a
-        few dozen: 0.5-1.3 s over the benchmark battery, 0.6 s for the grasp at 101 nodes). A forward
-        guess of a problem with muscles only. It changes the start, so it may change the
-        local optimum found. The paper's guess (every flexor fully active) overshoots the
+        few dozen: 0.5-1.3 s over the benchmark battery, 0.6 s for the grasp at 101 nodes). A
+        forward guess of a problem with muscles only. It changes the start, so it may change
+        the local optimum found. The paper's guess (every flexor fully active) overshoots the
         grasp's box and drives the DIP past its bound; a fitted guess starts inside the joint
         bounds and at or near the target (``docs/bench/ocp_guess_fit.json``). False by
         default here; the grasp (:class:`~musclefinger.ocp.GraspProblem`, ``grasp.toml``)
@@ -734,6 +736,14 @@ class SolverOptions:
             opts[key] = v
         object.__setattr__(self, "ipopt", opts)
 
+    def compiles(self) -> bool:
+        """Whether the forward runs of a problem (guess, re-simulation) use compiled steps.
+
+        As the problem's own functions: compiled unless :attr:`compile` is False or there
+        is no C compiler (the integrator's step functions are cached on disk the same way).
+        """
+        return self.compile is not False and has_compiler()
+
 
 @dataclass(frozen=True)
 class Problem:
@@ -847,8 +857,6 @@ class Problem:
         if self.muscles is None and not torques:
             raise OCPError("the problem has no actuators", field="muscles/torques",
                            value=None, valid="a muscle set, torque actuators, or both")
-        from .objectives import get_objective
-
         if not isinstance(self.objective, Mapping) or not self.objective:
             raise OCPError("needs at least one weighted term", field="objective",
                            value=self.objective, valid="e.g. {forces = 1.0}")
@@ -891,8 +899,6 @@ class Problem:
                 raise OCPError("is not a field of Problem", field=k, value=changes[k],
                                valid=", ".join(sorted(names)),
                                hint=f"did you mean {hint!r}?" if hint else None)
-        from dataclasses import replace
-
         return replace(self, **changes)
 
 

@@ -95,7 +95,7 @@ Every unknown table or key, wrong type or value out of range is a
 naming the file, the field path (``target[0].box_m.x``), the value and what is valid,
 with a suggestion for misspelt names; TOML syntax errors name the line and column. Names
 of joints, frames and muscles are checked when the problem meets its model
-(:func:`~.problem.check_against_model`, or :func:`load_checked_problem` here), except that
+(:func:`~.problem.check_against_model`, or :func:`~.dmocc.load_checked_problem`), except that
 ``guess.activation``'s muscle names are checked on loading when the muscle set's file can
 be found: a table naming every muscle of the set is then stored as a list in the set's
 order (as the same guess written as a list would be).
@@ -115,7 +115,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MuscleFingerError, ProblemFileError, UnknownNameError, closest
-from ..muscles.io import toml_value
+from ..model import BUNDLED, bundled_dir, bundled_path
+from ..muscles.io import read_muscle_file, toml_value
+from ..results import atomic_write_text
 from .objectives import objective_names
 from .problem import (
     AUTO_MOMENTA_NODES,
@@ -132,7 +134,6 @@ from .problem import (
     Start,
     TorqueActuator,
     TranscriptionOptions,
-    check_against_model,
 )
 
 if sys.version_info >= (3, 11):
@@ -141,7 +142,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_problem", "loads_problem", "dump_problem", "save_problem", "bundled_problems",
-           "bundled_problem_path", "load_checked_problem", "MAX_FILE_BYTES", "MAX_NESTING",
+           "bundled_problem_path", "MAX_FILE_BYTES", "MAX_NESTING",
            "parse_problem_data", "problem_from_data", "resolve_problem_path", "muscle_set_file"]
 
 #: Problem files larger than this are refused before parsing [bytes].
@@ -176,8 +177,6 @@ _AXES = "xyz"
 # --------------------------------------------------------------------------------------
 def _problems_dir() -> Path:
     """The bundled problem files: ``problems/`` beside the bundled URDFs' folder."""
-    from ..model import bundled_dir
-
     return bundled_dir().parent / "problems"
 
 
@@ -615,8 +614,6 @@ def _number(v: Any) -> bool:
 
 def muscle_set_file(muscles: Any, source: Path | None) -> Path | None:
     """The muscle-set file a problem names, if it can be found without the model."""
-    from ..model import BUNDLED, bundled_path
-
     if not isinstance(muscles, str) or not muscles:
         return None
     if muscles in BUNDLED:
@@ -629,31 +626,8 @@ def muscle_set_file(muscles: Any, source: Path | None) -> Path | None:
 
 def _muscle_names(muscles: Any, source: Path | None) -> tuple[str, ...] | None:
     """The muscle names of the set, in its order (None when its file is not found)."""
-    from ..muscles.io import read_muscle_file
-
     path = muscle_set_file(muscles, source)
     return None if path is None else tuple(m.name for m in read_muscle_file(path))
-
-
-def load_checked_problem(path_or_bundled_name: str | os.PathLike):
-    """Read a problem file, load its model and muscle set and check the names against them.
-
-    Returns ``(problem, model, muscles)`` (``muscles`` None for a torque-driven problem),
-    ready for ``DMOCC(model, muscles, problem)``; a joint, frame or muscle the model lacks is
-    a :class:`~musclefinger.errors.ProblemFileError` naming the file.
-    """
-    from .dmocc import load_problem_models
-
-    problem = load_problem(path_or_bundled_name)
-    model, muscles = load_problem_models(problem)
-    try:
-        check_against_model(problem, model, muscles)
-    except ProblemFileError:
-        raise
-    except MuscleFingerError as exc:
-        raise ProblemFileError(exc.message, file=problem.source, field=exc.field,
-                               value=exc.value, valid=exc.valid, hint=exc.hint) from exc
-    return problem, model, muscles
 
 
 # --------------------------------------------------------------------------------------
@@ -782,7 +756,5 @@ def dump_problem(problem: Problem) -> str:
 
 def save_problem(problem: Problem, path: str | os.PathLike) -> Path:
     """Write :func:`dump_problem`'s text to a file (atomically)."""
-    from ..results import atomic_write_text
-
     return atomic_write_text(Path(path), dump_problem(problem))
 

@@ -67,9 +67,11 @@ import pinocchio as pin
 
 from ..dynamics.discrete import DiscreteMechanics
 from ..dynamics.scales import generalized_force_scale
+from ..dynamics.variational import VariationalIntegrator
 from ..errors import OCPError
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
+from ..symbolic import SymbolicModel
 from .objectives import Node, Scales, Window, get_objective
 from .problem import (
     FinalConfiguration,
@@ -171,8 +173,6 @@ class Transcription:
     """
 
     def __init__(self, problem: Problem, model, muscles, *, sym=None) -> None:
-        from ..symbolic import SymbolicModel
-
         nm = len(muscles) if muscles is not None else 0
         check_against_model(problem, model, muscles if nm else None)
         self.problem, self.model = problem, model
@@ -509,9 +509,6 @@ class Transcription:
         smooth curves unless ``smooth`` says otherwise), for the guess and the
         re-simulations: built once per step and curves, and shared by both.
         """
-        from ..dynamics.variational import VariationalIntegrator
-        from .compile import integrator_compile
-
         smooth = self.problem.muscle.smooth if smooth is None else bool(smooth)
         key = (int(k), smooth)
         if key not in self._integrators:
@@ -522,7 +519,7 @@ class Transcription:
                                                             smooth=smooth)
             self._integrators[key] = VariationalIntegrator(
                 self.model, self.muscles, self.h / k, smooth=smooth,
-                compile=integrator_compile(self.problem), sym=self.sym,
+                compile=self.problem.solver.compiles(), sym=self.sym,
                 mechanics=self._mechanics[smooth], muscle_rule=self.problem.muscle.rule)
         return self._integrators[key]
 

@@ -37,8 +37,7 @@ import warnings
 from pathlib import Path
 
 from musclefinger.myo import myo_available
-from musclefinger.ocp.dmocc import DMOCC
-from musclefinger.ocp.problem_file import load_checked_problem
+from musclefinger.ocp.dmocc import DMOCC, load_checked_problem
 
 ROOT = Path(__file__).resolve().parents[2]
 PROBLEM = ROOT / "examples" / "myohand_pinch.toml"
