@@ -60,12 +60,11 @@ from .ocp import (  # noqa: E402
     TorqueActuator,
     TranscriptionOptions,
     load_problem,
-    run_grasp,
-    run_problem,
     solve_grasp,
     solve_problem,
 )
 from .passive import PassiveDof, PassiveJoints  # noqa: E402
+from .runs import run_grasp, run_problem  # noqa: E402
 from .symbolic import SymbolicModel  # noqa: E402
 
 __version__ = "0.1.0"

@@ -16,7 +16,7 @@ A task is a small dict of *overrides* of the problem file's data, by dotted key:
 Every task is validated in the client before anything is submitted (a misspelt key or a
 value out of range is a :class:`~musclefinger.errors.ProblemFileError` naming the key), then
 the worker builds the :class:`~musclefinger.ocp.problem.Problem` again from the problem
-file's text and the dict, solves it (:func:`~musclefinger.ocp.run.run_problem`), and writes
+file's text and the dict, solves it (:func:`~musclefinger.runs.run_problem`), and writes
 its folder ``OUT/tasks/<id>/`` atomically: everything is written into a temporary folder
 that is renamed when complete. ``<id>`` is a hash of the problem file's text and the
 overrides, so a rerun (after an interruption, or with a grid extended) skips every task
@@ -397,7 +397,7 @@ def run_task(problem_text: str, source: str | None, overrides: Mapping[str, Any]
 
     Runs in a worker. Every failure of the solve is a row (``success`` False, ``status``
     and ``message`` saying what happened); the folder holds ``task.json``, ``row.json`` and
-    the result files of :func:`~musclefinger.ocp.run.write_solution`.
+    the result files of :func:`~musclefinger.runs.write_solution`.
     """
     _env_threads()
     import platform
@@ -409,7 +409,7 @@ def run_task(problem_text: str, source: str | None, overrides: Mapping[str, Any]
     tmp.mkdir(parents=True)
     row: dict[str, Any] = {"task": tid, **_input_cells(overrides)}
     try:
-        from .ocp.run import run_problem
+        from .runs import run_problem
 
         problem = build_task_problem(problem_text, source, overrides, out / "muscles")
         sol, summary = run_problem(problem, tmp, html=html, plots=plots)

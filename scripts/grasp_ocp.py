@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import musclefinger as mf
-from musclefinger.ocp import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem, write_solution
+from musclefinger.ocp import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem
+from musclefinger.runs import write_solution
 
 
 @dataclass

@@ -26,7 +26,7 @@ def prepare(result_dir: Path | None = None) -> Path:
     """A result folder of the grasp: the given one, or a fresh solve of the default."""
     if result_dir is not None:
         return Path(result_dir)
-    from musclefinger.ocp import run_grasp
+    from musclefinger.runs import run_grasp
 
     out = REPO / "results" / "grasp"
     run_grasp(None, out)

@@ -2,7 +2,7 @@
 
 ``PROBLEM`` is a bundled problem name (``grasp``, the paper's section 6, and the others
 ``musclefinger problem --list`` shows) or a problem file (TOML). Options override the
-problem's own settings; the results go to ``--out`` (see :mod:`musclefinger.ocp.run`).
+problem's own settings; the results go to ``--out`` (see :mod:`musclefinger.runs`).
 """
 
 from __future__ import annotations
@@ -128,7 +128,7 @@ def apply_overrides(problem, args: argparse.Namespace):
 def _run(args: argparse.Namespace) -> int:
     from ..checks import check_output_dir
     from ..ocp.problem_file import load_problem
-    from ..ocp.run import run_problem
+    from ..runs import run_problem
 
     problem = apply_overrides(load_problem(args.problem), args)
     out = args.out if args.out is not None else Path("results") / problem.name

@@ -4,8 +4,7 @@ Declare (:mod:`.problem`, :mod:`.problem_file`, :mod:`.objectives`), transcribe
 (:mod:`.transcription`, :mod:`.assembly`, :mod:`.compile`), solve (:mod:`.solver`),
 verify (:mod:`.verify`); :mod:`.dmocc` ties them together from an initial guess
 (:mod:`.guess`) into a :class:`~.solution.Solution`, and :mod:`.grasp` states the paper's
-grasp in short form.
-:mod:`.spiral` analyses fingertip paths against logarithmic spirals.
+grasp in short form; :mod:`.spiral` analyses fingertip paths against logarithmic spirals.
 """
 
 from .dmocc import DMOCC, load_problem_models, solve_problem
@@ -36,7 +35,6 @@ from .problem import (
     TranscriptionOptions,
 )
 from .problem_file import bundled_problems, dump_problem, load_problem, loads_problem
-from .run import run_grasp, run_problem, write_solution
 from .solution import Solution
 from .solver import SolveReport
 from .spiral import Spiral, fit_spiral, spiral_through_endpoints
@@ -49,7 +47,6 @@ __all__ = [
     "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",
     "JointBounds", "MuscleOptions", "Problem", "SolverOptions", "Start", "TorqueActuator",
     "TranscriptionOptions", "AUTO_MOMENTA_NODES",
-    "bundled_problems", "dump_problem", "load_problem", "loads_problem", "run_grasp",
-    "run_problem", "write_solution", "SolveReport", "Spiral", "fit_spiral",
-    "spiral_through_endpoints", "Verification",
+    "bundled_problems", "dump_problem", "load_problem", "loads_problem", "SolveReport",
+    "Spiral", "fit_spiral", "spiral_through_endpoints", "Verification",
 ]

@@ -38,7 +38,7 @@ def _noop(x):
 
 
 def _warm():
-    import musclefinger.ocp.run  # noqa: F401 - the imports a task pays for once
+    import musclefinger.runs  # noqa: F401 - the imports a task pays for once
 
     return os.getpid()
 

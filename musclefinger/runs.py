@@ -11,7 +11,7 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 * ``problem.toml``: the problem solved, as a problem file (solve it again with
   ``musclefinger solve problem.toml``);
 * ``summary.json``: status, iterations, times, objective terms and every verification
-  number (:meth:`~.solution.Solution.summary`), and the model file's identity;
+  number (:meth:`~musclefinger.ocp.solution.Solution.summary`), and the model file's identity;
 * ``fingertip.png`` (Fig. 8, where the problem targets the fingertip), ``muscles.png``
   (Fig. 9: l_MTC, F_MTC, v_CC and A of each muscle), ``joints.png`` (coordinates and
   torques, for torque-driven problems);
@@ -28,14 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..checks import check_output_dir
-from ..errors import OCPError, ViewerError
-from ..results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
-from .dmocc import DMOCC, load_problem_models
-from .grasp import GraspProblem
-from .problem import FrameTarget, Problem
-from .solution import Solution
-from .spiral import Spiral
+from .checks import check_output_dir
+from .errors import OCPError, ViewerError
+from .ocp.dmocc import DMOCC, load_problem_models
+from .ocp.grasp import GraspProblem
+from .ocp.problem import FrameTarget, Problem
+from .ocp.problem_file import dump_problem, load_problem
+from .ocp.solution import Solution
+from .ocp.spiral import Spiral
+from .results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
+from .viz import plots as pl
+from .viz import write_animation_html
 
 __all__ = ["run_problem", "run_grasp", "write_solution"]
 
@@ -58,9 +61,6 @@ def _fingertip_box(problem: Problem) -> tuple[float, float, float, float] | None
 def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = True,
                    plots: bool = True) -> dict:
     """Write the files of a solved (or failed, or interrupted) problem into ``out``."""
-    from ..viz import plots as pl
-    from .problem_file import dump_problem
-
     out = check_output_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     traj = sol.trajectory
@@ -105,8 +105,6 @@ def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = Tru
                            title=f"DMOCC {sol.problem.name} ({sol.status})")
             files.append("joints.png")
     if html:
-        from ..viz import write_animation_html
-
         try:
             write_animation_html(model, muscles, traj, out / "animation.html", target_box=box)
             files.append("animation.html")
@@ -136,8 +134,6 @@ def run_grasp(problem: GraspProblem | Problem | None = None, out: Path | None = 
               html: bool = True, plots: bool = True) -> tuple[Solution, dict]:
     """The grasp (default: the bundled ``grasp.toml``) end to end."""
     if problem is None:
-        from .problem_file import load_problem
-
         problem = load_problem("grasp")
     if isinstance(problem, GraspProblem):
         problem = problem.to_problem()
