@@ -31,9 +31,9 @@ import numpy as np
 from .checks import check_output_dir
 from .errors import OCPError, ViewerError
 from .ocp.dmocc import DMOCC, load_problem_models
-from .ocp.grasp import GraspProblem
+from .ocp.grasp import grasp_problem
 from .ocp.problem import FrameTarget, Problem
-from .ocp.problem_file import dump_problem, load_problem
+from .ocp.problem_file import dump_problem
 from .ocp.solution import Solution
 from .ocp.spiral import Spiral
 from .results import atomic_save_npz, atomic_write_bytes, atomic_write_json, model_identity
@@ -130,11 +130,9 @@ def run_problem(problem: Problem, out: Path | None = None, *, html: bool = True,
     return sol, summary
 
 
-def run_grasp(problem: GraspProblem | Problem | None = None, out: Path | None = None, *,
+def run_grasp(problem: Problem | None = None, out: Path | None = None, *,
               html: bool = True, plots: bool = True) -> tuple[Solution, dict]:
-    """The grasp (default: the bundled ``grasp.toml``) end to end."""
-    if problem is None:
-        problem = load_problem("grasp")
-    if isinstance(problem, GraspProblem):
-        problem = problem.to_problem()
-    return run_problem(problem, out, html=html, plots=plots)
+    """The grasp (default: the bundled ``grasp.toml``, :func:`~.ocp.grasp.grasp_problem`)
+    end to end."""
+    return run_problem(grasp_problem() if problem is None else problem, out, html=html,
+                       plots=plots)

@@ -36,7 +36,7 @@ GRASP_T_S = 0.05
 
 
 def prepare(nodes: int, changes: dict | None = None):
-    """The DMOCC of the grasp at ``nodes`` nodes (``changes``: GraspProblem fields), in
+    """The DMOCC of the grasp at ``nodes`` nodes (``changes``: grasp_problem overrides), in
     the positions-only form unless ``changes`` says otherwise: the form whose
     conditioning this script diagnoses (the default ``momenta = "auto"`` would switch to
     the momentum form above 501 nodes)."""
@@ -44,10 +44,9 @@ def prepare(nodes: int, changes: dict | None = None):
 
     import musclefinger as mf  # noqa: F401  (registers the bundled models)
     from musclefinger.ocp.dmocc import DMOCC, load_problem_models
-    from musclefinger.ocp.grasp import GraspProblem
+    from musclefinger.ocp.grasp import grasp_problem
 
-    problem = replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1),
-                                   **changes).to_problem(),
+    problem = replace(grasp_problem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1), **changes),
                       name=f"grasp_N{nodes}")
     problem = replace(problem, solver=replace(problem.solver, print_level=0))
     model, muscles = load_problem_models(problem)

@@ -1,8 +1,9 @@
 """The DMOCC grasp of Maas et al. 2011, section 6 (Fig. 8 and 9), as a script.
 
-``prepare(...)`` builds the problem (model, muscles, :class:`GraspProblem`) without solving;
-``main()`` solves it, verifies it and writes the results, plots and animation. Tests call
-both with small settings. The same job is ``musclefinger solve grasp``.
+``prepare(...)`` builds the problem (model, muscles,
+:func:`~musclefinger.ocp.grasp.grasp_problem`) without solving; ``main()`` solves it,
+verifies it and writes the results, plots and animation. Tests call both with small
+settings. The same job is ``musclefinger solve grasp``.
 
     python scripts/grasp_ocp.py --out results/grasp
     python scripts/grasp_ocp.py --nodes 41 --objective activations --rest-to-rest
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import musclefinger as mf
-from musclefinger.ocp import DEFAULT_TARGET_BOX_M, DMOCC, GraspProblem
+from musclefinger.ocp import DMOCC, Problem, grasp_problem
 from musclefinger.runs import write_solution
 
 
@@ -24,34 +25,37 @@ from musclefinger.runs import write_solution
 class Prepared:
     model: mf.Model
     muscles: mf.MuscleSet
-    problem: GraspProblem
+    problem: Problem
 
     def solver(self) -> DMOCC:
         return DMOCC(self.model, self.muscles, self.problem)
 
 
-def prepare(nodes: int | None = None, dt_s: float | None = None, *, objective: str = "forces",
-            rest_to_rest: bool = False, target=DEFAULT_TARGET_BOX_M, print_level: int = 5,
-            **changes) -> Prepared:
-    """The bundled finger, its muscles and the grasp problem (defaults: GraspProblem's)."""
+def prepare(nodes: int | None = None, dt_s: float | None = None, *,
+            objective: str | None = None, rest_to_rest: bool = False, target=None,
+            print_level: int = 5, **changes) -> Prepared:
+    """The bundled finger, its muscles and the grasp problem (``grasp.toml`` with the
+    settings given; ``changes``: further :func:`~musclefinger.ocp.grasp.grasp_problem`
+    overrides)."""
     model = mf.load_model("finger")
     muscles = mf.load_muscles(model, "finger")
-    kw = dict(objective=objective, rest_to_rest=rest_to_rest, target_box_m=tuple(target),
-              print_level=print_level, **changes)
-    if nodes is not None:
-        kw["nodes"] = nodes
-    if dt_s is not None:
-        kw["dt_s"] = dt_s
-    return Prepared(model, muscles, GraspProblem(**kw))
+    kw = dict(rest_to_rest=rest_to_rest, print_level=print_level, **changes)
+    for key, value in (("nodes", nodes), ("dt_s", dt_s), ("objective", objective)):
+        if value is not None:
+            kw[key] = value
+    if target is not None:
+        kw["target_box_m"] = tuple(target)
+    return Prepared(model, muscles, grasp_problem(**kw))
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=None)
     ap.add_argument("--dt", type=float, default=None)
-    ap.add_argument("--objective", default="forces")
+    ap.add_argument("--objective", default=None, help="default: grasp.toml's (forces)")
     ap.add_argument("--rest-to-rest", action="store_true")
-    ap.add_argument("--target", type=float, nargs=4, default=list(DEFAULT_TARGET_BOX_M))
+    ap.add_argument("--target", type=float, nargs=4, default=None,
+                    help="XMIN XMAX ZMIN ZMAX [m] (default: grasp.toml's box)")
     ap.add_argument("--out", type=Path, default=Path("results") / "grasp")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--no-html", action="store_true")

@@ -104,12 +104,12 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
     sets "auto". The problem's own choice here is True, so that absent and auto differ."""
     import argparse
 
-    from musclefinger.ocp.grasp import GraspProblem
+    from musclefinger.ocp.grasp import grasp_problem
 
     ocp = load_script("bench/bench_ocp")
     ap = argparse.ArgumentParser()
     ocp.add_momenta_argument(ap)
-    base = GraspProblem(nodes=11, compile=False, momenta=True).to_problem()
+    base = grasp_problem(nodes=11, compile=False, momenta=True)
     for argv, expect in (([], True), (["--momenta"], True), (["--momenta", "false"], False),
                          (["--momenta", "auto"], "auto")):
         choice = ap.parse_args(argv).momenta
@@ -125,7 +125,7 @@ def test_paper_guess_and_guess_fit_overrides():
     configuration is an interpolation)."""
     import argparse
 
-    from musclefinger.ocp.grasp import GraspProblem
+    from musclefinger.ocp.grasp import grasp_problem
     from musclefinger.ocp.problem import Guess
 
     ocp = load_script("bench/bench_ocp")
@@ -133,7 +133,7 @@ def test_paper_guess_and_guess_fit_overrides():
     ocp.add_guess_arguments(ap)
     args = ap.parse_args(["--paper-guess"])
     assert args.paper_guess and not args.guess_fit
-    grasp = GraspProblem(nodes=11, compile=False).to_problem()
+    grasp = grasp_problem(nodes=11, compile=False)
     assert grasp.guess.fit and grasp.solver.objective_scaling == "guess"
     paper = ocp.with_overrides(grasp, paper_guess=True)
     assert not paper.guess.fit

@@ -7,7 +7,7 @@ by Pinocchio's own kinematics and the joint angles are compared with the URDF's 
 the coordinate search's claim (no single-muscle move on its ladder does better) is
 re-checked by running those moves; the solve from it is verified and its count bounded;
 ``solve --fit-guess`` sets it, ``--no-fit-guess`` unsets it, and a problem file's fit
-survives ``--guess forward`` only. GraspProblem (grasp.toml) fits by default.
+survives ``--guess forward`` only. The grasp (grasp.toml) fits by default.
 """
 
 from __future__ import annotations
@@ -24,11 +24,12 @@ from musclefinger.commands.solve import apply_overrides
 from musclefinger.errors import OCPError
 from musclefinger.ocp import guess as guess_mod
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
-from musclefinger.ocp.grasp import GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.problem import (
     FIT_LEVELS,
     FinalConfiguration,
     FinalRest,
+    FrameTarget,
     Guess,
     Horizon,
     JointBounds,
@@ -38,8 +39,8 @@ from musclefinger.ocp.problem import (
 
 #: The grasp at 26 nodes (h = 2 ms), the paper's guess as the search's start.
 NODES, DT = 26, 0.002
-#: IPOPT iterations of the grasp at 26 nodes from the fitted guess with GraspProblem's
-#: default objective scaling (the benchmark battery's grasp_N26), measured 41; below the
+#: IPOPT iterations of the grasp at 26 nodes from the fitted guess with grasp.toml's
+#: objective scaling (the benchmark battery's grasp_N26), measured 41; below the
 #: 53 from the paper's guess with the objective unscaled (the defaults before the fit),
 #: so the bound tells the two apart (iterations are deterministic; the margin is for
 #: other libraries' round-off).
@@ -47,7 +48,7 @@ FIT_ITERATION_BOUND = 48
 
 
 def _problem(fit: bool, activation=(1.0, 1.0, 0.01)) -> Problem:
-    p = GraspProblem(nodes=NODES, dt_s=DT).to_problem()
+    p = grasp_problem(nodes=NODES, dt_s=DT)
     return p.replace(guess=Guess("forward", activation, fit=fit))
 
 
@@ -82,7 +83,9 @@ def _violation(model, traj, box) -> float:
     return v
 
 
-BOX = GraspProblem().target_box_m
+_TARGET = grasp_problem().terms_of(FrameTarget)[0]
+#: The grasp's box (x_min, x_max, z_min, z_max) [m].
+BOX = (_TARGET.lower_m[0], _TARGET.upper_m[0], _TARGET.lower_m[1], _TARGET.upper_m[1])
 
 
 def test_paper_guess_misses_what_the_fit_meets(fitted):
@@ -205,16 +208,16 @@ def test_fit_needs_muscles_and_a_forward_guess():
 
 
 def test_grasp_defaults_fit_the_guess_and_scale_the_objective():
-    """GraspProblem (and so grasp.toml) fits its forward guess from the paper's
+    """The grasp (grasp.toml) fits its forward guess from the paper's
     activations and scales the objective to 2 at the guess; guess_fit=False gives the
     paper's guess itself, and a solution.npz guess is never fitted."""
-    p = GraspProblem().to_problem()
+    p = grasp_problem()
     assert p.guess == Guess("forward", (1.0, 1.0, 0.01), fit=True)
     assert (p.solver.objective_scaling, p.solver.objective_scaling_target) == ("guess", 2.0)
-    assert not GraspProblem(guess_fit=False).to_problem().guess.fit
-    assert not GraspProblem(guess="previous/solution.npz").to_problem().guess.fit
+    assert not grasp_problem(guess_fit=False).guess.fit
+    assert not grasp_problem(guess="previous/solution.npz").guess.fit
     with pytest.raises(OCPError, match=r"guess_fit.*true or false"):
-        GraspProblem(guess_fit="yes")
+        grasp_problem(guess_fit="yes")
 
 
 def _cli_args(**kw) -> argparse.Namespace:
@@ -225,10 +228,10 @@ def _cli_args(**kw) -> argparse.Namespace:
 
 
 def test_command_line_fit_guess():
-    plain = GraspProblem(nodes=11, guess_fit=False).to_problem()
+    plain = grasp_problem(nodes=11, guess_fit=False)
     assert apply_overrides(plain, _cli_args(fit_guess=True)).guess.fit
     assert not apply_overrides(plain, _cli_args()).guess.fit
-    fitted = GraspProblem(nodes=11).to_problem()  # the default: fitted
+    fitted = grasp_problem(nodes=11)  # the default: fitted
     assert apply_overrides(fitted, _cli_args()).guess.fit
     assert not apply_overrides(fitted, _cli_args(fit_guess=False)).guess.fit
     assert apply_overrides(fitted, _cli_args(guess="forward")).guess.fit

@@ -20,14 +20,14 @@ import pytest
 import scipy.sparse as sp
 
 from musclefinger.ocp.dmocc import DMOCC
-from musclefinger.ocp.grasp import GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 
 NODES, DT = 21, 5e-4
 
 
 @pytest.fixture(scope="module")
 def start(finger, finger_muscles):
-    oc = DMOCC(finger, finger_muscles, GraspProblem(nodes=NODES, dt_s=DT, compile=False))
+    oc = DMOCC(finger, finger_muscles, grasp_problem(nodes=NODES, dt_s=DT, compile=False))
     x0, par = oc.start_point(*oc.initial_guess())
     jac = oc.nlp.jac_g(x0, par)[1]
     spy = jac.sparsity()

@@ -17,7 +17,7 @@ import pytest
 
 import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC
-from musclefinger.ocp.grasp import GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.problem import (
     AUTO_MOMENTA_NODES,
     FinalConfiguration,
@@ -48,7 +48,7 @@ def _condition(oc: DMOCC) -> float:
 def test_condition_grows_as_n_with_momenta_and_as_n_squared_without(finger, finger_muscles):
     growth = {}
     for momenta in (False, True):
-        cond = [_condition(DMOCC(finger, finger_muscles, GraspProblem(
+        cond = [_condition(DMOCC(finger, finger_muscles, grasp_problem(
             nodes=n, dt_s=0.05 / (n - 1), compile=False, momenta=momenta)))
             for n in (26, 101)]
         growth[momenta] = cond[1] / cond[0]
@@ -62,13 +62,13 @@ def test_condition_grows_as_n_with_momenta_and_as_n_squared_without(finger, fing
 def grasp_pair(finger, finger_muscles):
     """The same small grasp solved in both forms."""
     nodes, dt = 11, T_GRASP_S / 10
-    probe = DMOCC(finger, finger_muscles, GraspProblem(nodes=nodes, dt_s=dt, guess_activation=GA,
-                                                       compile=False))
+    probe = DMOCC(finger, finger_muscles, grasp_problem(nodes=nodes, dt_s=dt, guess_activation=GA,
+                                                        compile=False))
     tip = probe.initial_guess()[0].fingertip_m[-1]
     box = (tip[0] - 3e-3, tip[0] - 1e-3, tip[2] - 4e-3, tip[2] - 2e-3)  # beyond the guess
     out = {}
     for momenta in (False, True):
-        oc = DMOCC(finger, finger_muscles, GraspProblem(
+        oc = DMOCC(finger, finger_muscles, grasp_problem(
             nodes=nodes, dt_s=dt, guess_activation=GA, target_box_m=box, compile=False,
             momenta=momenta))
         out[momenta] = (oc, oc.solve())
@@ -147,7 +147,7 @@ def test_guess_momenta_are_the_guess_legendre_transforms(finger, finger_muscles)
     momenta computed one way, its DEL residual the other."""
     rows = {}
     for momenta in (False, True):
-        oc = DMOCC(finger, finger_muscles, GraspProblem(
+        oc = DMOCC(finger, finger_muscles, grasp_problem(
             nodes=11, dt_s=T_GRASP_S / 10, guess_activation=GA, compile=False,
             momenta=momenta))
         x0, par = oc.start_point(*oc.initial_guess())
@@ -172,10 +172,10 @@ def test_auto_chooses_momenta_above_the_threshold_only(finger, finger_muscles):
     from musclefinger.ocp.transcription import Transcription
 
     assert TranscriptionOptions().momenta == "auto"
-    assert GraspProblem().to_problem().transcription.momenta == "auto"
+    assert grasp_problem().transcription.momenta == "auto"
     assert AUTO_MOMENTA_NODES == 501  # the number the docs and the problem-file schema say
     for nodes in (AUTO_MOMENTA_NODES, AUTO_MOMENTA_NODES + 1):
-        base = GraspProblem(nodes=nodes, dt_s=0.05 / (nodes - 1), compile=False).to_problem()
+        base = grasp_problem(nodes=nodes, dt_s=0.05 / (nodes - 1), compile=False)
         for choice, expect in (("auto", nodes > AUTO_MOMENTA_NODES), (True, True),
                                (False, False)):
             prob = base.replace(transcription=TranscriptionOptions(momenta=choice))

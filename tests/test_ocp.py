@@ -51,7 +51,7 @@ from musclefinger.muscles import MuscleSet
 from musclefinger.ocp import objectives as obj_mod
 from musclefinger.ocp import solver as solver_mod
 from musclefinger.ocp.dmocc import DMOCC
-from musclefinger.ocp.grasp import PAPER_GUESS_ACTIVATION, GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.objectives import (
     Node,
     Objective,
@@ -67,6 +67,8 @@ REPO = Path(__file__).resolve().parents[1]
 DT = 2e-4
 #: Guess activations (MFDP, MFDS, MED) of the quick instances.
 GA = (0.3, 0.3, 0.05)
+#: The paper's guess, as the bundled grasp states it: flexors fully on, the extensor at A0.
+PAPER_GUESS_ACTIVATION = mf.load_problem("grasp").guess.activation
 #: IPOPT keeps iterates inside bounds relaxed by about its bound_relax_factor (1e-8).
 BOUND_TOL = 1e-8
 SUMMARY_KEYS = {"status", "success", "objective", "objective_weights", "objective_terms",
@@ -82,8 +84,8 @@ SUMMARY_KEYS = {"status", "success", "objective", "objective_weights", "objectiv
 def _guess(model, muscles, nodes, ga=PAPER_GUESS_ACTIVATION, **kw):
     """The plain forward run at activations ``ga`` (no fit), on the quick instances' step."""
     kw.setdefault("guess_fit", False)
-    return DMOCC(model, muscles, GraspProblem(nodes=nodes, dt_s=DT, guess_activation=ga,
-                                              compile=False, print_level=0, **kw)
+    return DMOCC(model, muscles, grasp_problem(nodes=nodes, dt_s=DT, guess_activation=ga,
+                                               compile=False, print_level=0, **kw)
                  ).initial_guess()[0]
 
 
@@ -97,7 +99,7 @@ def _solve(model, muscles, **kw):
     kw.setdefault("dt_s", DT)
     kw.setdefault("print_level", 0)
     # the quick instances start from their own guesses as given, the objective unscaled
-    # (GraspProblem's defaults fit the guess and scale the objective: tested in
+    # (grasp.toml fits the guess and scale the objective: tested in
     # test_guess_fit.py), so that their boxes, made from those guesses' runs, and their
     # pinned counts keep their meaning
     kw.setdefault("guess_fit", False)
@@ -105,7 +107,7 @@ def _solve(model, muscles, **kw):
     kw.setdefault("objective_scaling_target", 1.0)
     # the same derivative code on every machine, whatever the compiled-function cache holds
     kw.setdefault("compile", False)
-    oc = DMOCC(model, muscles, GraspProblem(**kw))
+    oc = DMOCC(model, muscles, grasp_problem(**kw))
     return oc, oc.solve()
 
 
@@ -376,9 +378,9 @@ def test_rest_to_rest_final_momentum_zero(rest_case, default_case):
 def nlp_parts(finger, muscles, request):
     # every kind of constraint present: rest at both ends, joint bounds, target, rate limit;
     # the skeleton's constraints as eq. (8) or as the two Legendre transforms per step
-    problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
-                           joint_bounds="model", print_level=0, compile=False,
-                           momenta=request.param)
+    problem = grasp_problem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
+                            joint_bounds="model", print_level=0, compile=False,
+                            momenta=request.param)
     oc = DMOCC(finger, muscles, problem)
     x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(20240611)
@@ -495,9 +497,9 @@ def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, 
     if passive:
         muscles = muscles.with_passive(mf.load_passive(finger, "finger"))
         assert muscles.passive.damped
-    problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
-                           joint_bounds="model", muscle_rule=rule, print_level=0,
-                           compile=False, momenta=momenta)
+    problem = grasp_problem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
+                            joint_bounds="model", muscle_rule=rule, print_level=0,
+                            compile=False, momenta=momenta)
     oc = DMOCC(finger, muscles, problem)
     x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(314)
@@ -538,8 +540,8 @@ def test_compiled_functions_match_the_virtual_machine(finger, muscles, tiny_box)
     if not has_compiler():
         pytest.skip("no C compiler")
     kw = dict(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box)
-    vm = DMOCC(finger, muscles, GraspProblem(compile=False, **kw))
-    comp = DMOCC(finger, muscles, GraspProblem(compile=True, **kw))
+    vm = DMOCC(finger, muscles, grasp_problem(compile=False, **kw))
+    comp = DMOCC(finger, muscles, grasp_problem(compile=True, **kw))
     assert comp.compiled is True and vm.compiled is False
     x0, par = vm.start_point(*vm.initial_guess())
     rng = np.random.default_rng(7)
@@ -569,16 +571,16 @@ def test_warm_build_loads_the_stage_functions_without_differentiating(finger, mu
     if not has_compiler():
         pytest.skip("no C compiler")
     kw = dict(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box)
-    DMOCC(finger, muscles, GraspProblem(compile=True, **kw))  # cached (cold: compiled)
-    vm = DMOCC(finger, muscles, GraspProblem(compile=False, **kw))
-    other = DMOCC(finger, muscles, GraspProblem(compile=False, activation_regularization=0.02,
-                                                **kw))
+    DMOCC(finger, muscles, grasp_problem(compile=True, **kw))  # cached (cold: compiled)
+    vm = DMOCC(finger, muscles, grasp_problem(compile=False, **kw))
+    other = DMOCC(finger, muscles, grasp_problem(compile=False, activation_regularization=0.02,
+                                                 **kw))
 
     def refuse(tr):
         raise AssertionError("a warm build differentiated the stage functions")
 
     monkeypatch.setattr(assembly, "stage_derivatives", refuse)
-    warm = DMOCC(finger, muscles, GraspProblem(compile=True, **kw))
+    warm = DMOCC(finger, muscles, grasp_problem(compile=True, **kw))
     assert warm.compiled is True
     x0, par = vm.start_point(*vm.initial_guess())
     for name in ("jac_g", "grad_f"):
@@ -616,8 +618,8 @@ def test_previous_solution_as_guess(finger, muscles, tiny_box, tmp_path):
     np.testing.assert_allclose(warm.trajectory.fingertip_m[-1], first.trajectory.fingertip_m[-1],
                                atol=1e-7)
     with pytest.raises(mf.errors.MuscleFingerError):
-        DMOCC(finger, muscles, GraspProblem(nodes=6, dt_s=DT, target_box_m=tiny_box,
-                                            compile=False, guess=tmp_path / "missing.npz")
+        DMOCC(finger, muscles, grasp_problem(nodes=6, dt_s=DT, target_box_m=tiny_box,
+                                             compile=False, guess=tmp_path / "missing.npz")
               ).initial_guess()
 
 
@@ -659,7 +661,7 @@ def test_interrupt_keeps_last_iterate(finger, muscles, tiny_box, monkeypatch):
 @pytest.mark.parametrize("nodes", [1, 2])
 def test_too_few_nodes(nodes):
     with pytest.raises(OCPError, match="nodes") as exc:
-        GraspProblem(nodes=nodes)
+        grasp_problem(nodes=nodes)
     assert exc.value.field == "horizon.nodes" and exc.value.value == nodes
 
 
@@ -667,30 +669,30 @@ def test_too_few_nodes(nodes):
                                  (0.045, 0.055, -0.05, -0.06)])
 def test_empty_box(box):
     with pytest.raises(OCPError, match="empty") as exc:
-        GraspProblem(target_box_m=box)
+        grasp_problem(target_box_m=box)
     assert exc.value.field.startswith("target")
 
 
 def test_bad_box_values():
     with pytest.raises(OCPError):
-        GraspProblem(target_box_m=(0.0, float("nan"), 0.0, 1.0))
+        grasp_problem(target_box_m=(0.0, float("nan"), 0.0, 1.0))
     with pytest.raises(OCPError):
-        GraspProblem(target_box_m=(0.0, 1.0, 0.0))
+        grasp_problem(target_box_m=(0.0, 1.0, 0.0))
     with pytest.raises(OCPError, match="dt"):
-        GraspProblem(dt_s=0.0)
+        grasp_problem(dt_s=0.0)
     with pytest.raises(OCPError, match="compile"):
-        GraspProblem(compile="no")
+        grasp_problem(compile="no")
     with pytest.raises(OCPError, match="max_iter"):
-        GraspProblem(max_iter="100")
+        grasp_problem(max_iter="100")
     with pytest.raises(OCPError, match="activation_regularization"):
-        GraspProblem(activation_regularization=float("nan"))
+        grasp_problem(activation_regularization=float("nan"))
     with pytest.raises(OCPError, match="did you mean 'mu_strategy'"):
-        GraspProblem(ipopt_options={"mu_stratgy": "adaptive"})
+        grasp_problem(ipopt_options={"mu_stratgy": "adaptive"})
 
 
 def test_unknown_objective_suggests():
     with pytest.raises(UnknownNameError) as exc:
-        GraspProblem(objective="forcse")
+        grasp_problem(objective="forcse")
     assert exc.value.suggestion == "forces"
     assert "did you mean 'forces'" in str(exc.value)
 
@@ -792,10 +794,22 @@ def test_user_objective_by_name(extensor_objective, tiny_case, finger, muscles, 
 
 
 def test_vector_objective_rejected(finger, muscles, tiny_box):
-    problem = GraspProblem(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box,
-                           objective=Objective("vector", lambda n: n.act), print_level=0)
-    with pytest.raises(OCPError, match="scalar"):
-        DMOCC(finger, muscles, problem)
+    register_objective("test_vector", lambda n: n.act)
+    try:
+        problem = grasp_problem(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box,
+                                objective="test_vector", print_level=0)
+        with pytest.raises(OCPError, match="scalar"):
+            DMOCC(finger, muscles, problem)
+    finally:
+        obj_mod.unregister_objective("test_vector")
+
+
+def test_grasp_objective_is_a_registered_name():
+    """grasp_problem registers nothing: a Python objective is registered by its user."""
+    before = objective_names()
+    with pytest.raises(OCPError, match="registered objective"):
+        grasp_problem(objective=Objective("vector", lambda n: n.act))
+    assert objective_names() == before
 
 
 # --------------------------------------------------------------------------------------
@@ -1086,7 +1100,7 @@ def test_bad_terms_and_options(make, culprit):
 def test_problem_checked_against_its_model(finger, muscles, change, culprit):
     from musclefinger.ocp import problem as P
 
-    base = GraspProblem(nodes=6, dt_s=DT).to_problem()
+    base = grasp_problem(nodes=6, dt_s=DT)
     with pytest.raises(OCPError) as exc:
         DMOCC(finger, muscles, change(P, base))
     assert culprit in str(exc.value)
@@ -1163,10 +1177,10 @@ def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
     """
     from musclefinger.dynamics import tendon_frequency
 
-    p = GraspProblem(nodes=26, dt_s=0.002)
+    p = grasp_problem(nodes=26, dt_s=0.002)
     omega = tendon_frequency(finger, muscles)
     assert 0.002 * omega / 2 > 2  # the step is beyond the undamped limit
-    oc = DMOCC(finger, muscles, p.to_problem())
+    oc = DMOCC(finger, muscles, p)
     guess, _ = oc.initial_guess()
     assert guess.q.shape[0] == 26
     lo, hi = finger.pin.lowerPositionLimit[-2:], finger.pin.upperPositionLimit[-2:]

@@ -192,7 +192,7 @@ def test_ocp_del_rows_contain_the_passive_terms(finger, finger_muscles, passive)
     h = 5e-4
     exp = prepare_experiment("finger")
     with_p = finger_muscles.with_passive(passive)
-    problem = mf.GraspProblem(nodes=21, dt_s=h).to_problem()
+    problem = mf.grasp_problem(nodes=21, dt_s=h)
     tr = simulate(dataclasses.replace(exp, muscles=with_p), "variational", compile=False,
                   dt_s=h, t_end_s=0.01, smooth=problem.muscle.smooth)  # the OCP's curves
     res = {}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace as dataclasses_replace
 from pathlib import Path
 
 import pytest
@@ -19,7 +20,7 @@ from musclefinger.errors import OCPError, ProblemFileError, UnknownNameError
 from musclefinger.muscles import load_muscles
 from musclefinger.ocp import problem_file as pf
 from musclefinger.ocp.dmocc import DMOCC, load_checked_problem, load_problem_models
-from musclefinger.ocp.grasp import GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.problem import (
     FinalConfiguration,
     FinalRest,
@@ -85,11 +86,78 @@ def test_bundled_loads_and_round_trips(name):
     assert dump_problem(loads_problem(text)) == text
 
 
-def test_grasp_file_is_the_grasp():
+def test_grasp_problem_is_the_grasp_file():
+    """grasp_problem() states the grasp by the bundled file alone: without overrides it IS
+    the file's problem."""
     p = load_problem("grasp")
-    assert p.replace(source=None) == GraspProblem().to_problem()
+    assert grasp_problem() == p
     # the table of activations by muscle name became the set's order (MFDP, MFDS, MED)
     assert p.guess.activation == (1.0, 1.0, 0.01)
+
+
+def _grasp_changes(**overrides):
+    """The fields of grasp_problem(**overrides) that differ from the file's (source aside)."""
+    import dataclasses
+
+    base, p = load_problem("grasp"), grasp_problem(**overrides)
+    assert p.source is None  # no longer the file's problem
+    return {f.name: getattr(p, f.name) for f in dataclasses.fields(p)
+            if f.name != "source" and getattr(p, f.name) != getattr(base, f.name)}
+
+
+@pytest.mark.parametrize("overrides, part, expected", [
+    ({"nodes": 11}, "horizon", lambda b: Horizon(11, b.horizon.dt_s)),
+    ({"dt_s": 1e-3}, "horizon", lambda b: Horizon(b.horizon.nodes, 1e-3)),
+    ({"target_box_m": (0.06, 0.07, -0.05, -0.04)}, "terms",
+     lambda b: (FrameTarget.box("fingertip", {"x": (0.06, 0.07), "z": (-0.05, -0.04)}),
+                JointBounds("model"))),
+    ({"rest_to_rest": True}, "terms",
+     lambda b: (*b.terms_of(FrameTarget), FinalRest(), JointBounds("model"))),
+    ({"joint_bounds": None}, "terms", lambda b: tuple(b.terms_of(FrameTarget))),
+    ({"joint_bounds": {"pip": (0.0, 1.5)}}, "terms",
+     lambda b: (*b.terms_of(FrameTarget), JointBounds(None, {"pip": (0.0, 1.5)}))),
+    ({"objective": "activations"}, "objective", lambda b: {"activations": 1.0}),
+    ({"objective": "stress"}, "objective", lambda b: {"stress": 1.0, "activations": 0.01}),
+    ({"activation_regularization": 0.0}, "objective", lambda b: {"forces": 1.0}),
+    ({"activation_regularization": 0.02}, "objective",
+     lambda b: {"forces": 1.0, "activations": 0.02}),
+    ({"smooth": False}, "muscle", lambda b: dataclasses_replace(b.muscle, smooth=False)),
+    ({"activation_rate_limit": False}, "muscle",
+     lambda b: dataclasses_replace(b.muscle, rate_limit=False)),
+    ({"muscle_rule": "trapezoid"}, "muscle",
+     lambda b: dataclasses_replace(b.muscle, rule="trapezoid")),
+    ({"max_shortening": 1.5}, "muscle",
+     lambda b: dataclasses_replace(b.muscle, max_shortening=1.5)),
+    ({"guess": "previous/solution.npz"}, "guess",
+     lambda b: Guess("previous/solution.npz", b.guess.activation, fit=False)),
+    ({"guess_activation": (0.5, 0.5, 0.01)}, "guess",
+     lambda b: Guess("forward", (0.5, 0.5, 0.01), fit=True)),
+    ({"guess_fit": False}, "guess", lambda b: Guess("forward", b.guess.activation)),
+    ({"passive": "finger"}, "passive", lambda b: "finger"),
+    ({"momenta": True}, "transcription", lambda b: TranscriptionOptions(momenta=True)),
+    ({"max_iter": 5}, "solver", lambda b: dataclasses_replace(b.solver, max_iter=5)),
+    ({"tol": 1e-6}, "solver", lambda b: dataclasses_replace(b.solver, tol=1e-6)),
+    ({"print_level": 5}, "solver", lambda b: dataclasses_replace(b.solver, print_level=5)),
+    ({"hessian": "hybrid"}, "solver", lambda b: dataclasses_replace(b.solver, hessian="hybrid")),
+    ({"objective_scaling": 1.0}, "solver",
+     lambda b: dataclasses_replace(b.solver, objective_scaling=1.0)),
+    ({"objective_scaling_target": 3.0}, "solver",
+     lambda b: dataclasses_replace(b.solver, objective_scaling_target=3.0)),
+    ({"compile": False}, "solver", lambda b: dataclasses_replace(b.solver, compile=False)),
+    ({"ipopt_options": {"mu_strategy": "adaptive"}}, "solver",
+     lambda b: dataclasses_replace(b.solver, ipopt={"mu_strategy": "adaptive"})),
+])
+def test_grasp_problem_override_changes_its_part_only(overrides, part, expected):
+    assert _grasp_changes(**overrides) == {part: expected(load_problem("grasp"))}
+
+
+def test_grasp_problem_overrides_cover_the_names():
+    from musclefinger.ocp.grasp import GRASP_OVERRIDES
+
+    with pytest.raises(OCPError, match="did you mean 'nodes'"):
+        grasp_problem(node=11)
+    assert set(GRASP_OVERRIDES) >= {"nodes", "dt_s", "target_box_m", "objective",
+                                    "passive", "compile"}
 
 
 def test_grasp_passive_file_is_the_grasp_with_passive_properties():
@@ -98,7 +166,7 @@ def test_grasp_passive_file_is_the_grasp_with_passive_properties():
     import dataclasses
 
     p = load_problem("grasp_passive")
-    ref = GraspProblem(passive="finger").to_problem()
+    ref = grasp_problem(passive="finger")
     assert dataclasses.replace(p, source=None, name="grasp") == ref
     model, muscles = load_problem_models(p)
     assert muscles.passive is not None
@@ -202,7 +270,7 @@ def test_momenta_choice_round_trips(value):
 
 @pytest.mark.parametrize("fit", [True, False])
 def test_guess_fit_round_trips(fit):
-    p = GraspProblem(nodes=11).to_problem()
+    p = grasp_problem(nodes=11)
     p = p.replace(guess=Guess("forward", (1.0, 1.0, 0.01), fit=fit))
     text = dump_problem(p)
     assert ("fit = true" in text) == fit
@@ -210,8 +278,8 @@ def test_guess_fit_round_trips(fit):
 
 
 def test_round_trip_keeps_source_and_list_activations(tmp_path):
-    p = GraspProblem(nodes=11, rest_to_rest=True, joint_bounds={"pip": (0.0, 1.5)},
-                     guess_activation=(0.3, 0.2, 0.1), compile=True).to_problem()
+    p = grasp_problem(nodes=11, rest_to_rest=True, joint_bounds={"pip": (0.0, 1.5)},
+                      guess_activation=(0.3, 0.2, 0.1), compile=True)
     path = pf.save_problem(p, tmp_path / "g.toml")
     q = load_problem(path)
     assert q.source == str(path) and q.replace(source=None) == p
@@ -560,7 +628,7 @@ def test_passive_entry_sets_the_muscles_passive_properties(tmp_path):
     assert muscles.passive.as_tables() == ref.as_tables()
     oc = DMOCC(model, load_muscles(model, "finger"), problem)  # DMOCC applies it too
     assert oc.muscles.passive is not None
-    assert load_problem_models(GraspProblem(nodes=11).to_problem())[1].passive is None
+    assert load_problem_models(grasp_problem(nodes=11))[1].passive is None
     index7 = Problem(model="index7", muscles="index7", passive="none",
                      horizon=Horizon(11, 5e-4), terms=(FinalRest(),),
                      objective={"activations": 1.0})
@@ -660,4 +728,4 @@ def test_not_text():
     with pytest.raises(ProblemFileError, match="must be a string"):
         loads_problem(3)
     with pytest.raises(ProblemFileError, match="writes a Problem"):
-        dump_problem(GraspProblem())
+        dump_problem({"problem": {"name": "grasp"}})  # the data, not a Problem

@@ -125,10 +125,10 @@ def test_stability_only_where_the_replay_departs(finger):
     carries no ``step_*`` keys; asked, it carries the numbers forward_step_stability
     gives."""
     from musclefinger.ocp.dmocc import DMOCC
-    from musclefinger.ocp.grasp import GraspProblem
+    from musclefinger.ocp.grasp import grasp_problem
 
     muscles = mf.load_muscles(finger, "finger")
-    oc = DMOCC(finger, muscles, GraspProblem(nodes=6, dt_s=5e-4, compile=False))
+    oc = DMOCC(finger, muscles, grasp_problem(nodes=6, dt_s=5e-4, compile=False))
     traj, tau = oc.initial_guess()
     auto = verify_solution(oc.tr, traj, tau)
     assert auto.resim["resim_converged"] and auto.resim["resim_gap_m"] < 1e-8

@@ -3,12 +3,13 @@
 Declare (:mod:`.problem`, :mod:`.problem_file`, :mod:`.objectives`), transcribe
 (:mod:`.transcription`, :mod:`.assembly`, :mod:`.compile`), solve (:mod:`.solver`),
 verify (:mod:`.verify`); :mod:`.dmocc` ties them together from an initial guess
-(:mod:`.guess`) into a :class:`~.solution.Solution`, and :mod:`.grasp` states the paper's
-grasp in short form; :mod:`.spiral` analyses fingertip paths against logarithmic spirals.
+(:mod:`.guess`) into a :class:`~.solution.Solution`, and :mod:`.grasp` makes the paper's
+grasp from its bundled file with overrides; :mod:`.spiral` analyses fingertip paths
+against logarithmic spirals.
 """
 
 from .dmocc import DMOCC, load_problem_models, solve_problem
-from .grasp import DEFAULT_TARGET_BOX_M, GraspProblem, solve_grasp
+from .grasp import grasp_problem, solve_grasp
 from .objectives import (
     Node,
     Objective,
@@ -41,7 +42,7 @@ from .spiral import Spiral, fit_spiral, spiral_through_endpoints
 from .verify import Verification
 
 __all__ = [
-    "DEFAULT_TARGET_BOX_M", "DMOCC", "GraspProblem", "Solution",
+    "DMOCC", "grasp_problem", "Solution",
     "load_problem_models", "solve_grasp", "solve_problem", "Node", "Objective", "Scales",
     "get_objective", "objective_names", "register_objective", "weighted",
     "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",

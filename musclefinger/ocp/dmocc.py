@@ -117,15 +117,14 @@ class DMOCC:
         The :class:`~musclefinger.Model` and :class:`~musclefinger.MuscleSet` (None for
         a torque-driven problem).
     problem:
-        A :class:`Problem` (or :class:`~.grasp.GraspProblem`).
+        A :class:`Problem` (the grasp's: :func:`~.grasp.grasp_problem`).
     """
 
     def __init__(self, model, muscles, problem: Problem, *, sym=None) -> None:
-        if not isinstance(problem, Problem) and hasattr(problem, "to_problem"):
-            problem = problem.to_problem()  # the grasp's short form, GraspProblem
         if not isinstance(problem, Problem):
-            raise OCPError("expects a Problem or GraspProblem", field="problem",
-                           value=type(problem).__name__, valid="Problem, GraspProblem")
+            raise OCPError("expects a Problem", field="problem",
+                           value=type(problem).__name__,
+                           valid="a Problem (the grasp's: grasp_problem())")
         t0 = time.perf_counter()
         self.problem = problem
         self.model = model

@@ -557,7 +557,7 @@ class Guess:
         the local optimum found. The paper's guess (every flexor fully active) overshoots the
         grasp's box and drives the DIP past its bound; a fitted guess starts inside the joint
         bounds and at or near the target (``docs/bench/ocp_guess_fit.json``). False by
-        default here; the grasp (:class:`~musclefinger.ocp.GraspProblem`, ``grasp.toml``)
+        default here; the grasp (:func:`~musclefinger.ocp.grasp.grasp_problem`, ``grasp.toml``)
         has it, with the objective scaled at the guess
         (:attr:`SolverOptions.objective_scaling`): the benchmark battery's fastest setting
         (``docs/bench/ocp.json``).

@@ -44,7 +44,7 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     python scripts/bench/bench_ocp.py --momenta false --battery large --only grasp_N1001 \
         grasp_N1001_ipopt_default   # the second fails (see LARGE_GRASP_IPOPT)
     # the muscle problems' forward guesses as given (the grasp's: the paper's guess, no
-    # Guess.fit) and their objectives unscaled: GraspProblem's defaults before the fit
+    # Guess.fit) and their objectives unscaled: grasp.toml's settings before the fit
     python scripts/bench/bench_ocp.py --paper-guess
 """
 
@@ -63,7 +63,7 @@ import numpy as np
 
 import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC
-from musclefinger.ocp.grasp import GraspProblem
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.objectives import objective_names
 from musclefinger.ocp.problem import (
     AUTO_MOMENTA_NODES,
@@ -98,10 +98,10 @@ LARGE_GRASP_IPOPT = {"constr_mult_init_max": 0.0}
 
 
 def grasp(nodes: int, **changes) -> Problem:
-    """The default grasp at ``nodes`` nodes over T = 0.05 s (``changes``: GraspProblem
-    fields)."""
-    return replace(GraspProblem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1), **changes)
-                   .to_problem(), name=f"grasp_N{nodes}")
+    """The default grasp at ``nodes`` nodes over T = 0.05 s (``changes``: grasp_problem
+    overrides)."""
+    return replace(grasp_problem(nodes=nodes, dt_s=GRASP_T_S / (nodes - 1), **changes),
+                   name=f"grasp_N{nodes}")
 
 
 def target_grid(n: int = 5, passive: str | None = None) -> list[tuple[float, float]]:
@@ -173,9 +173,9 @@ def rest_to_rest(folder: Path, nodes: int = 41) -> Problem:
                                   muscle_rule="backward_euler", compile=False)
     tip = vi.run(mf.ActivationSchedule.constant(ga, muscles.hill),
                  dt * (nodes - 1)).fingertip_m[(nodes - 1) // 2]
-    p = GraspProblem(nodes=nodes, dt_s=dt, guess_activation=ga, rest_to_rest=True,
-                     target_box_m=(tip[0] - 2e-3, tip[0] + 2e-3, tip[2] - 2e-3, tip[2] + 2e-3))
-    return replace(p.to_problem(), muscles=str(path), name=f"rest_to_rest_4muscles_N{nodes}")
+    p = grasp_problem(nodes=nodes, dt_s=dt, guess_activation=ga, rest_to_rest=True,
+                      target_box_m=(tip[0] - 2e-3, tip[0] + 2e-3, tip[2] - 2e-3, tip[2] + 2e-3))
+    return replace(p, muscles=str(path), name=f"rest_to_rest_4muscles_N{nodes}")
 
 
 def swingup(which: str, nodes: int | None = None) -> Problem:
@@ -223,14 +223,14 @@ def battery(kind: str = "full", folder: Path | None = None,
             out.append(replace(p, muscle=replace(p.muscle, max_shortening=1.5),
                                name=f"grasp_N{n}_max_shortening"))
         for k, (x, z) in enumerate(target_grid(passive=passive)):
-            p = GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, passive=passive,
-                             target_box_m=(x - 1e-3, x + 1e-3, z - 1e-3, z + 1e-3))
-            out.append(replace(p.to_problem(), name=f"grid_{k // 5}{k % 5}"))
+            p = grasp_problem(nodes=51, dt_s=GRASP_T_S / 50, passive=passive,
+                              target_box_m=(x - 1e-3, x + 1e-3, z - 1e-3, z + 1e-3))
+            out.append(replace(p, name=f"grid_{k // 5}{k % 5}"))
         for name in objective_names():
             if name in ("forces", "torques"):
                 continue
-            out.append(replace(GraspProblem(nodes=51, dt_s=GRASP_T_S / 50, objective=name,
-                                            passive=passive).to_problem(),
+            out.append(replace(grasp_problem(nodes=51, dt_s=GRASP_T_S / 50, objective=name,
+                                             passive=passive),
                                name=f"objective_{name}"))
     out += [rest_to_rest(folder), swingup("cartpole"), swingup("double_pendulum")]
     return out
@@ -294,7 +294,7 @@ def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | N
     own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes), and
     with ``guess_fit`` its forward guess fitted (``Guess.fit``) where it has muscles and
     a forward guess (the swing-ups keep their interpolated guesses). ``paper_guess``
-    undoes :class:`GraspProblem`'s defaults where the guess is a forward run of muscles:
+    undoes ``grasp.toml``'s settings where the guess is a forward run of muscles:
     the guess's activations as given (no fit; for the grasp the paper's guess) and the
     objective unscaled (``SolverOptions`` fields in ``solver`` still apply over that)."""
     if paper_guess and fittable(problem):
@@ -322,7 +322,7 @@ def add_guess_arguments(ap) -> None:
     """The benchmarks' ``--guess-fit`` and ``--paper-guess`` (:func:`with_overrides`)."""
     ap.add_argument("--guess-fit", action="store_true",
                     help="fit the forward guesses' activations to the problems' terms "
-                         "(Guess.fit; GraspProblem's problems have it by default)")
+                         "(Guess.fit; the grasp's problems have it by default)")
     ap.add_argument("--paper-guess", action="store_true",
                     help="the muscle problems' forward guesses as given (no Guess.fit; the "
                          "grasp's is the paper's) and their objectives unscaled")
