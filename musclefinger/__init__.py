@@ -61,8 +61,6 @@ from .ocp import (  # noqa: E402
     FinalRest,
     FramePathBounds,
     FrameTarget,
-    GraspProblem,
-    GraspSolution,
     Guess,
     Horizon,
     JointBounds,
@@ -73,13 +71,13 @@ from .ocp import (  # noqa: E402
     Start,
     TorqueActuator,
     TranscriptionOptions,
+    grasp_problem,
     load_problem,
-    run_grasp,
-    run_problem,
     solve_grasp,
     solve_problem,
 )
 from .passive import PassiveDof, PassiveJoints  # noqa: E402
+from .runs import run_grasp, run_problem  # noqa: E402
 from .symbolic import SymbolicModel  # noqa: E402
 
 __version__ = "0.1.0"
@@ -88,7 +86,7 @@ __all__ = [
     "errors", "Model", "FusedBallJoint", "load_model", "SymbolicModel", "HillParameters",
     "Muscle", "MuscleSet", "PathPoint", "WrapCylinder", "load_muscles", "ActivationSchedule",
     "DiscreteMechanics", "Trajectory", "VariationalIntegrator", "balance", "simulate_classic",
-    "simulate_variational", "DMOCC", "GraspProblem", "GraspSolution", "run_grasp",
+    "simulate_variational", "DMOCC", "grasp_problem", "run_grasp",
     "solve_grasp", "Problem", "Horizon", "Start", "TorqueActuator", "FrameTarget",
     "FinalConfiguration", "FinalRest", "JointBounds", "FramePathBounds", "MuscleOptions",
     "TranscriptionOptions", "AUTO_MOMENTA_NODES", "Guess", "SolverOptions", "Solution",
