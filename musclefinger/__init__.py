@@ -22,27 +22,25 @@ import statement of the package against it):
 
 import warnings as _warnings
 
-from . import checks, errors
+from . import checks as _checks
+from . import errors
+from ._version import __version__
 
 # before anything imports Pinocchio's or CasADi's API: a version known not to work is a
 # clear MissingDependencyError here, not an AttributeError deep inside (E402 below)
-for _note in checks.check_dependency_versions():
+for _note in _checks.check_dependency_versions():
     _warnings.warn(_note, RuntimeWarning, stacklevel=2)
-from .batch import SweepResult, sweep  # noqa: E402
 from .dynamics import (  # noqa: E402
     ActivationSchedule,
-    DiscreteMechanics,
     ExternalWrenchSchedule,
     JointTorqueSchedule,
     Trajectory,
     VariationalIntegrator,
     balance,
-    generalized_force_scale,
     simulate_classic,
     simulate_variational,
 )
-from .errors import ConvergenceError  # noqa: E402
-from .model import FusedBallJoint, Model, load_model, lock_joints  # noqa: E402
+from .model import Model, load_model, lock_joints  # noqa: E402
 from .muscles import (  # noqa: E402
     HillParameters,
     Muscle,
@@ -55,7 +53,6 @@ from .muscles import (  # noqa: E402
     load_passive,
 )
 from .ocp import (  # noqa: E402
-    AUTO_MOMENTA_NODES,
     DMOCC,
     FinalConfiguration,
     FinalRest,
@@ -73,26 +70,30 @@ from .ocp import (  # noqa: E402
     TranscriptionOptions,
     grasp_problem,
     load_problem,
-    solve_grasp,
     solve_problem,
 )
-from .passive import PassiveDof, PassiveJoints  # noqa: E402
-from .runs import run_grasp, run_problem  # noqa: E402
+from .passive import PassiveJoints  # noqa: E402
 from .symbolic import SymbolicModel  # noqa: E402
 
-__version__ = "0.1.0"
-
+#: The public API, chosen for users: load a model, route muscles, simulate, declare and
+#: solve a problem. Everything else is reachable in its module (result folders and views
+#: in :mod:`musclefinger.runs` and :mod:`musclefinger.viz`, sweeps in
+#: :mod:`musclefinger.batch`, the problem's further pieces in :mod:`musclefinger.ocp`).
 __all__ = [
-    "errors", "Model", "FusedBallJoint", "load_model", "SymbolicModel", "HillParameters",
-    "Muscle", "MuscleSet", "PathPoint", "WrapCylinder", "load_muscles", "ActivationSchedule",
-    "DiscreteMechanics", "Trajectory", "VariationalIntegrator", "balance", "simulate_classic",
-    "simulate_variational", "DMOCC", "grasp_problem", "run_grasp",
-    "solve_grasp", "Problem", "Horizon", "Start", "TorqueActuator", "FrameTarget",
-    "FinalConfiguration", "FinalRest", "JointBounds", "FramePathBounds", "MuscleOptions",
-    "TranscriptionOptions", "AUTO_MOMENTA_NODES", "Guess", "SolverOptions", "Solution",
-    "load_problem",
-    "solve_problem", "run_problem",
-    "__version__", "checks", "JointTorqueSchedule", "generalized_force_scale",
-    "ConvergenceError", "ExternalWrenchSchedule", "PassiveDof", "PassiveJoints",
-    "load_passive", "sweep", "SweepResult", "WrapSurface", "Pulley", "lock_joints",
+    "__version__", "errors",
+    # model
+    "load_model", "Model", "lock_joints",
+    # muscles
+    "load_muscles", "MuscleSet", "Muscle", "PathPoint", "WrapCylinder", "WrapSurface",
+    "Pulley", "HillParameters", "load_passive", "PassiveJoints",
+    # the CasADi mirror
+    "SymbolicModel",
+    # forward dynamics
+    "simulate_variational", "simulate_classic", "VariationalIntegrator", "Trajectory",
+    "ActivationSchedule", "JointTorqueSchedule", "ExternalWrenchSchedule", "balance",
+    # optimal control
+    "load_problem", "grasp_problem", "solve_problem", "Problem", "Solution", "DMOCC",
+    "Horizon", "Start", "FrameTarget", "FinalConfiguration", "FinalRest", "JointBounds",
+    "FramePathBounds", "TorqueActuator", "MuscleOptions", "TranscriptionOptions", "Guess",
+    "SolverOptions",
 ]

@@ -66,6 +66,15 @@ from .errors import (
     closest,
 )
 from .fileio import atomic_replace, atomic_write_json, atomic_write_text, parse_toml
+from .muscles.hill import HillParameters
+from .muscles.io import read_muscle_file, save_muscles
+from .ocp.problem_file import (
+    muscle_set_file,
+    parse_problem_data,
+    problem_from_data,
+    resolve_problem_path,
+)
+from .runs import run_problem
 
 __all__ = ["sweep", "SweepResult", "SweepTask", "parse_grid", "parse_grid_values",
            "read_task_list", "expand_tasks", "build_task_problem", "run_task", "task_id",
@@ -267,9 +276,6 @@ def _split_overrides(overrides: Mapping[str, Any]) -> tuple[dict, dict]:
 
 def _scaled_muscles(muscle_file: Path, scales: Mapping[tuple, float], source: Path | None):
     """The muscles of a set with Hill parameters scaled (validated by HillParameters)."""
-    from .muscles.hill import HillParameters
-    from .muscles.io import read_muscle_file
-
     muscles = read_muscle_file(muscle_file)
     names = [m.name for m in muscles]
     params = {f.name for f in dataclasses.fields(HillParameters)}
@@ -310,8 +316,6 @@ def build_task_problem(problem_text: str, source: str | os.PathLike | None,
     ``muscle_dir``: where a scaled muscle set is written (content-addressed); None only
     validates the scales (the problem then names the unscaled set).
     """
-    from .ocp.problem_file import muscle_set_file, parse_problem_data, problem_from_data
-
     src = None if source is None else Path(source)
     doc = deepcopy(parse_problem_data(problem_text, src))
     plain, scales = _split_overrides(overrides)
@@ -327,8 +331,6 @@ def build_task_problem(problem_text: str, source: str | os.PathLike | None,
                                    valid="a bundled muscle set or an existing muscle TOML")
         muscles = _scaled_muscles(path, scales, src)
         if muscle_dir is not None:
-            from .muscles.io import save_muscles
-
             digest = hashlib.sha256(json.dumps(
                 [str(path), sorted((str(k), v) for k, v in scales.items())]).encode()
             ).hexdigest()[:12]
@@ -407,8 +409,6 @@ def run_task(problem_text: str, source: str | None, overrides: Mapping[str, Any]
     tmp.mkdir(parents=True)
     row: dict[str, Any] = {"task": tid, **_input_cells(overrides)}
     try:
-        from .runs import run_problem
-
         problem = build_task_problem(problem_text, source, overrides, out / "muscles")
         sol, summary = run_problem(problem, tmp, html=html, plots=plots)
         row.update(_summary_row(summary, sol.trajectory))
@@ -573,8 +573,6 @@ def sweep(problem: str | os.PathLike, out: str | os.PathLike, *,
     on_result:
         Called in the client with each new row as it arrives.
     """
-    from .ocp.problem_file import resolve_problem_path
-
     t0 = time.perf_counter()
     path = resolve_problem_path(problem)
     text = path.read_text(encoding="utf-8")

@@ -27,11 +27,15 @@ import numpy as np
 
 from .checks import check_output_dir, time_grid
 from .dynamics.balance import balance
+from .dynamics.classic import simulate_classic
 from .dynamics.trajectory import ActivationSchedule, Trajectory
-from .errors import ConvergenceError, UnknownNameError
+from .dynamics.variational import VariationalIntegrator
+from .errors import ConvergenceError, UnknownNameError, ViewerError
 from .fileio import atomic_write_json
 from .model import Model, load_model, model_identity
 from .muscles import MuscleSet, load_muscles, load_passive
+from .viz import plots as pl
+from .viz import write_animation_html
 
 __all__ = ["Experiment", "EXPERIMENTS", "INTEGRATORS", "prepare_experiment", "simulate",
            "simulate_keeping_partial", "run_simulation", "ProgressBar"]
@@ -170,12 +174,9 @@ def simulate(exp: Experiment, integrator: str = "variational", *, dt_s: float | 
     t_end = exp.t_end_s if t_end_s is None else t_end_s
     time_grid(dt, t_end)
     if integrator == "variational":
-        from .dynamics.variational import VariationalIntegrator
-
         vi = VariationalIntegrator(exp.model, exp.muscles, dt, compile=compile,
                                    **{k: v for k, v in kw.items() if k in ("tol", "smooth")})
         return vi.run(exp.schedule, t_end, progress=progress)
-    from .dynamics.classic import simulate_classic
 
     return simulate_classic(exp.model, exp.muscles, exp.schedule, method=integrator,
                             t_end_s=t_end, dt_s=dt, progress=progress, **kw)
@@ -240,8 +241,6 @@ def write_outputs(exp: Experiment, traj: Trajectory, out: Path, *, html: bool = 
     summary = summarize(exp, traj)
     files = ["trajectory.npz", "summary.json"]
     if plots:
-        from .viz import plots as pl
-
         pl.plot_muscles(traj, out / "muscles.png",
                         title=f"{exp.name}: muscle quantities ({traj.integrator})")
         pl.plot_balance(traj, out / "balance.png",
@@ -252,9 +251,6 @@ def write_outputs(exp: Experiment, traj: Trajectory, out: Path, *, html: bool = 
                               title=f"{exp.name}: fingertip ({traj.integrator})")
             files.append("fingertip.png")
     if html:
-        from .errors import ViewerError
-        from .viz import write_animation_html
-
         try:
             write_animation_html(exp.model, exp.muscles, traj, out / "animation.html")
             files.append("animation.html")

@@ -72,7 +72,7 @@ def forward(passive_on: bool, name: str = "finger") -> dict:
 def grasp(passive_on: bool, nodes: int | None, name: str = "finger") -> dict:
     model, muscles, passive = prepare(passive_on, name)
     problem = mf.grasp_problem(print_level=0, **({"nodes": nodes} if nodes else {}))
-    sol = mf.solve_grasp(problem, model=model, muscles=muscles)
+    sol = mf.solve_problem(problem, model=model, muscles=muscles)
     s = sol.summary()
     return {**joint_motion(sol.trajectory, passive), "status": sol.status,
             "iterations": sol.iterations, "objective": sol.objective,

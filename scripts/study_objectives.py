@@ -3,7 +3,7 @@
 The paper (Maas et al. 2011) solves the grasp at the least squared muscle forces (eq. 24)
 and names other physiologically motivated cost functions as the next question. This
 script solves the grasp for each of them over a grid of fingertip targets across the
-reachable workspace, as one sweep on Dask (``musclefinger.sweep``), and compares each
+reachable workspace, as one sweep on Dask (``musclefinger.batch.sweep``), and compares each
 predicted movement with measured free finger flexion (``musclefinger.coordination``):
 the fingertip path's deviation from a fitted logarithmic spiral (Kamper et al. 2003), the
 order of the joints' onsets and peak velocities (PIP leads, DIP last), the DIP/PIP
@@ -464,11 +464,11 @@ def main(argv: list[str] | None = None) -> dict:
 
 def run(config: Config, scheduler: str | None = None, progress: bool = True) -> dict:
     """Prepare, sweep (resuming), measure and write the report; a summary."""
-    import musclefinger as mf
+    from musclefinger.batch import sweep
 
     path, grid, targets = prepare(config)
-    res = mf.sweep(path, config.out, grid=grid, workers=config.workers, scheduler=scheduler,
-                   progress=progress)
+    res = sweep(path, config.out, grid=grid, workers=config.workers, scheduler=scheduler,
+                progress=progress)
     recs = measure(config, res.rows)
     report(config, recs, targets, config.docs)
     return {"solves": len(recs), "converged": sum(r["success"] for r in recs),

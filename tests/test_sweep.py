@@ -102,7 +102,7 @@ def test_overrides_are_validated_and_applied(tmp_path):
 def test_sweep_2x2_on_two_local_workers(tmp_path):
     problem = _cartpole(tmp_path)
     out = tmp_path / "out"
-    res = mf.sweep(problem, out, grid={"horizon.nodes": [41, 51],
+    res = batch.sweep(problem, out, grid={"horizon.nodes": [41, 51],
                                        "objective": [{"torques": 1.0}, {"torques": 2.0}]},
                    workers=2, progress=False)
     folders = _folders(out)
@@ -138,7 +138,7 @@ def test_sweep_2x2_on_two_local_workers(tmp_path):
 def test_failed_solve_is_a_row(tmp_path):
     problem = _cartpole(tmp_path)
     # the cart's travel is +-2 m (URDF): a final cart position at 5 m is infeasible
-    res = mf.sweep(problem, tmp_path / "out",
+    res = batch.sweep(problem, tmp_path / "out",
                    grid={"final.configuration": [[0.0, math.pi], [5.0, math.pi]]},
                    workers=1, progress=False)
     rows = {json.loads(r["in.final.configuration"])[0]: r for r in _rows(res.table)}
@@ -147,7 +147,7 @@ def test_failed_solve_is_a_row(tmp_path):
     assert rows[5.0]["status"] != "Solve_Succeeded" and rows[5.0]["message"]
     assert res.failed == [rows[5.0]["task"]]
     # a rerun keeps the failed row (it is finished) unless asked to retry it
-    again = mf.sweep(problem, tmp_path / "out",
+    again = batch.sweep(problem, tmp_path / "out",
                      grid={"final.configuration": [[0.0, math.pi], [5.0, math.pi]]},
                      workers=1, progress=False)
     assert not again.ran and len(again.rows) == 2
@@ -174,7 +174,7 @@ def test_killed_sweep_resumes_without_redoing(tmp_path):
     first = _folders(out)
     assert 1 <= len(first) < 4
     marks = {p.name: (p / "row.json").stat().st_mtime_ns for p in first}
-    res = mf.sweep(problem, out, grid={"horizon.nodes": [201, 301],
+    res = batch.sweep(problem, out, grid={"horizon.nodes": [201, 301],
                                        "torque.0.upper": [20.0, 15.0]},
                    workers=1, progress=False)
     assert sorted(res.skipped) == sorted(marks)
@@ -207,7 +207,7 @@ def test_sweep_on_a_separate_scheduler_and_worker(tmp_path):
 
         with Client(address, timeout="30s") as c:
             c.wait_for_workers(1, timeout=60)
-        res = mf.sweep(problem, tmp_path / "out", grid={"horizon.nodes": [41, 51]},
+        res = batch.sweep(problem, tmp_path / "out", grid={"horizon.nodes": [41, 51]},
                        scheduler=address, progress=False)
         rows = _rows(res.table)
         assert len(rows) == 2 and all(r["success"] == "True" for r in rows)

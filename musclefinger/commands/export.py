@@ -29,9 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checks import check_output_dir
 from ..dynamics.trajectory import Trajectory
-from ..errors import ParameterError, ResultError
+from ..errors import ParameterError, ResultError, UnknownNameError
 from ..fileio import atomic_write_text
+from ..model import BUNDLED, load_model
 
 __all__ = ["FORMATS", "add_parser", "coordinate_table", "export_result", "format_table"]
 
@@ -118,14 +120,10 @@ def export_result(result_dir: Path, fmt: str = "sto", out: Path | None = None,
     result folder). Returns the files written.
     """
     if fmt not in FORMATS:
-        from ..errors import UnknownNameError
-
         raise UnknownNameError("export format", str(fmt), FORMATS)
     src = _find(result_dir)
     traj = Trajectory.load(src)
     if model is None:
-        from ..model import BUNDLED, load_model
-
         if traj.model not in BUNDLED:
             raise ResultError("the result's model is not a bundled one; pass model=",
                               file=src, value=traj.model, valid=", ".join(BUNDLED))
@@ -174,8 +172,6 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..checks import check_output_dir
-
     if args.out is not None:
         check_output_dir(args.out)
     for path in export_result(args.result, args.format, args.out):

@@ -12,6 +12,10 @@ import argparse
 import json
 from collections.abc import Callable
 
+from ..fileio import to_jsonable
+from ..model import load_model
+from ..muscles import default_muscle_file, load_muscles
+
 __all__ = ["add_parser"]
 
 Command = Callable[[argparse.Namespace], int]
@@ -32,8 +36,6 @@ def add_parser(sub: argparse._SubParsersAction) -> Command:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..model import load_model
-
     model = load_model(args.model, fuse_ball_joints=not args.no_fuse, free_flyer=args.free_flyer,
                        check_inertia=not args.no_check_inertia)
     info = model.summary()
@@ -43,7 +45,6 @@ def _run(args: argparse.Namespace) -> int:
     if passive:
         info["passive"] = passive
     if args.json:  # strict JSON: a non-finite number is written as null, never Infinity
-        from ..fileio import to_jsonable
 
         print(json.dumps(to_jsonable(info), indent=2, allow_nan=False))
         return 0
@@ -83,8 +84,6 @@ def _run(args: argparse.Namespace) -> int:
 def _muscle_summary(model, muscles_file: str | None) -> tuple[list[dict] | None, list]:
     """The muscles at the neutral posture (None when the model has no muscle set) and the
     set's passive joint properties (a list of tables, empty without)."""
-    from ..muscles import default_muscle_file, load_muscles
-
     source = muscles_file or default_muscle_file(model)
     if source is None:
         return None, []

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from ..errors import UnknownNameError
+from ..ocp.problem_file import bundled_problem_path, bundled_problems
+
 __all__ = ["add_parser"]
 
 
@@ -19,9 +22,6 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..errors import UnknownNameError
-    from ..ocp.problem_file import bundled_problem_path, bundled_problems
-
     if args.list or args.name is None:
         for name in bundled_problems():
             print(name)

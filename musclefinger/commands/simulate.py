@@ -8,15 +8,15 @@ import json
 import sys
 from pathlib import Path
 
+from ..checks import check_output_dir
 from ..errors import ConvergenceError
+from ..experiments import EXPERIMENTS, INTEGRATORS, run_simulation
 
 __all__ = ["add_parser"]
 
 
 def add_parser(sub: argparse._SubParsersAction):
     """Add the ``simulate`` sub-command; returns its runner."""
-    from ..experiments import EXPERIMENTS, INTEGRATORS
-
     p = sub.add_parser(
         "simulate", help="muscle-driven forward dynamics of a forward experiment",
         description="Simulate the paper's arm (section 4) or finger (section 5) experiment and "
@@ -47,9 +47,6 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..checks import check_output_dir
-    from ..experiments import run_simulation
-
     out = check_output_dir(args.out or Path("results") / f"{args.model}-{args.integrator}")
     comp = {"auto": "auto", "yes": True, "no": False}[args.compile]
     try:

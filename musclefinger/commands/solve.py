@@ -13,6 +13,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from ..checks import check_output_dir
+from ..errors import OCPError
+from ..ocp.problem import FinalRest, FrameTarget, Guess, Horizon, JointBounds
+from ..ocp.problem_file import load_problem
+from ..runs import run_problem
+
 __all__ = ["add_parser", "apply_overrides"]
 
 
@@ -54,8 +60,6 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _objective(spec: str, current: dict) -> dict:
-    from ..errors import OCPError
-
     if "=" not in spec:
         first = next(iter(current))
         out = {spec if k == first else k: w for k, w in current.items()}
@@ -74,9 +78,6 @@ def _objective(spec: str, current: dict) -> dict:
 
 def apply_overrides(problem, args: argparse.Namespace):
     """The problem with the command line's options applied (each validated as it is set)."""
-    from ..errors import OCPError
-    from ..ocp.problem import FinalRest, FrameTarget, Guess, Horizon, JointBounds
-
     changes = {}
     if args.nodes is not None or args.dt is not None:
         h = problem.horizon
@@ -126,10 +127,6 @@ def apply_overrides(problem, args: argparse.Namespace):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..checks import check_output_dir
-    from ..ocp.problem_file import load_problem
-    from ..runs import run_problem
-
     problem = apply_overrides(load_problem(args.problem), args)
     out = args.out if args.out is not None else Path("results") / problem.name
     check_output_dir(out)

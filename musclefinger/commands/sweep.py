@@ -11,6 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..batch import parse_grid, sweep
+from ..errors import SweepError
+
 __all__ = ["add_parser"]
 
 
@@ -44,9 +47,6 @@ def add_parser(sub: argparse._SubParsersAction):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..batch import parse_grid, sweep
-    from ..errors import SweepError
-
     if args.workers is not None and args.workers < 1:
         raise SweepError("needs at least one worker", field="--workers", value=args.workers,
                          valid="an integer >= 1")

@@ -20,6 +20,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..errors import ResultError, ViewerError
+from ..model import bundled_models, load_model
+from ..muscles import default_muscle_file, load_muscles
+from ..viz import MuscleViewer
+from ..viz.results import load_result
+
 __all__ = ["add_parser"]
 
 Command = Callable[[argparse.Namespace], int]
@@ -54,11 +60,6 @@ def add_parser(sub: argparse._SubParsersAction) -> Command:
 
 def _scene(args: argparse.Namespace) -> dict[str, Any]:
     """Load the model, muscles, trajectory and target box the arguments ask for."""
-    from ..errors import ResultError
-    from ..model import bundled_models, load_model
-    from ..muscles import default_muscle_file, load_muscles
-    from ..viz.results import load_result
-
     target = Path(args.target).expanduser()
     muscles: Any = False if args.no_muscles else (args.muscles or True)
     if target.is_file() and target.name == "trajectory.npz":
@@ -91,9 +92,6 @@ def _stop(signum: int, frame: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..errors import ViewerError
-    from ..viz import MuscleViewer
-
     if args.seconds is not None and not args.seconds >= 0:
         raise ViewerError("--seconds must be >= 0", field="--seconds", value=args.seconds,
                           valid=">= 0 s")

@@ -59,7 +59,12 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import MuscleFileError, MuscleFingerError, closest
 from ..fileio import atomic_write_text, read_toml
+from ..model import BUNDLED, bundled_dir, bundled_path
+from ..model.mjcf import is_mjcf
+from ..model.myo import MYO_MODELS
+from ..passive import passive_from_tables
 from .hill import HillParameters
+from .mjcf_tendons import mjcf_muscles
 from .path import Muscle, MuscleSet, PathPoint, WrapCylinder
 
 if TYPE_CHECKING:
@@ -204,9 +209,6 @@ def default_muscle_file(model: Model) -> Path | None:
 def _is_mjcf_source(model: Model, src) -> bool:
     """Whether the muscles come from the model's MJCF tendons: no file and an MJCF model,
     the model's own MJCF file, or its MyoSuite name."""
-    from ..model.mjcf import is_mjcf
-    from ..model.myo import MYO_MODELS
-
     doc = getattr(model, "mjcf", None)
     if src is None:
         return doc is not None
@@ -245,14 +247,10 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
     for its full model and carried over (:meth:`MuscleSet.on_model`): the same muscles
     and parameters whichever joints are locked.
     """
-    from ..model import BUNDLED, bundled_path
-
     if getattr(model, "full", None) is not None:
         return load_muscles(model.full, path_or_bundled_name).on_model(model)
 
     if _is_mjcf_source(model, path_or_bundled_name):
-        from .mjcf_tendons import mjcf_muscles
-
         return mjcf_muscles(model)
     if path_or_bundled_name is None:
         path = default_muscle_file(model)
@@ -271,7 +269,6 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
         path = bundled_path(os.fspath(path_or_bundled_name), "_muscles.toml")
     else:
         path = Path(path_or_bundled_name)
-    from ..passive import passive_from_tables
 
     muscles, passive_tables = _read(Path(path))
     try:
@@ -400,9 +397,6 @@ def load_passive(model: Model, path_or_bundled_name: str | os.PathLike):
     :data:`BUNDLED_PASSIVE_SETS` (``"kamper2002"``: the published set for ``finger`` and
     ``index7``). Use them with ``muscles.with_passive(load_passive(model, ...))``.
     """
-    from ..model import BUNDLED, bundled_dir, bundled_path
-    from ..passive import passive_from_tables
-
     name = os.fspath(path_or_bundled_name) if isinstance(path_or_bundled_name,
                                                         (str, os.PathLike)) else None
     if name is None:

@@ -66,6 +66,8 @@ from ..errors import (
     UnknownNameError,
     closest,
 )
+from ..passive import PassiveJoints
+from ..symbolic import SymbolicModel
 from .hill import (
     HillParameters,
     MuscleNode,
@@ -446,8 +448,6 @@ class MuscleSet:
 
     def __init__(self, model: Model, muscles: Sequence[Muscle], *, passive=None,
                  omitted: Sequence[str] = ()) -> None:
-        from ..passive import PassiveJoints
-
         self.model = model
         #: names of muscles left out of the set this one was made from (a record)
         self.omitted: tuple[str, ...] = tuple(str(n) for n in omitted)
@@ -692,7 +692,6 @@ class MuscleSet:
         for m in self.muscles:
             if m.name == name:
                 return m
-        from ..errors import UnknownNameError
 
         raise UnknownNameError("muscle", name, self.names)
 
@@ -917,8 +916,6 @@ class MuscleSet:
     @cached_property
     def symbolic(self) -> SymbolicMuscles:
         """The CasADi evaluation of these muscles (built once, on first use)."""
-        from ..symbolic import SymbolicModel
-
         return SymbolicMuscles(self, SymbolicModel(self.model.pin))
 
     def with_symbolic(self, sym: SymbolicModel) -> SymbolicMuscles:

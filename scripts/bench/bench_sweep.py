@@ -1,6 +1,6 @@
 """Benchmark sweeps on Dask distributed: tasks per minute with 1 and 2 workers; prints JSON.
 
-Two workloads, each run as a sweep (``musclefinger.sweep``) on a local cluster of 1 and then
+Two workloads, each run as a sweep (``musclefinger.batch.sweep``) on a local cluster of 1 and then
 2 worker processes (one thread each) started here, so that the workers can be asked for
 their memory afterwards:
 
@@ -101,8 +101,7 @@ def run_workload(work: dict, workers: int, folder: Path) -> dict:
     """One workload as a sweep on a fresh local cluster of ``workers`` processes."""
     from distributed import Client, LocalCluster
 
-    import musclefinger as mf
-    from musclefinger.batch import THREAD_ENV
+    from musclefinger.batch import THREAD_ENV, sweep
 
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -113,8 +112,8 @@ def run_workload(work: dict, workers: int, folder: Path) -> dict:
         pids = client.run(_warm)
         cpu0 = client.run(_cpu_s)
         t1 = time.perf_counter()
-        res = mf.sweep(work["problem"], folder, grid=work["grid"],
-                       scheduler=cluster.scheduler_address, progress=False)
+        res = sweep(work["problem"], folder, grid=work["grid"],
+                    scheduler=cluster.scheduler_address, progress=False)
         elapsed = time.perf_counter() - t1
         cpu1 = client.run(_cpu_s)
         cpu = sum(cpu1[k] - cpu0[k] for k in cpu1)
