@@ -7,7 +7,7 @@ separated form, CasADi + IPOPT) of the continuous optimal control problems below
 here uses musclefinger's discretisation: it is the truth a DMOCC solution of the same
 problem should converge to.
 
-Conventions (those of ``scripts/make_torque_models.py``)
+Conventions (those of ``scripts/generate/make_torque_models.py``)
 -------------------------------------------------------
 SI units; gravity g = 9.81 m/s^2 along -z; every revolute joint turns about +y, angle 0
 hangs straight down, pi points straight up, a positive angle swings the link towards -x.

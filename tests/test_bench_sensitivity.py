@@ -17,7 +17,7 @@ from scripts_loader import load_script
 
 @pytest.fixture(scope="module")
 def sens():
-    return load_script("bench/bench_sensitivity")
+    return load_script("bench_sensitivity")
 
 
 def test_perturbation_is_seeded_relative_and_within_bounds(sens):
@@ -106,7 +106,7 @@ def test_momenta_argument_keeps_each_problems_own_choice_unless_given():
 
     from musclefinger.ocp.grasp import grasp_problem
 
-    ocp = load_script("bench/bench_ocp")
+    ocp = load_script("bench_ocp")
     ap = argparse.ArgumentParser()
     ocp.add_momenta_argument(ap)
     base = grasp_problem(nodes=11, compile=False, momenta=True)
@@ -128,7 +128,7 @@ def test_paper_guess_and_guess_fit_overrides():
     from musclefinger.ocp.grasp import grasp_problem
     from musclefinger.ocp.problem import Guess
 
-    ocp = load_script("bench/bench_ocp")
+    ocp = load_script("bench_ocp")
     ap = argparse.ArgumentParser()
     ocp.add_guess_arguments(ap)
     args = ap.parse_args(["--paper-guess"])
@@ -154,7 +154,7 @@ def test_paper_guess_and_guess_fit_overrides():
 def test_growth_exponent_fits_one_form_at_a_time():
     """Made-up rows whose time per iteration grows as N^2 in one form and as N in the
     other: each form's fit finds its own exponent, the variants' rows are left out."""
-    ocp = load_script("bench/bench_ocp")
+    ocp = load_script("bench_ocp")
     rows = [{"problem": f"grasp_N{n}", "nodes": n, "momenta_variables": n > 501,
              "time_per_iteration_s": 1e-6 * n**2 if n <= 501 else 1e-3 * n}
             for n in (26, 101, 501, 1001, 2001)]

@@ -1,8 +1,9 @@
 """The paper's forward experiments end to end: the scripts, ``musclefinger simulate``, failures.
 
-* ``scripts/arm_lift.py`` and ``scripts/finger_forward.py`` (section 4 and 5) run with
-  ``--quick`` and write what they promise, with the paper's claim: the variational
-  integrator's angular-momentum balance holds to round-off, rk45's visibly not;
+* ``scripts/experiments/arm_lift.py`` and ``scripts/experiments/finger_forward.py``
+  (section 4 and 5) run with ``--quick`` and write what they promise, with the paper's
+  claim: the variational integrator's angular-momentum balance holds to round-off, rk45's
+  visibly not;
 * ``python -m musclefinger.cli simulate finger`` with each integrator writes
   ``trajectory.npz`` and ``summary.json`` with the documented keys, reproducibly;
 * bad input exits non-zero with one clear line and no traceback; a Newton failure keeps

@@ -8,7 +8,7 @@ by ``h tau_scale``, and ``D1 L_d(q_n, q_n+1)`` is ``-M (q_n+1 - q_n) / h`` to fi
 so a DEL row's derivative in the next node's configuration is ``-M(q) / (h^2 tau_scale)``
 up to terms of relative order ``h`` (the step's increment, the muscles' force map), with
 M from Pinocchio's CRBA. (2) is what makes the equality Jacobian's largest singular value
-grow as 1/h^2 with the nodes (scripts/diagnose_kkt.py).
+grow as 1/h^2 with the nodes (scripts/diagnose/diagnose_kkt.py).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Every check is against a truth computed independently of the code under test:
 
-* the generated muscle files against the generator (``scripts/make_muscles.py``);
+* the generated muscle files against the generator (``scripts/generate/make_muscles.py``);
 * length Jacobians, moment arms and length rates against central finite differences of
   the lengths *on the configuration manifold*, ``l(integrate(q, +-eps e_i))``, at seeded
   random configurations of the finger and the arm, numeric (Pinocchio) and symbolic

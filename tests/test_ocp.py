@@ -117,7 +117,7 @@ def _two_extensor_muscles(model) -> MuscleSet:
     benchmark battery's four-muscle finger."""
     from scripts_loader import load_script
 
-    return MuscleSet(model, load_script("bench/bench_ocp").four_muscles(model))
+    return MuscleSet(model, load_script("bench_ocp").four_muscles(model))
 
 
 def _mcp_flexion(model, q: np.ndarray) -> float:

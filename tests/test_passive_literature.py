@@ -8,7 +8,7 @@ finger's MCP, PIP and DIP as cubics of the joint's flexion angle, tau_s = c3 th^
 + c1 th + c0 [N m, th in rad, positive flexing], and the joints' damping B [N m s/rad].
 
 The set ``kamper2002_passive.toml`` holds least-squares fits of our double-exponential form
-to those cubics (``scripts/make_muscles.py``); it is no model's default (the defaults are
+to those cubics (``scripts/generate/make_muscles.py``); it is no model's default (the defaults are
 the rule-derived sets, see ``models/README.md``). Its moments must agree at a few angles
 per joint within the stated fit tolerance (``models/README.md``: the largest fit error over
 the fit range, rounded up), for both skeletons it is loaded for (the paper's finger and

@@ -1169,7 +1169,7 @@ def force_balance_residual(
         bilinear in the CC length and velocity, and a DMOCC optimum uses the branch
         wherever a flexor's tendon goes slack. There that product made the Lagrangian
         Hessian indefinite in the muscle variables, so IPOPT regularised it at most
-        iterations (``scripts/diagnose_curvature.py``). At ``A = A0 = 0.01`` with
+        iterations (``scripts/diagnose/diagnose_curvature.py``). At ``A = A0 = 0.01`` with
         ``f_l = 1`` the two rules coincide. Millard et al. (2013, J Biomech Eng 135:021005)
         damp the fibre with the same coefficient, 0.1 F_im per v_max, over its whole
         range.

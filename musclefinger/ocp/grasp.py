@@ -119,10 +119,10 @@ def grasp_problem(**overrides: Any) -> Problem:
         order 1e-3, far below the barrier terms of the first barrier problems. With the
         fitted guess and this scaling the benchmark battery's finger problems take fewest
         iterations of the settings measured (``docs/bench/ocp.json``; targets 1, 1.5, 3
-        and 10 in ``docs/bench/ocp_target_*.json``; scaled without the fit, the weighted
-        objective ended in a false infeasibility, ``docs/bench/ocp_scaled.json``). 1.0
+        and 10 in ``b7b5705:docs/bench/ocp_target_*.json``; scaled without the fit, the weighted
+        objective ended in a false infeasibility, ``304eb60:docs/bench/ocp_scaled.json``). 1.0
         leaves the objective as it is (with ``guess_fit=False``: the defaults before the
-        fit, ``docs/bench/ocp_paper_guess.json``).
+        fit, ``34f7ecb:docs/bench/ocp_paper_guess.json``).
     """
     for k in overrides:
         if k not in GRASP_OVERRIDES:

@@ -465,15 +465,16 @@ class MuscleOptions:
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
 #: this get the discrete momenta as variables. Up to 501 nodes the momentum form is no
 #: cheaper on the grasp: per iteration 6.3 against 5.6 ms at 26 nodes, 112 against 77 ms
-#: at 501 (``docs/bench/ocp_momenta.json``, run beside other benchmarks, and
+#: at 501 (``34f7ecb:docs/bench/ocp_momenta.json``, run beside other benchmarks, and
 #: ``docs/bench/ocp.json``, run alone; an earlier pair of runs from the paper's guess: 106
 #: against 91 ms, 14.6 against 15.7 s of solve at 501). At 1001 the positions-only form's
 #: factorisation takes 5.6 s per iteration against 0.22 s
-#: (``docs/bench/ocp_grasp_N1001.json``, ``docs/bench/ocp_grasp_momenta_scaling.json``),
+#: (``81d74a6:docs/bench/ocp_grasp_N1001.json``,
+#: ``34f7ecb:docs/bench/ocp_grasp_momenta_scaling.json``),
 #: and from IPOPT's own start (its estimate of the first multipliers) it fails or does not
 #: finish its first iteration in 30 minutes unless ``constr_mult_init_max = 0`` skips the
 #: estimate, where the momentum form solves from IPOPT's own start
-#: (``docs/bench/ocp_grasp_N1001_auto.json``).
+#: (``docs/bench/ocp_large.json``).
 AUTO_MOMENTA_NODES = 501
 
 
@@ -498,11 +499,11 @@ class TranscriptionOptions:
         Jacobian's condition number grows as N rather than N^2 (3.5 against 15.3 times
         from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
         N = 1001 IPOPT + MUMPS takes 0.22 s per iteration instead of 5.6 s (100 iterations
-        instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
+        instead of 371, the same optimum; ``34f7ecb:docs/bench/ocp_grasp_momenta_scaling.json``).
         It costs nv more variables and rows per node (per iteration 25 against 18 ms at
         101 nodes, 112 against 77 ms at 501 in the batteries' runs, the momentum one
         beside other jobs), and iteration counts move as any change of the NLP moves them
-        (``docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
+        (``34f7ecb:docs/bench/ocp_momenta.json``). ``"auto"`` (the default): ``True`` for
         horizons of more than :data:`AUTO_MOMENTA_NODES` nodes, else ``False``, so every
         problem of up to 501 nodes (the paper's experiments, the default and quick
         benchmark batteries) keeps the positions-only form, and long horizons get the
@@ -556,7 +557,7 @@ class Guess:
         forward guess of a problem with muscles only. It changes the start, so it may change
         the local optimum found. The paper's guess (every flexor fully active) overshoots the
         grasp's box and drives the DIP past its bound; a fitted guess starts inside the joint
-        bounds and at or near the target (``docs/bench/ocp_guess_fit.json``). False by
+        bounds and at or near the target (``0376b3e:docs/bench/ocp_guess_fit.json``). False by
         default here; the grasp (:func:`~musclefinger.ocp.grasp.grasp_problem`, ``grasp.toml``)
         has it, with the objective scaled at the guess
         (:attr:`SolverOptions.objective_scaling`): the benchmark battery's fastest setting

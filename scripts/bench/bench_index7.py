@@ -23,7 +23,7 @@ local x (axial rotation), y (flexion), z (abduction), then PIP and DIP flexion.
 
     python scripts/bench/bench_index7.py --out docs/bench/index7.json
     python scripts/bench/bench_index7.py --only index7_grasp_rest_N101
-    python scripts/bench/bench_index7.py --guess-fit --out docs/bench/index7_guess_fit.json
+    python scripts/bench/bench_index7.py --guess-fit     # the guesses fitted to the terms
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ median (the machine may be shared). ``calibration_loop_s`` times a fixed pure-Py
 before and after the runs, to compare runs made while the machine was faster or slower.
 
     python scripts/bench/bench_main_job.py [--no-compiler] [--repeat 3] [--out FILE]
-    python scripts/bench/bench_main_job.py --problem docs/bench/grasp_paper_guess.toml
+    python scripts/bench/bench_main_job.py --problem examples/grasp_paper_guess.toml
 """
 
 from __future__ import annotations

@@ -84,7 +84,7 @@ GRASP_T_S = 0.05
 #: estimate factors ``[[I, J^T], [J, 0]]``, whose Schur complement ``J J^T`` has the
 #: condition number of J squared; the DEL rows make J's condition grow as N^2 (their
 #: derivatives in the configurations are ``M / (h^2 tau_scale)``, their slowest mode is
-#: h-independent; scripts/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling.
+#: h-independent; scripts/diagnose/diagnose_kkt.py), 3.5e7 at N = 1001 with IPOPT's row scaling.
 #: There MUMPS reallocates three times, reports the matrix singular, IPOPT falls back to
 #: zero multipliers, and no regularisation of the first KKT matrix then gives a usable
 #: factorisation; skipped, the same start and the same KKT matrix factor at once. At

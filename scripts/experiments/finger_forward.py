@@ -28,7 +28,7 @@ What it writes into ``--out``
   fingertip paths of the integrators [mm].
 
 ``--quick``: the same 0.05 s run (it is small already) without compiling the step
-function. Usage: ``python scripts/finger_forward.py [--out DIR] [--dt 1e-4]
+function. Usage: ``python scripts/experiments/finger_forward.py [--out DIR] [--dt 1e-4]
 [--t-end 0.05] [--quick]``.
 """
 

@@ -18,7 +18,7 @@ KKT matrix of IPOPT's first iteration
 (inequality rows with their slacks, Sigma the barrier terms of the bounds at mu_init)
 from its dense eigenvalues.
 
-    python scripts/diagnose_kkt.py --nodes 26 101 1001
+    python scripts/diagnose/diagnose_kkt.py --nodes 26 101 1001
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ Solves the default grasp (or reads an existing result folder with ``--from DIR``
 its fingertip and muscle plots to ``docs/figures/`` and renders one frame of its
 ``animation.html`` with headless Chromium (Debian's ``chromium``):
 
-    python scripts/make_readme_figures.py                 # solve, then draw
-    python scripts/make_readme_figures.py --from results/grasp
+    python scripts/generate/make_readme_figures.py                 # solve, then draw
+    python scripts/generate/make_readme_figures.py --from results/grasp
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FIGURES = REPO / "docs" / "figures"
 
 

@@ -40,7 +40,7 @@ of rk45/rk8) is kept up to where it stopped and reported with ``converged: false
 other integrators still run.
 
 ``--quick``: 0.2 s of the lift, reference at 1e-5 s, no compilation (a few seconds).
-Usage: ``python scripts/arm_lift.py [--out DIR] [--dt 1e-4] [--ref-dt 1e-6] [--t-end 1]
+Usage: ``python scripts/experiments/arm_lift.py [--out DIR] [--dt 1e-4] [--ref-dt 1e-6] [--t-end 1]
 [--quick]``.
 """
 

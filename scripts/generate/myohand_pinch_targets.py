@@ -27,7 +27,7 @@ from scipy.optimize import minimize
 from musclefinger.ocp.dmocc import load_problem_models
 from musclefinger.ocp.problem_file import load_problem
 
-PROBLEM = Path(__file__).resolve().parents[1] / "examples" / "myohand_pinch.toml"
+PROBLEM = Path(__file__).resolve().parents[2] / "examples" / "myohand_pinch.toml"
 HALF_WIDTH_M = 0.0025
 
 

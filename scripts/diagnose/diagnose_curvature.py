@@ -30,9 +30,9 @@ faster than v_max), and the largest CC shortening speed over v_max.
 Dense linear algebra on purpose (this is a diagnosis, not a solver): meant for up to a
 few hundred nodes.
 
-    python scripts/diagnose_curvature.py                      # the grasp at 51 nodes
-    python scripts/diagnose_curvature.py --problem grasp.toml --nodes 26 --iterations 5 40
-    python scripts/diagnose_curvature.py --without-joint-bounds   # the bounds left out
+    python scripts/diagnose/diagnose_curvature.py                      # the grasp at 51 nodes
+    python scripts/diagnose/diagnose_curvature.py --problem grasp.toml --nodes 26 --iterations 5 40
+    python scripts/diagnose/diagnose_curvature.py --without-joint-bounds   # the bounds left out
 """
 
 from __future__ import annotations

@@ -5,8 +5,8 @@
 verifies it and writes the results, plots and animation. Tests call both with small
 settings. The same job is ``musclefinger solve grasp``.
 
-    python scripts/grasp_ocp.py --out results/grasp
-    python scripts/grasp_ocp.py --nodes 41 --objective activations --rest-to-rest
+    python scripts/experiments/grasp_ocp.py --out results/grasp
+    python scripts/experiments/grasp_ocp.py --nodes 41 --objective activations --rest-to-rest
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ object with the final joint angles [deg] (MCP flexion in the chart of
 exceeds 10 % of its peak), the peak velocities and the DIP/PIP ratio of the final angles
 (Nimbarte et al. 2008 measured about 0.70 under FDP loading).
 
-    python scripts/passive_effect.py [--nodes 101] [--skip-grasp] [--passive NAME|FILE]
+    python scripts/studies/passive_effect.py [--nodes 101] [--skip-grasp] [--passive NAME|FILE]
 """
 
 from __future__ import annotations
