@@ -1,6 +1,8 @@
 """Muscles: routing over the bones (:mod:`.path`), the Hill-type [CC] model (:mod:`.hill`)
 the muscle-set file (:mod:`.io`), MuJoCo-style conditional wraps (:mod:`.wrapping`) and
-MJCF tendons (:mod:`.mjcf_tendons`)."""
+MJCF tendons (:mod:`.mjcf_tendons`); De Groote et al. (2016)'s normalised curves
+(:mod:`.degroote2016`) and excitation-activation dynamics (:mod:`.activation_dynamics`),
+reached through their modules."""
 
 from .hill import (
     DEFAULT_SMOOTHING,
