@@ -605,6 +605,14 @@ def _guarded(name: str, t_s: float, action: Callable[[], Any]) -> tuple[Any, str
         return None, f"{name} stopped: muscle evaluation failed after t = {t_s:.6g} s: {exc}"
 
 
+def _step(name: str, solver: Any, run: _Run) -> bool:
+    """One step of a SciPy solver; False (and ``run.failure`` set) if it failed."""
+    msg, run.failure = _guarded(name, solver.t, solver.step)
+    if run.failure is None and solver.status == "failed":
+        run.failure = f"{name} failed at t = {solver.t:.6g} s: {msg}"
+    return run.failure is None
+
+
 def _run_rk45(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, rtol: float, atol: float,
               report: _Progress) -> _Run:
     """Adaptive RK45, the solution interpolated at the grid (``solve_ivp``'s t_eval loop)."""
@@ -619,10 +627,7 @@ def _run_rk45(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, rtol: float, at
     per_attempt = RK45.n_stages
     while solver.status == "running":
         nfev = solver.nfev
-        msg, run.failure = _guarded("RK45", solver.t, solver.step)
-        if run.failure is None and solver.status == "failed":
-            run.failure = f"RK45 failed at t = {solver.t:.6g} s: {msg}"
-        if run.failure:
+        if not _step("RK45", solver, run):
             return run
         run.steps += 1
         run.rejected += (solver.nfev - nfev) // per_attempt - 1
@@ -653,10 +658,7 @@ def _run_rk8(ode: ClassicODE, y0: np.ndarray, grid: np.ndarray, dt: float,
     eps = np.finfo(float).eps
     for k in range(1, grid.size):
         nfev = solver.nfev
-        msg, run.failure = _guarded("DOP853", solver.t, solver.step)
-        if run.failure is None and solver.status == "failed":
-            run.failure = f"DOP853 failed at t = {solver.t:.6g} s: {msg}"
-        if run.failure:
+        if not _step("DOP853", solver, run):
             return run
         h = solver.t - solver.t_old
         # h = fl(t + dt) - t is dt to the rounding of t; the accumulated time may drift

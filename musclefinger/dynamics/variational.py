@@ -75,45 +75,18 @@ class VariationalIntegrator(VariationalStep):
 
     Parameters
     ----------
-    model:
-        A :class:`musclefinger.Model` (never modified).
-    muscles:
-        Its :class:`MuscleSet`; None (or an empty set) for a run without muscles.
-    dt_s:
-        Time step h [s].
-    gravity:
-        Gravity vector of the simulation (world frame) [m/s^2], e.g. ``[0, 0, 0]``; None:
-        the model's. The integrator works on a copy of the ``pinocchio.Model``.
-    smooth:
-        Use the C2 Hill curves instead of the published ones.
+    model, muscles, dt_s, gravity, smooth, compile, compile_threshold, sym, mechanics:
+        As for :class:`~musclefinger.dynamics.variational_step.VariationalStep`, which
+        builds the step from them; so are ``max_iter``, ``del_iterations``,
+        ``muscle_iterations``, ``wrench_frames`` and ``muscle_rule``.
     tol:
         Acceptance threshold on the largest scaled residual of a step: the DEL residual
         (eq. 8) is divided by the run's momentum scale
         (:func:`~musclefinger.dynamics.scales.momentum_scale`: ``h`` times the force scale
         of gravity, muscles and applied joint torques, or the initial momentum if larger),
         the muscle equations by F_im and |v_max|.
-    max_iter:
-        Iterations of the last-resort rootfinder.
-    del_iterations, muscle_iterations:
-        Fixed iteration counts of the fast step: DEL updates (one Newton step, then chord
-        steps) and safeguarded scalar Newton steps per muscle. Steps they do not settle
-        go to the fallbacks.
-    compile:
-        ``True``: run the compiled step function (C compiler needed; without one a warning
-        and the virtual machine); ``False``: CasADi's virtual machine; ``"auto"``: compile
-        if a compiler is present and either a compiled copy is cached on disk or the run has
-        more than ``compile_threshold`` steps.
     chunk:
         Steps per CasADi call.
-    sym, mechanics:
-        Reuse an existing :class:`~musclefinger.SymbolicModel` / :class:`DiscreteMechanics`.
-    wrench_frames:
-        Frames that external wrenches (:class:`~musclefinger.dynamics.wrenches.
-        ExternalWrenchSchedule`) may act on in :meth:`run` (their generalised force is part
-        of the step function, so the frames are fixed here).
-    muscle_rule:
-        The CC state between nodes: ``"trapezoid"`` (eq. 22, the paper's) or
-        ``"backward_euler"`` (:data:`~musclefinger.dynamics.variational_step.MUSCLE_RULES`).
     """
 
     def __init__(self, model, muscles: MuscleSet | None, dt_s: float, *,
