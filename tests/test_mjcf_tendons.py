@@ -20,9 +20,9 @@ needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra 
 class MuJoCoTwin:
     """The same MJCF file in MuJoCo, with the maps between the two."""
 
-    def __init__(self, model, muscles):
+    def __init__(self, model, muscles, mj=None):
         self.model, self.muscles = model, muscles
-        self.mj = mujoco.MjModel.from_xml_path(str(model.source))
+        self.mj = mujoco.MjModel.from_xml_path(str(model.source)) if mj is None else mj
         self.data = mujoco.MjData(self.mj)
         tendon_of = {a.name: a.tendon for a in model.mjcf.muscles}
         self.tids = [mujoco.mj_name2id(self.mj, mujoco.mjtObj.mjOBJ_TENDON,
@@ -71,8 +71,8 @@ class MuJoCoTwin:
         return out
 
 
-def compare(model, muscles, seed, n=200, fd_every=0, with_states=False):
-    twin = MuJoCoTwin(model, muscles)
+def compare(model, muscles, seed, n=200, fd_every=0, with_states=False, mj=None):
+    twin = MuJoCoTwin(model, muscles, mj)
     worst = {"length_m": 0.0, "arm_vs_ten_J_m": 0.0, "arm_vs_fd_m": 0.0}
     states = []
     for i, (q, qpos) in enumerate(twin.postures(seed, n)):
@@ -156,15 +156,44 @@ def test_myofinger_tendons_match_mujoco():
     assert worst["length_m"] < 1e-12 and worst["arm_vs_ten_J_m"] < 1e-12
 
 
+def _myohand_spec_model():
+    """myoHand compiled by MuJoCo from myo-sim's own spec (not from the flat file)."""
+    import warnings
+
+    import myo_sim
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # myo-sim's empty attach prefix
+        return myo_sim.load_spec("myohand").compile()
+
+
+@needs_myo
+def test_myohand_flat_file_keeps_the_specs_numbers():
+    """The cached flat file compiles to the spec's own model: every geometric, inertial,
+    joint and tendon array equal to round-off (MuJoCo's writer alone rounds to six
+    significant digits: up to 5e-7 m on sites and geoms)."""
+    from_spec = _myohand_spec_model()
+    from_file = mujoco.MjModel.from_xml_path(str(mf.load_model("myohand").source))
+    for name in ("site_pos", "site_quat", "site_size", "body_pos", "body_quat", "body_ipos",
+                 "body_iquat", "body_mass", "body_inertia", "geom_pos", "geom_quat",
+                 "geom_size", "jnt_pos", "jnt_axis", "jnt_range", "dof_armature",
+                 "dof_damping", "tendon_lengthspring", "wrap_prm", "actuator_gainprm",
+                 "actuator_biasprm", "actuator_lengthrange"):
+        a, b = getattr(from_spec, name), getattr(from_file, name)
+        assert a.shape == b.shape, name
+        assert np.max(np.abs(a - b), initial=0.0) <= 1e-15 * max(1.0, np.max(np.abs(a))), name
+
+
 @needs_myo
 @pytest.mark.slow
 def test_myohand_tendons_match_mujoco():
-    """myoHand: 39 tendons over 63 wraps (11 inside side sites); 200 postures."""
+    """myoHand: 39 tendons over 63 wraps (11 inside side sites); 200 postures, against
+    MuJoCo's model compiled from myo-sim's spec."""
     model = mf.load_model("myohand")
     muscles = mf.load_muscles(model, "myohand")
     assert len(muscles) == 39
-    worst, _ = compare(model, muscles, seed=4, n=200, fd_every=25)
-    assert worst["length_m"] < 1e-9
+    worst, _ = compare(model, muscles, seed=4, n=200, fd_every=25, mj=_myohand_spec_model())
+    assert worst["length_m"] < 1e-12
     assert worst["arm_vs_ten_J_m"] < 1e-8 and worst["arm_vs_fd_m"] < 1e-8
 
 
