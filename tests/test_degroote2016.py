@@ -124,3 +124,78 @@ def test_activation_moves_towards_the_excitation_and_cannot_leave_0_1():
     assert act.activation_rate(0.3, 0.3, p) == 0.0
     assert np.all(act.activation_rate(e, 0.0, p) >= 0.0)   # a = 0 is not crossed downwards
     assert np.all(act.activation_rate(e, 1.0, p) <= 0.0)   # nor a = 1 upwards
+
+
+# ------------------------------------------------------------- on the nodes
+def test_rate_decreases_in_the_activation():
+    """What makes each step's root unique (module docstring of activation_dynamics)."""
+    e, a = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201), indexing="ij")
+    for b in (0.1, 10.0, 1e3):
+        p = act.ActivationDynamics(smoothing=b)
+        h = 1e-7
+        slope = (act.activation_rate(e, a + h, p) - act.activation_rate(e, a - h, p)) / (2 * h)
+        assert slope.max() < 0
+        assert np.max(np.abs(act._rate_slope(e, a, p) - slope)) < 1e-5 * np.abs(slope).max()
+
+
+@pytest.mark.parametrize("rule, order", [("backward_euler", 1), ("trapezoid", 2)])
+def test_rules_converge_at_their_order_to_a_fine_reference(rule, order):
+    p = act.ActivationDynamics()
+    t_end = 0.1
+
+    def excitation(t):          # a smooth rise and fall, in [0.01, 1]
+        return 0.01 + 0.99 * np.sin(np.pi * t / t_end) ** 2
+
+    ref = solve_ivp(lambda t, a: [act.activation_rate(excitation(t), a[0], p)],
+                    (0.0, t_end), [0.01], rtol=1e-12, atol=1e-14)
+    errors = []
+    for n in (50, 100, 200, 400):
+        t = np.linspace(0.0, t_end, n + 1)
+        a = act.integrate_activation(t, excitation(t)[:, None], 0.01, p, rule)
+        assert np.all(np.abs(act.step_residual(a[:-1, 0], a[1:, 0], excitation(t[:-1]),
+                                               excitation(t[1:]), t[1] - t[0], p, rule))
+                      <= 1e-14)
+        errors.append(abs(a[-1, 0] - ref.y[0, -1]))
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(rates - order) < 0.15), rates
+
+
+def test_backward_euler_stays_between_start_and_excitation_at_any_step():
+    p = act.ActivationDynamics()
+    rng = np.random.default_rng(2)
+    t = np.cumsum(np.r_[0.0, rng.uniform(1e-4, 0.5, 60)])      # steps up to 500 ms
+    e = rng.uniform(0.01, 1.0, (t.size, 3))
+    a = act.integrate_activation(t, e, 0.01, p)
+    lo = np.minimum(a[:-1], e[1:]) - 1e-15
+    hi = np.maximum(a[:-1], e[1:]) + 1e-15
+    assert np.all((a[1:] >= lo) & (a[1:] <= hi))
+
+
+def test_schedule_from_excitation_feeds_the_integrators(finger, finger_muscles):
+    from musclefinger.dynamics.trajectory import ActivationSchedule
+
+    hill = finger_muscles.hill
+    t = np.linspace(0.0, 0.05, 51)
+    e = np.tile([1.0, 1.0, 0.01], (t.size, 1))
+    sched = ActivationSchedule.from_excitation(t, e, hill)
+    a = sched(t)
+    assert np.allclose(a[0], [1.0, 1.0, 0.01])         # at rest: the first excitation
+    sched = ActivationSchedule.from_excitation(t, e, hill, a_start=0.01)
+    a = sched(t)
+    expected = act.integrate_activation(t, e, 0.01)
+    assert np.array_equal(a, expected)
+    assert np.all(np.diff(a[:, 0]) > 0) and np.allclose(a[:, 2], 0.01)
+    # the variational integrator driven by it sees the node activations
+    from musclefinger.dynamics.variational import VariationalIntegrator
+
+    t_run = np.linspace(0.0, 0.005, 51)
+    sched = ActivationSchedule.from_excitation(t_run, np.tile([1.0, 1.0, 0.01], (51, 1)),
+                                               hill, a_start=0.01)
+    traj = VariationalIntegrator(finger, finger_muscles, 1e-4, compile=False).run(sched,
+                                                                                 0.005)
+    assert traj.converged
+    assert np.allclose(traj.activation, sched(traj.t_s), rtol=0, atol=1e-15)
+    with pytest.raises(ParameterError, match="excitation"):
+        ActivationSchedule.from_excitation(t, np.zeros((t.size, 3)), hill)   # below A0
+    with pytest.raises(ParameterError, match="rule"):
+        act.integrate_activation(t, e, 0.01, rule="euler")

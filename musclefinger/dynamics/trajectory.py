@@ -33,6 +33,7 @@ import numpy as np
 from ..checks import finite_array, tuple_of
 from ..errors import ParameterError, ResultError
 from ..fileio import atomic_save_npz, load_npz
+from ..muscles.activation_dynamics import ActivationDynamics, integrate_activation
 from ..muscles.hill import HillParameters, activation
 from .momentum import centre_of_mass, spatial_momentum
 
@@ -102,6 +103,30 @@ class ActivationSchedule:
                          what="one row per sample time, one column per muscle:")
         cls._check(a, params, "samples")
         return cls("sampled", (), (), params, t.copy(), a.copy())
+
+    @classmethod
+    def from_excitation(cls, t_s: Any, excitation: Any, params: Any, *,
+                        dynamics: ActivationDynamics | None = None, a_start: Any = None,
+                        rule: str = "backward_euler") -> ActivationSchedule:
+        """The activation that De Groote et al. (2016)'s dynamics make of an excitation.
+
+        ``excitation`` (shape (len(t_s), n_muscles), in [A0, 1]) at the times ``t_s``
+        [s], usually the simulation's nodes; the activation is integrated on those times
+        by ``rule`` (:func:`~musclefinger.muscles.activation_dynamics.integrate_activation`)
+        from ``a_start`` (default: the first excitation, at rest) and returned as a
+        :meth:`sampled` schedule through the node values.
+        """
+        params = cls._params(params)
+        t = finite_array(t_s, "t_s", (None,), unit="s")
+        if len(params) == 1 and np.ndim(excitation) == 1:
+            excitation = np.asarray(excitation)[:, None]
+        e = finite_array(excitation, "excitation", (t.size, len(params)),
+                         what="one row per time, one column per muscle:")
+        cls._check(e, params, "the excitation")
+        start = e[0] if a_start is None else cls._per_muscle(a_start, params, "a_start")
+        cls._check(start, params, "a_start")
+        a = integrate_activation(t, e, start, dynamics, rule)
+        return cls.sampled(t, a, params)
 
     @staticmethod
     def _params(params: Any) -> tuple[HillParameters, ...]:
