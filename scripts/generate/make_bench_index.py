@@ -58,6 +58,10 @@ CURRENT = (
     ("mjcf_forward.json", "myoHand's forward experiment in the virtual machine",
      "python scripts/bench/bench_mjcf.py --forward-only --no-compile "
      "> docs/bench/mjcf_forward.json"),
+    ("hand.json", "the forward step block by block from the finger to myoHand (set-up, "
+     "kinematics, tendon paths, DEL residual and Jacobian, Newton iterations, the run's "
+     "split, expression sizes) against MuJoCo's Euler step; the OCP's stage functions",
+     "python scripts/bench/bench_hand.py --out docs/bench/hand.json"),
     ("myohand_pinch.json", "the myoHand pinch (`examples/myohand_pinch.toml`)",
      "python scripts/bench/bench_myohand_pinch.py > docs/bench/myohand_pinch.json"),
     ("sweep.json", "`musclefinger sweep` on Dask: 1 and 2 workers",
