@@ -2,7 +2,7 @@
 
 Closed-form equations of motion of the bundled ``cartpole`` and ``double_pendulum``
 models (written out by hand here, checked against Pinocchio in
-``tests/test_reference_ocp.py``), and a direct-collocation solver (Hermite-Simpson,
+``tests/ocp/test_reference_ocp.py``), and a direct-collocation solver (Hermite-Simpson,
 separated form, CasADi + IPOPT) of the continuous optimal control problems below. Nothing
 here uses musclefinger's discretisation: it is the truth a DMOCC solution of the same
 problem should converge to.
@@ -64,7 +64,7 @@ Reference values (Hermite-Simpson, IPOPT tol 1e-10, from the guess above)
 ------------------------------------------------------------------------
 :data:`REFERENCE_OBJECTIVES` lists them by number of intervals with the converged
 estimate; the differences between successive refinements fall by 16 per halving (fourth
-order), and ``tests/test_reference_ocp.py`` recomputes and checks them.
+order), and ``tests/ocp/test_reference_ocp.py`` recomputes and checks them.
 
 Discretisation
 --------------

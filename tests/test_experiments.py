@@ -37,7 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {"model", "integrator", "dt", "steps", "t_end", "wall_time_s",
                 "energy_balance_max_abs", "momentum_balance_max_abs", "converged",
                 "energy_balance_max_rel", "momentum_balance_max_rel"}
-#: A setting where Newton fails mid-run (as in tests/test_variational.py): 5 ms steps on
+#: A setting where Newton fails mid-run (as in tests/dynamics/test_variational.py): 5 ms steps on
 #: the stiff muscle-driven finger.
 FAIL_DT, FAIL_T_END = 5e-3, 0.5
 

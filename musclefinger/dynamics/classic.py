@@ -78,7 +78,7 @@ function built once from the very same expressions (the CasADi mirror of the pat
 preallocated CasADi buffer. ``muscle_eval="reference"`` calls
 :meth:`MuscleSet.tensions`, :meth:`MuscleSet.evaluate` and
 :meth:`MuscleSet.generalized_force` literally (Pinocchio kinematics, ~40x slower);
-both agree to round-off (checked in ``tests/test_classic.py``).
+both agree to round-off (checked in ``tests/dynamics/test_classic.py``).
 
 Failures
 --------

@@ -93,7 +93,7 @@ Maximum deviation from the exact curves with the default :class:`HillSmoothing`
 and the Table 1 parameters, measured by dense sampling (>= 2e5 points over
 dl_CC in [l1 - 2 mm, l4 + 2 mm], v_CC in [2 v_max, 1 m/s], dl_SEC in
 [-1, 5] mm, dl_PEC in [-10, 25] mm, t in [-0.1, 1] s; checked in
-``tests/test_hill.py``):
+``tests/muscles/test_hill.py``):
 
 ==========  ==========================  ==========================================
 curve       max abs(smooth - exact)     relative

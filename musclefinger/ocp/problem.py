@@ -496,7 +496,7 @@ class TranscriptionOptions:
         is written as the momentum balance, its difference with the first, see
         :mod:`.transcription`.) The rows are then first differences: the constraint
         Jacobian's condition number grows as N rather than N^2 (3.5 against 15.3 times
-        from 26 to 101 nodes on the grasp, ``tests/test_momenta.py``), and on the grasp at
+        from 26 to 101 nodes on the grasp, ``tests/ocp/test_momenta.py``), and on the grasp at
         N = 1001 IPOPT + MUMPS takes 0.22 s per iteration instead of 5.6 s (100 iterations
         instead of 371, the same optimum; ``docs/bench/ocp_grasp_momenta_scaling.json``).
         It costs nv more variables and rows per node (per iteration 25 against 18 ms at

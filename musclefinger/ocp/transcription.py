@@ -43,7 +43,7 @@ balance ``p_{n+1} - p_n = D1 L_d + D2 L_d + h/2 (Q_n + tau_n + Q_{n+1} + tau_{n+
 momentum and final rest are bounds on ``p_0`` and ``p_N``. ``D1 L_d + D2 L_d`` has no
 ``1/h`` term (the kinetic parts ``-M v`` and ``+M v`` cancel), so neither family mixes the
 large kinematic entries (``M / (h P)``) with the small forces; the constraint Jacobian's
-condition number then grows as N instead of N^2 (``tests/test_momenta.py``). Written as
+condition number then grows as N instead of N^2 (``tests/ocp/test_momenta.py``). Written as
 the two Legendre transforms of each step, both with the kinetic term, it would grow as N^2
 again.
 

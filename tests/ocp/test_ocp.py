@@ -63,7 +63,7 @@ from musclefinger.ocp.objectives import (
 from musclefinger.ocp.problem import FrameTarget, JointBounds
 from musclefinger.symbolic import SymbolicModel
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DT = 2e-4
 #: Guess activations (MFDP, MFDS, MED) of the quick instances.
 GA = (0.3, 0.3, 0.05)
@@ -100,7 +100,7 @@ def _solve(model, muscles, **kw):
     kw.setdefault("print_level", 0)
     # the quick instances start from their own guesses as given, the objective unscaled
     # (grasp.toml fits the guess and scale the objective: tested in
-    # test_guess_fit.py), so that their boxes, made from those guesses' runs, and their
+    # tests/ocp/test_guess_fit.py), so that their boxes, made from those guesses' runs, and their
     # pinned counts keep their meaning
     kw.setdefault("guess_fit", False)
     kw.setdefault("objective_scaling", 1.0)

@@ -13,7 +13,7 @@ from musclefinger.model.myo import myo_available
 from musclefinger.muscles import wrap_state_changes
 
 mujoco = pytest.importorskip("mujoco")
-DATA = Path(__file__).parent / "data" / "mjcf"
+DATA = Path(__file__).resolve().parents[1] / "data" / "mjcf"
 needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra (myo-sim)")
 
 

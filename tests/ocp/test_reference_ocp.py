@@ -20,7 +20,7 @@ from scripts_loader import load_script
 import musclefinger
 from musclefinger import load_model
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 MESHES = (40, 80, 160)
 
 

@@ -18,7 +18,7 @@ import musclefinger
 from musclefinger import errors, load_model
 from musclefinger.model import example_robot_names
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HAS_ROBOTS = bool(example_robot_names())
 
 

@@ -54,7 +54,7 @@ from musclefinger.muscles import (
 )
 from musclefinger.muscles import io as muscle_io
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 URDF_DIR = REPO / "models" / "urdf"
 FINGER_FILE = URDF_DIR / "finger_muscles.toml"
 

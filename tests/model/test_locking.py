@@ -26,7 +26,7 @@ from musclefinger.ocp.dmocc import DMOCC, load_checked_problem, load_problem_mod
 from musclefinger.ocp.problem import check_against_model
 
 needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra (myo-sim)")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PIP = 0.5  # [rad], inside the bundled finger's PIP range
 
 

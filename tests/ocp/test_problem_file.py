@@ -50,7 +50,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BUNDLED = ("arm_lift", "cartpole_swingup", "double_pendulum_swingup", "grasp",
            "grasp_passive", "index7_grasp_rest", "index7_reach_radial",
            "index7_reach_ulnar")

@@ -12,7 +12,7 @@ from musclefinger.model.mjcf import read_mjcf
 from musclefinger.model.mjcf_pinocchio import pinocchio_mjcf_quirks
 from musclefinger.model.myo import myo_available
 
-DATA = Path(__file__).parent / "data" / "mjcf"
+DATA = Path(__file__).resolve().parents[1] / "data" / "mjcf"
 needs_myo = pytest.mark.skipif(not myo_available(), reason="needs the myo extra (myo-sim)")
 
 
@@ -199,7 +199,7 @@ def test_myofinger_reach_solves(tmp_path):
 
     from musclefinger.cli import main
 
-    problem = Path(__file__).parents[1] / "examples" / "myofinger_reach.toml"
+    problem = Path(__file__).resolve().parents[2] / "examples" / "myofinger_reach.toml"
     out = tmp_path / "reach"
     assert main(["solve", str(problem), "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
