@@ -67,9 +67,19 @@ def myo_model_path(name: str) -> Path:
     where = hashlib.sha256(str(root).encode()).hexdigest()[:12]
     out = _cache_root() / "myo" / f"{version}-{where}" / f"{name}.xml"
     if not out.is_file():
-        with warnings.catch_warnings():
-            # myo-sim attaches its fragments with an empty prefix, which MuJoCo warns about
-            warnings.simplefilter("ignore", UserWarning)
-            xml = myo_sim.load_spec(name).to_xml()
+        import mujoco
+
+        # myo-sim attaches its fragments with an empty prefix, which MuJoCo warns about:
+        # as a Python warning (ignored here) and, unless a warning handler is installed,
+        # in a MUJOCO_LOG.TXT it writes into the working directory (a handler that drops
+        # the message for the call writes none)
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda message: None)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                xml = myo_sim.load_spec(name).to_xml()
+        finally:
+            mujoco.set_mju_user_warning(previous)
         atomic_write_text(out, xml)
     return out
