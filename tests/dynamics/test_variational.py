@@ -200,6 +200,7 @@ def test_two_runs_identical(vi, flexors, run):
         assert np.array_equal(getattr(again, name), getattr(run, name)), name
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not has_compiler(), reason="no C compiler")
 def test_compiled_equals_virtual_machine(finger, finger_muscles, flexors, run, tmp_path,
                                          monkeypatch):

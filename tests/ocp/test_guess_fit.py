@@ -48,7 +48,10 @@ FIT_ITERATION_BOUND = 48
 
 
 def _problem(fit: bool, activation=(1.0, 1.0, 0.01)) -> Problem:
-    p = grasp_problem(nodes=NODES, dt_s=DT)
+    # the virtual machine: the compiled stage functions of this grasp (0.05 s, the key of
+    # any horizon of that duration) give the same numbers, checked and compiled once by
+    # tests/ocp/test_ocp.py's compiled-function tests
+    p = grasp_problem(nodes=NODES, dt_s=DT, compile=False)
     return p.replace(guess=Guess("forward", activation, fit=fit))
 
 
@@ -116,6 +119,7 @@ def test_fitted_levels_rerun_as_a_plain_guess(fitted):
     assert levels != [1.0, 1.0, 0.01]
 
 
+@pytest.mark.slow  # a forward run per move, in the virtual machine (about 5 s)
 def test_no_single_move_on_the_ladder_does_better(fitted):
     """The search stopped at a point no one-muscle change of level improves (first the
     violation, then the final fingertip's distance from the box centre), by the test's

@@ -45,6 +45,7 @@ def _condition(oc: DMOCC) -> float:
     return float(s[0] / s[-1])
 
 
+@pytest.mark.slow
 def test_condition_grows_as_n_with_momenta_and_as_n_squared_without(finger, finger_muscles):
     growth = {}
     for momenta in (False, True):

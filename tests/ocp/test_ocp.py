@@ -211,6 +211,23 @@ def tiny_box(finger, muscles):
 
 
 @pytest.fixture(scope="module")
+def cli_grasp():
+    """The bundled grasp at 11 nodes over its 0.05 s, to its own target box (given as
+    ``--target``): the problem the CLI test solves and the compiled-function tests build.
+
+    The key of the compiled stage functions follows the objective, normalised by the
+    duration, and not the nodes, box or guess: every grasp of 0.05 s (the one
+    ``tests/scripts/test_diagnose_curvature.py`` diagnoses too) loads what the first of
+    them compiled, once per run. Tests of such a grasp that need no compiled functions
+    build it with ``compile=False``: the quick subset (``-m "not slow"``) compiles none.
+    """
+    grasp = mf.load_problem("grasp")
+    target = grasp.terms_of(FrameTarget)[0]  # an x-z box
+    (x0, z0), (x1, z1) = target.lower_m, target.upper_m
+    return dict(nodes=11, dt_s=grasp.horizon.duration_s / 10, target_box_m=(x0, x1, z0, z1))
+
+
+@pytest.fixture(scope="module")
 def tiny_case(finger, muscles, tiny_box):
     return _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box)
 
@@ -218,7 +235,9 @@ def tiny_case(finger, muscles, tiny_box):
 CASES = ("default_case", "paper_case", "bounded_case", "rest_case")
 
 
-@pytest.fixture(params=CASES)
+# the rest-to-rest case solves 41 nodes (5-7 s): its tests are slow
+@pytest.fixture(params=[pytest.param(c, marks=pytest.mark.slow) if c == "rest_case" else c
+                        for c in CASES])
 def case(request):
     return request.getfixturevalue(request.param)
 
@@ -344,6 +363,7 @@ def test_joint_bound_is_active(bounded_case, default_case, finger):
     assert sol.objective > free.objective  # the bound costs something
 
 
+@pytest.mark.slow
 def test_rest_to_rest_final_momentum_zero(rest_case, default_case):
     """Rest-to-rest: zero discrete momentum p+_N at the last node.
 
@@ -532,14 +552,17 @@ def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, 
         assert np.max(np.abs(ours - ref)) < 1e-12 * np.max(np.abs(ref))
 
 
-def test_compiled_functions_match_the_virtual_machine(finger, muscles, tiny_box):
+# the grasp of cli_grasp: compiled by whichever of the tests using it runs first (40-90 s
+# cold), loaded by the others and by tests/scripts/test_diagnose_curvature.py
+@pytest.mark.slow
+def test_compiled_functions_match_the_virtual_machine(finger, muscles, cli_grasp):
     """The compiled stage functions give bit for bit what CasADi's virtual machine gives
     (the default grasp's options: the same libraries the main job and the CLI test load)."""
     from musclefinger.codegen import has_compiler
 
     if not has_compiler():
         pytest.skip("no C compiler")
-    kw = dict(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box)
+    kw = cli_grasp
     vm = DMOCC(finger, muscles, grasp_problem(compile=False, **kw))
     comp = DMOCC(finger, muscles, grasp_problem(compile=True, **kw))
     assert comp.compiled is True and vm.compiled is False
@@ -560,8 +583,9 @@ def test_compiled_functions_match_the_virtual_machine(finger, muscles, tiny_box)
     assert np.array_equal(s_vm.trajectory.q, s_comp.trajectory.q)
 
 
+@pytest.mark.slow
 def test_warm_build_loads_the_stage_functions_without_differentiating(finger, muscles,
-                                                                       tiny_box, monkeypatch):
+                                                                       cli_grasp, monkeypatch):
     """A second build of the same problem finds its compiled stage functions by their
     definition key: nothing is differentiated, and the functions are those of the VM."""
     from musclefinger.codegen import has_compiler
@@ -570,7 +594,7 @@ def test_warm_build_loads_the_stage_functions_without_differentiating(finger, mu
 
     if not has_compiler():
         pytest.skip("no C compiler")
-    kw = dict(nodes=6, dt_s=DT, guess_activation=GA, target_box_m=tiny_box)
+    kw = cli_grasp
     DMOCC(finger, muscles, grasp_problem(compile=True, **kw))  # cached (cold: compiled)
     vm = DMOCC(finger, muscles, grasp_problem(compile=False, **kw))
     other = DMOCC(finger, muscles, grasp_problem(compile=False, activation_regularization=0.02,
@@ -815,21 +839,21 @@ def test_grasp_objective_is_a_registered_name():
 # --------------------------------------------------------------------------------------
 # the command line end to end
 # --------------------------------------------------------------------------------------
-def test_cli_solve_grasp(tmp_path, finger, muscles):
-    # a box about the final tip of the paper's guess (flexors fully active), from which the
-    # command's guess is fitted (grasp.toml's default)
-    box = _box(_guess(finger, muscles, 11).fingertip_m[-1])
+@pytest.mark.slow
+def test_cli_solve_grasp(tmp_path, finger, cli_grasp):
+    box = cli_grasp["target_box_m"]
     out_dir = tmp_path / "grasp"
     out = subprocess.run(
-        [sys.executable, "-m", "musclefinger.cli", "solve", "grasp", "--nodes", "11", "--dt",
-         str(DT), "--target", *(repr(v) for v in box), "--out", str(out_dir), "--quiet",
+        [sys.executable, "-m", "musclefinger.cli", "solve", "grasp", "--nodes",
+         str(cli_grasp["nodes"]), "--dt", repr(cli_grasp["dt_s"]), "--target",
+         *(repr(v) for v in box), "--out", str(out_dir), "--quiet",
          "--no-html"], capture_output=True, text=True, cwd=tmp_path, timeout=600, check=False)
     assert "Traceback" not in out.stderr, out.stderr
     summary = json.loads((out_dir / "summary.json").read_text())
     assert out.returncode == (0 if summary["success"] else 1), out.stdout + out.stderr
     assert summary["success"] is True and summary["status"] == "Solve_Succeeded"
     assert SUMMARY_KEYS <= set(summary)
-    assert summary["nodes"] == 11 and summary["dt"] == DT
+    assert summary["nodes"] == 11 and summary["dt"] == cli_grasp["dt_s"]
     assert summary["objective_weights"] == {"forces": 1.0, "activations": 0.01}
     assert summary["in_target"] is True and summary["del_residual_max"] < 1e-8
     for name in ("solution.npz", "summary.json", "fingertip.png", "muscles.png"):
@@ -1119,6 +1143,7 @@ def test_hybrid_hessian_runs_two_phases(finger, muscles, tiny_box, tiny_case):
     assert sol.objective == pytest.approx(exact.objective, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_cli_problem_file_round_trip(tmp_path):
     """``musclefinger problem NAME`` prints a bundled file; ``solve FILE`` solves it."""
     cli = [sys.executable, "-m", "musclefinger.cli"]
@@ -1177,7 +1202,7 @@ def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
     """
     from musclefinger.dynamics import tendon_frequency
 
-    p = grasp_problem(nodes=26, dt_s=0.002)
+    p = grasp_problem(nodes=26, dt_s=0.002, compile=False)  # the guess alone: no NLP needed
     omega = tendon_frequency(finger, muscles)
     assert 0.002 * omega / 2 > 2  # the step is beyond the undamped limit
     oc = DMOCC(finger, muscles, p)

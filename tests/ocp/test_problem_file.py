@@ -196,6 +196,7 @@ def test_bundled_names_match_their_models(name):
     check_against_model(problem, model, muscles)  # no error
 
 
+@pytest.mark.slow  # compiles arm_lift's stage functions (test_bundled_problem_solves loads them)
 def test_arm_lift_builds():
     problem, model, muscles = load_checked_problem("arm_lift")
     assert problem.model == "arm" and problem.muscles == "arm"

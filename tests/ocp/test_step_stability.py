@@ -14,6 +14,8 @@ What is checked, against independent truths:
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -31,8 +33,12 @@ def _index7_case(case: str, nodes: int = 5):
     dt_s, level, mcp, pip, dip = CASES[case]
     model = mf.load_model("index7")
     muscles = mf.load_muscles(model, "index7")
-    problem = mf.load_problem("index7_grasp_rest").replace(
-        horizon=mf.Horizon(nodes=nodes, dt_s=dt_s))
+    problem = mf.load_problem("index7_grasp_rest")
+    # the virtual machine's integrator: the compiled step rounds exactly like it
+    # (tests/dynamics/test_variational.py), and compiling one per step size takes longer
+    # than all its steps here
+    problem = problem.replace(horizon=mf.Horizon(nodes=nodes, dt_s=dt_s),
+                              solver=replace(problem.solver, compile=False))
     tr = Transcription(problem, model, muscles)
     # a forward run at constant, co-contracted activations from a flexed posture
     levels = [level if m.name in ("FDP", "EDC") else m.hill.a0 for m in muscles.muscles]

@@ -85,6 +85,7 @@ def test_grid_neighbour_ratio(sens):
     assert sens.grid_neighbour_ratio(rows[:1]) == {}
 
 
+@pytest.mark.slow
 def test_zero_perturbation_reproduces_the_solve(sens):
     problem = sens.bench_ocp.grasp(26)
     row = sens.run(problem, seeds=[0], eps=0.0, compile=False)

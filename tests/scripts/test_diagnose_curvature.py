@@ -12,7 +12,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from scripts_loader import load_script
+
+#: compiles the grasp's stage functions unless tests/ocp/test_ocp.py's cli_grasp tests ran
+pytestmark = pytest.mark.slow
 
 
 def test_diagnosis_small(tmp_path):
