@@ -50,7 +50,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BUNDLED = ("arm_lift", "cartpole_swingup", "double_pendulum_swingup", "grasp",
            "grasp_passive", "index7_grasp_rest", "index7_reach_radial",
            "index7_reach_ulnar")
@@ -196,6 +196,7 @@ def test_bundled_names_match_their_models(name):
     check_against_model(problem, model, muscles)  # no error
 
 
+@pytest.mark.slow  # compiles arm_lift's stage functions (test_bundled_problem_solves loads them)
 def test_arm_lift_builds():
     problem, model, muscles = load_checked_problem("arm_lift")
     assert problem.model == "arm" and problem.muscles == "arm"
