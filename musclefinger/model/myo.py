@@ -14,7 +14,7 @@ spec itself. The flat file is therefore written at full precision: every numeric
 attribute of a named body (and its inertial), site, geom, joint, mesh and tendon that the
 writer rounded is written again from the spec's own double (the shortest text that reads
 back to the same double; orientations given as Euler angles are turned into the
-quaternion MuJoCo's compiler makes of them). ``tests/test_mjcf_tendons.py`` compares the
+quaternion MuJoCo's compiler makes of them). ``tests/muscles/test_mjcf_tendons.py`` compares the
 model compiled from the file with the spec's own.
 Nothing of the wheel is copied into this package; both are Apache-2.0 (derived from
 MoBL-ARMS and 2nd-Hand).

@@ -37,7 +37,7 @@ control problem can state the same constraint):
 * ``"trapezoid"``: ``a1 - a0 - h/2 (g(e0, a0) + g(e1, a1)) = 0``, second order, not
   L-stable (it may overshoot for ``h`` beyond the time constants).
 
-The rate is decreasing in ``a`` on ``[0, 1]^2`` (``tests/test_degroote2016.py`` checks
+The rate is decreasing in ``a`` on ``[0, 1]^2`` (``tests/muscles/test_degroote2016.py`` checks
 it), so each rule has one root per step, which a bracketed Newton iteration finds.
 
 It evaluates on floats, numpy arrays and CasADi types alike.

@@ -27,7 +27,7 @@ isometric force.
 OpenSim's constants give ``f_act(1) = 1``, ``f_v(0) = 1``, ``f_v(-1) = 0``,
 ``f_T(1) = 0`` and a tendon strain of 4.9 % at one normalised force; the paper's rounded
 ones give ``f_act(1) = 0.99933``, ``f_v(0) = 1.0023`` and ``f_T(1) = -0.0118``
-(``tests/test_degroote2016.py`` checks both). OpenSim also bounds the fibre length to
+(``tests/muscles/test_degroote2016.py`` checks both). OpenSim also bounds the fibre length to
 ``[0.2, 1.8]``; the curves here are defined for every real argument, the bound is the
 caller's.
 

@@ -13,7 +13,7 @@ rerun this script after committing a new run:
     python scripts/generate/make_bench_index.py            # write docs/bench/README.md
     python scripts/generate/make_bench_index.py --check    # exit 1 if it is out of date
 
-``tests/test_bench_index.py`` checks that the index names exactly the files of the folder.
+``tests/scripts/test_bench_index.py`` checks that the index names exactly the files of the folder.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Every number in the two URDFs comes from the named, documented parameters in this file
 (:class:`FingerGeometry`, :class:`ArmGeometry`); masses and inertias are computed from the
 solids and a stated density. Run ``python scripts/generate/make_finger_urdf.py`` after changing a
-parameter; ``tests/test_models.py`` regenerates the files and requires them identical to the
+parameter; ``tests/model/test_models.py`` regenerates the files and requires them identical to the
 committed ones.
 
 Conventions of both models

@@ -37,8 +37,8 @@ Arm (section 4): one Table 1 muscle (F_im = 11.2 N) from the wall, 31 mm above t
 ball joint, to the top of the arm 34 mm from the joint, with no external tendon: its path
 (46.0 mm) is the Hill unit itself, 1.2 mm longer than l_m.
 
-Run ``python scripts/generate/make_muscles.py``; ``tests/test_muscles.py`` regenerates the files and
-requires them identical to the committed ones.
+Run ``python scripts/generate/make_muscles.py``; ``tests/muscles/test_muscles.py``
+regenerates the files and requires them identical to the committed ones.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Every number in the two URDFs comes from the documented parameters below
 (:class:`CartPoleParameters`, :class:`DoublePendulumParameters`). Run
 ``python scripts/generate/make_torque_models.py`` after changing one;
-``tests/test_reference_ocp.py`` regenerates the files and requires them identical to the
+``tests/ocp/test_reference_ocp.py`` regenerates the files and requires them identical to the
 committed ones.
 
 Conventions of both models

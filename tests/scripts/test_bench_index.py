@@ -15,7 +15,7 @@ from pathlib import Path
 
 from scripts_loader import load_script
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BENCH = REPO / "docs" / "bench"
 CITATION = re.compile(r"(?:\b([0-9a-f]{7,40}):)?docs/bench/([A-Za-z0-9_.*-]+\.(?:json|toml))")
 
