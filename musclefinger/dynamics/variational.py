@@ -62,8 +62,10 @@ from .wrenches import check_wrenches, wrench_generalized_force
 __all__ = ["VariationalIntegrator", "simulate_variational"]
 
 #: Smallest chunk after fallbacks (chunks shrink by 8 after a fallback, grow by 2 after a
-#: clean one, so a run with frequent fallbacks does not redo long chunk tails).
-_MIN_CHUNK = 16
+#: clean one, so a run with frequent fallbacks does not redo long chunk tails). One: on
+#: myoFinger at 1 ms, where one step in ten falls back, 16 cost 20 % more per step
+#: (409 against 339 us in the virtual machine); the steps are the same either way.
+_MIN_CHUNK = 1
 
 
 class VariationalIntegrator(VariationalStep):

@@ -15,11 +15,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import musclefinger as mf
 from musclefinger.codegen import has_compiler
 from musclefinger.dynamics.balance import balance
 from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import ConvergenceError, ParameterError
+from musclefinger.model.myo import myo_available
 from musclefinger.muscles import MuscleSet
 
 H = 1e-4
@@ -381,3 +383,23 @@ def test_cc_rules_converge_to_the_same_motion(finger, finger_muscles, flexors, r
 def test_unknown_cc_rule_refused(finger, finger_muscles):
     with pytest.raises(ParameterError, match="muscle_rule"):
         VariationalIntegrator(finger, finger_muscles, H, muscle_rule="midpoint")
+
+
+def test_chunking_does_not_change_the_steps():
+    """The run's chunks (one CasADi call each, shrinking after a fallback) only batch the
+    steps: myoFinger at 1 ms, where steps fall back, gives the same trajectory bit for bit
+    in chunks of one step and of the default size."""
+    if not myo_available():
+        pytest.skip("needs the myo extra (myo-sim)")
+    model = mf.load_model("myofinger")
+    muscles = mf.load_muscles(model, "myofinger")
+    sched = ActivationSchedule.constant([1.0] * len(muscles), muscles.hill)
+    runs = []
+    for chunk in (2000, 1, 7):
+        vi = VariationalIntegrator(model, muscles, 1e-3, compile=False, chunk=chunk)
+        runs.append((vi.run(sched, 0.03), vi.fallback_steps))
+    (ref, fallbacks), *others = runs
+    assert fallbacks > 0  # the shrinking after a fallback is exercised
+    for traj, n in others:
+        assert n == fallbacks
+        assert np.array_equal(traj.q, ref.q) and np.array_equal(traj.dl_cc_m, ref.dl_cc_m)
