@@ -183,7 +183,8 @@ class ActivationSchedule:
 #: and the scripts.
 NODE_FIELDS: tuple[str, ...] = (
     "t_s", "q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n", "kinetic_j",
-    "potential_j", "work_j", "fingertip_m", "p", "angular_momentum", "angular_impulse")
+    "potential_j", "work_j", "fingertip_m", "p", "angular_momentum", "angular_impulse",
+    "excitation")
 #: Every array field of a :class:`Trajectory` (what ``trajectory.npz`` stores).
 TRAJECTORY_FIELDS: tuple[str, ...] = (*NODE_FIELDS, "balance_point_m", "residual")
 
@@ -218,6 +219,9 @@ class Trajectory:
         acting on it; None if the model has no spherical joint on its fixed base.
     residual:
         Per step, the largest scaled residual of the implicit solve (variational) or NaN.
+    excitation:
+        The excitations (N + 1, n_muscles) the activations follow, where they are known
+        (an optimal control solution with activation dynamics); None otherwise.
     converged:
         False if the run stopped early (see ``message``).
     """
@@ -242,6 +246,7 @@ class Trajectory:
     angular_impulse: np.ndarray | None = None
     balance_point_m: np.ndarray | None = None
     residual: np.ndarray | None = None
+    excitation: np.ndarray | None = None
     converged: bool = True
     message: str = ""
     dt_s: float = float("nan")

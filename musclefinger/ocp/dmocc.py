@@ -271,7 +271,8 @@ class DMOCC:
             v_cc_m_s=V.T.reshape(N + 1, nm), l_mtc_m=LM.T.reshape(N + 1, nm),
             f_mtc_n=F.T.reshape(N + 1, nm), kinetic_j=kin, potential_j=pot, work_j=work,
             muscle_names=self.muscles.names if nm else (), fingertip_m=tip, p=pm,
-            angular_momentum=ang, angular_impulse=imp, dt_s=h)
+            angular_momentum=ang, angular_impulse=imp, dt_s=h,
+            excitation=np.asarray(W)[tr.layout["exc"]].T.copy() if tr.ne else None)
         return traj, tau
 
 

@@ -42,6 +42,8 @@ GRASP_OVERRIDES: dict[str, str] = {
     "rest_to_rest": "final (rest)", "joint_bounds": "joint_bounds",
     "smooth": "muscle.smooth", "activation_rate_limit": "muscle.rate_limit",
     "muscle_rule": "muscle.rule", "max_shortening": "muscle.max_shortening",
+    "activation_dynamics": "muscle.activation_dynamics",
+    "activation_rule": "muscle.activation_rule",
     "guess": "guess.kind", "guess_activation": "guess.activation", "guess_fit": "guess.fit",
     "passive": "passive", "momenta": "transcription.momenta",
     "max_iter": "solver.max_iter", "tol": "solver.tol", "print_level": "solver.print_level",
@@ -51,7 +53,8 @@ GRASP_OVERRIDES: dict[str, str] = {
 }
 
 _MUSCLE = {"smooth": "smooth", "activation_rate_limit": "rate_limit", "muscle_rule": "rule",
-           "max_shortening": "max_shortening"}
+           "max_shortening": "max_shortening", "activation_dynamics": "activation_dynamics",
+           "activation_rule": "activation_rule"}
 _SOLVER = {"max_iter": "max_iter", "tol": "tol", "print_level": "print_level",
            "hessian": "hessian", "objective_scaling": "objective_scaling",
            "objective_scaling_target": "objective_scaling_target", "compile": "compile"}
@@ -95,6 +98,10 @@ def grasp_problem(**overrides: Any) -> Problem:
         them); ``|A(n+1) - A(n)| <= h / tau`` per muscle (eq. 14's fastest rise); the CC
         state between nodes, ``backward_euler`` or the paper's ``trapezoid`` (eq. 22); the
         bound on CC shortening velocities (None: unbounded).
+    activation_dynamics, activation_rule:
+        :class:`~.problem.MuscleOptions`: the excitations as the controls, the activations
+        following them by first-order dynamics (off in the file), and the rule of their
+        step (``backward_euler`` or ``trapezoid``).
     guess, guess_activation:
         ``"forward"`` or a previous ``solution.npz``; the forward guess's constant
         activations, or with ``guess_fit`` where its search starts (the file's: the

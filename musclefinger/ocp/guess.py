@@ -24,6 +24,7 @@ from ..errors import ConvergenceError, OCPError
 from ..fileio import load_npz
 from ..muscles.hill import isometric_cc_state
 from .assembly import NLPFunctions, parameters
+from .excitation import start_excitation
 from .problem import FIT_LEVELS, FIT_SWEEPS, FinalConfiguration
 from .transcription import Transcription
 
@@ -86,8 +87,15 @@ def guess_levels(tr: Transcription) -> tuple[np.ndarray, np.ndarray]:
 
 def start_point(tr: Transcription, guess: Trajectory, tau: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(x0, NLP parameters) of a guess."""
-    x0, ref = tr.start_point(guess.q, guess.dl_cc_m, guess.v_cc_m_s, guess.activation, tau)
+    """(x0, NLP parameters) of a guess.
+
+    With activation dynamics the guess's activation is taken as the excitation and the
+    activation is integrated from it (:func:`~.excitation.start_excitation`), so the guess
+    satisfies the activation dynamics' rows exactly."""
+    act, exc = guess.activation, None
+    if tr.ne:
+        exc, act = start_excitation(tr, guess.activation)
+    x0, ref = tr.start_point(guess.q, guess.dl_cc_m, guess.v_cc_m_s, act, tau, exc)
     return x0, parameters(tr, ref)
 
 
@@ -237,8 +245,13 @@ def interpolated_guess(model, tr: Transcription) -> GuessPair:
 
 
 def previous_guess(model, tr: Transcription, path: Path) -> GuessPair:
-    """A previous solution.npz (and its controls.npz), resampled onto the nodes."""
+    """A previous solution.npz (and its controls.npz), resampled onto the nodes.
+
+    With activation dynamics the guess's activation (the excitation of the start point,
+    :func:`start_point`) is the previous solution's excitation where it has one."""
     z = load_npz(path, ("t_s", "q", "dl_cc_m", "v_cc_m_s", "activation"))
+    if tr.ne and "excitation" in z:
+        z["activation"] = z["excitation"]
     t_old = np.asarray(z["t_s"], dtype=float)
     if z["q"].ndim != 2 or z["q"].shape[1] != tr.nq or z["q"].shape[0] != t_old.size:
         raise OCPError("the previous result does not match the model", file=path,

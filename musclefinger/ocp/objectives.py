@@ -50,6 +50,19 @@ name                    integrand                                        unit
 ``jerk`` is the minimum-jerk model of hand paths (Flash & Hogan 1985) on the fingertip;
 ``torque_change`` the minimum torque-change model (Uno, Kawato & Suzuki 1989) on the
 generalised forces the muscles (and actuators) exert on the joints.
+
+With the excitations as the controls (``MuscleOptions(activation_dynamics=True)``, the
+activations following them by first-order dynamics) every term above keeps meaning what it
+says (``activations`` squares the activations, ``metabolic`` is linear in them), and the
+effort can be put on the neural controls instead (:data:`EXCITATION_OBJECTIVES`; a problem
+without activation dynamics refuses them):
+
+======================  ===============================================  ==========
+name                    integrand                                        unit
+======================  ===============================================  ==========
+``excitations``         sum of squared excitations e^2                    1
+``excitations_cubed``   sum of cubed excitations e^3                      1
+======================  ===============================================  ==========
 """
 
 from __future__ import annotations
@@ -61,12 +74,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..errors import ParameterError, UnknownNameError
+from ..errors import OCPError, ParameterError, UnknownNameError
 
 __all__ = ["Node", "Window", "Scales", "Objective", "register_objective",
            "unregister_objective", "get_objective", "objective_names", "weighted",
            "metabolic_rate", "frame_jerk", "MUSCLE_DENSITY_KG_M3",
-           "ACTIVATION_MAINTENANCE_W_KG", "HILL_A_OVER_F0", "V_MAX_OPTIMAL_LENGTHS_S"]
+           "ACTIVATION_MAINTENANCE_W_KG", "HILL_A_OVER_F0", "V_MAX_OPTIMAL_LENGTHS_S",
+           "EXCITATION_OBJECTIVES"]
 
 
 @dataclass(frozen=True)
@@ -91,6 +105,9 @@ class Node:
         Per muscle constant: the maximal shortening velocity of the CC [m/s] (negative).
     frame_position:
         ``frame name -> its world position (3) [m]`` at this node.
+    exc:
+        Per muscle: the excitation [-] where the excitations are the controls
+        (``MuscleOptions.activation_dynamics``); None otherwise.
     """
 
     q: Any
@@ -104,6 +121,7 @@ class Node:
     joint_torque: Any = None
     v_max_m_s: Any = None
     frame_position: Callable[[str], Any] | None = None
+    exc: Any = None
 
 
 @dataclass(frozen=True)
@@ -368,6 +386,25 @@ register_objective("torque_change", _torque_change,
                    "squared rate of change of the joint torques of muscles and actuators "
                    "[N^2 m^2 s^-2] (first differences)",
                    scale=lambda s: (s.torque_n_m / s.duration_s) ** 2, span=2)
+
+#: The objectives of the excitations (the controls with ``MuscleOptions.activation_dynamics``).
+EXCITATION_OBJECTIVES = ("excitations", "excitations_cubed")
+
+
+def _excitations(n: Node) -> Any:
+    if n.exc is None:
+        raise OCPError("an excitation objective needs the excitations as controls",
+                       field="objective", value="excitations",
+                       valid="muscle.activation_dynamics = true")
+    return n.exc
+
+
+register_objective("excitations", lambda n: _sumsq(_excitations(n)),
+                   "squared excitations, sum e^2 [-] (with activation dynamics)",
+                   scale=lambda s: float(np.size(s.f_im_n)))
+register_objective("excitations_cubed", lambda n: ca.sum1(_excitations(n)**3),
+                   "cubed excitations, sum e^3 [-] (with activation dynamics)",
+                   scale=lambda s: float(np.size(s.f_im_n)))
 
 #: The objectives this module registers (they cannot be unregistered).
 _BUILTIN = frozenset(_REGISTRY)

@@ -27,7 +27,8 @@ import numpy as np
 
 from ..codegen import has_compiler
 from ..errors import OCPError, closest
-from .objectives import get_objective
+from ..muscles.activation_dynamics import ACTIVATION_RULES, ActivationDynamics
+from .objectives import EXCITATION_OBJECTIVES, get_objective
 
 __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
@@ -442,17 +443,46 @@ class MuscleOptions:
         optimum stays within 1.5 ``v_max`` at a higher effort, and with ``c = 1.05`` IPOPT
         reports it infeasible, as it does at ``c = 1`` exactly (which leaves a slack
         muscle no interior point).
+    activation_dynamics:
+        ``False`` (the default): the activations are the controls. ``True``: the
+        excitations are (one variable ``e_n in [A0, 1]`` per muscle and node), and the
+        activations follow them by De Groote et al. (2016)'s first-order dynamics
+        (:mod:`musclefinger.muscles.activation_dynamics`), one constraint
+        :func:`~musclefinger.muscles.activation_dynamics.step_residual` per muscle and
+        interval, by ``activation_rule``, starting at rest (``a_0 = e_0``); the rate limit
+        (``rate_limit``) still bounds the activations. The forward re-simulation
+        integrates the activation from the solved excitations by the same rule
+        (:meth:`~musclefinger.dynamics.trajectory.ActivationSchedule.from_excitation`),
+        see :mod:`.excitation`.
+    activation_rule:
+        The rule of one step of the activation dynamics: ``"backward_euler"`` (the
+        default, L-stable) or ``"trapezoid"``
+        (:data:`~musclefinger.muscles.activation_dynamics.ACTIVATION_RULES`).
+    tau_activation_s, tau_deactivation_s, activation_smoothing:
+        The constants of the dynamics, ``tau_a`` and ``tau_d`` [s] and the smoothing
+        ``b`` (:class:`~musclefinger.muscles.activation_dynamics.ActivationDynamics`'s
+        defaults: 15 ms, 60 ms, 10); :meth:`activation_constants` gives them as one.
     """
 
     smooth: bool = True
     rate_limit: bool = True
     rule: str = "backward_euler"
     max_shortening: float | None = None
+    activation_dynamics: bool = False
+    activation_rule: str = "backward_euler"
+    tau_activation_s: float = ActivationDynamics.tau_activation_s
+    tau_deactivation_s: float = ActivationDynamics.tau_deactivation_s
+    activation_smoothing: float = ActivationDynamics.smoothing
 
     def __post_init__(self) -> None:
-        for name in ("smooth", "rate_limit"):
+        for name in ("smooth", "rate_limit", "activation_dynamics"):
             object.__setattr__(self, name, _bool(getattr(self, name), name, "muscle"))
         _choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
+        _choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
+        for name, unit in (("tau_activation_s", "s"), ("tau_deactivation_s", "s"),
+                           ("activation_smoothing", "")):
+            object.__setattr__(self, name, _float(getattr(self, name), name, positive=True,
+                                                  owner="muscle", unit=unit))
         if self.max_shortening is not None:
             c = _float(self.max_shortening, "max_shortening", owner="muscle")
             if c < 1.0:
@@ -460,6 +490,11 @@ class MuscleOptions:
                                field="muscle.max_shortening", value=self.max_shortening,
                                valid="a number >= 1, e.g. 1.5, or no entry for no bound")
             object.__setattr__(self, "max_shortening", c)
+
+    def activation_constants(self) -> ActivationDynamics:
+        """The constants of the activation dynamics (:attr:`activation_dynamics`)."""
+        return ActivationDynamics(self.tau_activation_s, self.tau_deactivation_s,
+                                  self.activation_smoothing)
 
 
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than
@@ -868,6 +903,12 @@ class Problem:
         if not any(w > 0 for w in obj.values()):
             raise OCPError("every weight is zero", field="objective", value=obj,
                            valid="at least one positive weight")
+        for k in EXCITATION_OBJECTIVES:
+            if obj.get(k, 0.0) > 0 and not self.muscle.activation_dynamics:
+                raise OCPError("an excitation objective needs the excitations as controls",
+                               field=f"objective.{k}", value=obj[k],
+                               valid="muscle.activation_dynamics = true, or an activation "
+                                     "term (e.g. 'activations')")
         object.__setattr__(self, "objective", obj)
         _name(self.name, "name")
         object.__setattr__(self, "locked", _locked(self.locked))
@@ -993,7 +1034,7 @@ def check_against_model(problem: Problem, model, muscles) -> None:
     if nm == 0:
         for k, w in problem.objective.items():
             if w > 0 and k in ("forces", "activations", "stress", "weighted",
-                               "activations_cubed", "metabolic"):
+                               "activations_cubed", "metabolic", *EXCITATION_OBJECTIVES):
                 raise OCPError("the objective weighs muscle terms but the problem has no "
                                "muscles", file=src, field=f"objective.{k}", value=w,
                                valid="torque terms (e.g. 'torques') for a torque-driven problem")

@@ -64,6 +64,12 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     rate_limit = true
     rule = "backward_euler"              # or "trapezoid"
     max_shortening = 1.5                 # v_CC >= 1.5 v_max (no entry: no bound)
+    activation_dynamics = true           # excitations as the controls, the activations
+                                         # following them (default false: the activations)
+    activation_rule = "backward_euler"   # or "trapezoid": one step of those dynamics
+    tau_activation_s = 0.015             # their constants (optional; these are the
+    tau_deactivation_s = 0.060           # defaults of ActivationDynamics)
+    activation_smoothing = 10.0
 
     [transcription]
     momenta = "auto"                     # discrete momenta as variables: true, false, or
@@ -150,12 +156,17 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "joint_bounds": ("source", "ranges"),
     "path": ("frame", "components", "lower_m", "upper_m"),
     "objective": (),  # names of registered objectives
-    "muscle": ("smooth", "rate_limit", "rule", "max_shortening"),
+    "muscle": ("smooth", "rate_limit", "rule", "max_shortening", "activation_dynamics",
+               "activation_rule", "tau_activation_s", "tau_deactivation_s",
+               "activation_smoothing"),
     "transcription": ("momenta",),
     "guess": ("kind", "activation", "torque", "fit"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
                "objective_scaling_target", "compile", "solver", "ipopt"),
 }
+#: The activation-dynamics entries of ``[muscle]`` at their defaults (written only when
+#: one differs, so that a problem without activation dynamics is written as before).
+_MUSCLE_DEFAULTS = {k: getattr(MuscleOptions(), k) for k in _SCHEMA["muscle"][4:]}
 _ARRAYS = ("torque", "target", "path")  # arrays of tables: [[torque]], [[target]], [[path]]
 _REQUIRED = {"model": ("name",), "horizon": ("nodes", "dt_s")}
 _AXES = "xyz"
@@ -641,6 +652,13 @@ def dump_problem(problem: Problem) -> str:
             "|dA| <= h / tau"), ("rule", m.rule, "CC state between nodes")]
     if m.max_shortening is not None:
         mus.append(("max_shortening", m.max_shortening, "v_CC >= max_shortening v_max"))
+    dynamics = [("activation_dynamics", m.activation_dynamics, "excitations as the controls"),
+                ("activation_rule", m.activation_rule, "a step of the activation dynamics"),
+                ("tau_activation_s", m.tau_activation_s, "tau_a [s]"),
+                ("tau_deactivation_s", m.tau_deactivation_s, "tau_d [s]"),
+                ("activation_smoothing", m.activation_smoothing, "b of tanh(b (e - a))")]
+    if any(v != _MUSCLE_DEFAULTS[k] for k, v, _ in dynamics):  # else the file as before
+        mus += dynamics
     _section(lines, "[muscle]", "muscle discretisation", mus)
     _section(lines, "[transcription]", "the skeleton's constraints",
              [("momenta", p.transcription.momenta,

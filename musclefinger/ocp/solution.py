@@ -118,6 +118,12 @@ class Solution:
             "momenta_variables": p.transcription.uses_momenta(p.horizon.nodes),
             "actuated_dofs": list(self.actuated_dofs),
         }
+        if p.muscle.activation_dynamics:
+            out["activation_dynamics"] = True
+            out["activation_constants"] = {
+                k: getattr(p.muscle, k) for k in ("activation_rule", "tau_activation_s",
+                                                  "tau_deactivation_s",
+                                                  "activation_smoothing")}
         if p.locked:
             out["locked_joints"] = {k: list(v) if isinstance(v, tuple) else v
                                     for k, v in p.locked.items()}

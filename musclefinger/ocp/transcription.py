@@ -17,7 +17,9 @@ Decision variables, node by node (``w_n``, each scaled to order one):
 * with ``TranscriptionOptions(momenta=True)`` (and with the default ``"auto"`` above
   :data:`~.problem.AUTO_MOMENTA_NODES` nodes; :attr:`Transcription.momenta` is the form
   resolved for the horizon): the discrete momentum ``p_n / P`` (nv), P
-  the momentum scale (:meth:`Transcription._momentum_unit`).
+  the momentum scale (:meth:`Transcription._momentum_unit`);
+* with ``MuscleOptions(activation_dynamics=True)``, last: per muscle the excitation
+  ``e in [A0, 1]``, the control the activation follows (:mod:`.excitation`).
 
 The references ``r_n`` and the step h are parameters of the NLP, not constants, so one
 built NLP serves every guess, warm start and step.
@@ -31,7 +33,8 @@ Constraints (stage functions of one to three consecutive nodes, mapped over the 
   discrete forces ``f-_n = f+_n = h/2 (Q_n + tau_n)`` (eq. 6) of muscles and actuators;
 * the muscle force balance (13) at every node and the trapezoidal rule (22) on every
   interval, the muscle starting isometric (``v_CC(0) = 0``); activations changing no faster
-  than eq. (14) allows (optional);
+  than eq. (14) allows (optional); with activation dynamics, their step on every interval
+  and the start at rest, ``a_0 = e_0`` (:mod:`.excitation`);
 * the terms of the problem: frame targets at the final node, final rest ``p+_N = 0``, a
   final configuration, joint bounds and frame path bounds at every node after the first.
 
@@ -72,6 +75,7 @@ from ..errors import OCPError
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
 from ..symbolic import SymbolicModel
+from .excitation import add_activation_dynamics
 from .objectives import Node, Scales, Window, get_objective
 from .problem import (
     FinalConfiguration,
@@ -161,8 +165,12 @@ class Transcription:
     blocks:
         The constraint families (:class:`Block`), in row order.
     layout:
-        Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau`` and ``p``
-        (the momenta, empty unless ``momenta``).
+        Slices of a node's variables: ``d``, ``sec``, ``vcc``, ``act``, ``tau``, ``p``
+        (the momenta, empty unless ``momenta``) and ``exc`` (the excitations, empty
+        unless ``activation_dynamics``).
+    ne:
+        Excitation variables per node: the number of muscles with
+        ``MuscleOptions.activation_dynamics``, else 0.
     momenta:
         Whether the discrete momenta are variables: the problem's
         ``TranscriptionOptions.momenta`` resolved for its horizon (a bool, never
@@ -196,10 +204,12 @@ class Transcription:
         self.momenta = problem.transcription.uses_momenta(problem.horizon.nodes)
         npv = nv if self.momenta else 0
         base = nv + 3 * nm + nu
+        self.ne = nm if problem.muscle.activation_dynamics else 0
         self.layout = {"d": slice(0, nv), "sec": slice(nv, nv + nm),
                        "vcc": slice(nv + nm, nv + 2 * nm), "act": slice(nv + 2 * nm, nv + 3 * nm),
-                       "tau": slice(nv + 3 * nm, base), "p": slice(base, base + npv)}
-        self.nw = base + npv
+                       "tau": slice(nv + 3 * nm, base), "p": slice(base, base + npv),
+                       "exc": slice(base + npv, base + npv + self.ne)}
+        self.nw = base + npv + self.ne
         self.q_start = self._start_configuration()
         self.momentum_unit = self._momentum_unit() if self.momenta else 1.0
         self._integrators: dict = {}
@@ -299,6 +309,7 @@ class Transcription:
             out.update(dl_sec=ca.SX.zeros(0), force=ca.SX.zeros(0), l_mtc=ca.SX.zeros(0),
                        dl_cc=ca.SX.zeros(0), vcc=ca.SX.zeros(0), Q=ca.SX.zeros(self.nv))
         out["p"] = self.momentum_unit * w[lay["p"]]
+        out["exc"] = w[lay["exc"]]
         if self.nu:
             out["Q"] = out["Q"] + ca.mtimes(ca.DM(self.selection), out["tau"])
         return out
@@ -394,6 +405,8 @@ class Transcription:
                 rate = (self._w[1][lay] - self._w[0][lay]) * ca.DM(self.tau_s) / h
                 add("activation_rate", 2, rate, N, 0, -1.0, 1.0, linear=True,
                     over_horizon=True)
+            if self.ne:
+                add_activation_dynamics(self, add, a, b)
         if p.final_rest and not self.momenta:
             pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
             add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0, term=True)
@@ -540,7 +553,8 @@ class Transcription:
 
         return Node(a["q"], a["dl_cc"], a["vcc"], a["act"], a["force"], ca.DM(self.f_im),
                     ca.DM(self.pcsa), a["tau"], joint_torque=a["Q"],
-                    v_max_m_s=-ca.DM(self.v_scale), frame_position=frame_position)
+                    v_max_m_s=-ca.DM(self.v_scale), frame_position=frame_position,
+                    exc=a["exc"] if self.ne else None)
 
     def _objective(self) -> None:
         """The objective ``sum_k w_k J_k / (T scale_k)`` as stage functions.
@@ -621,6 +635,9 @@ class Transcription:
                 lbx[lay["vcc"], 1:] = (c * self.v_max / self.v_scale)[:, None]
             lbx[lay["act"], :] = self.a0[:, None]
             ubx[lay["act"], :] = 1.0
+            if self.ne:
+                lbx[lay["exc"], :] = self.a0[:, None]
+                ubx[lay["exc"], :] = 1.0
         if self.nu:
             lbx[lay["tau"], :] = (self.tau_lower / self.tau_unit)[:, None]
             ubx[lay["tau"], :] = (self.tau_upper / self.tau_unit)[:, None]
@@ -637,8 +654,10 @@ class Transcription:
         return np.concatenate(lo), np.concatenate(hi)
 
     def start_point(self, q: np.ndarray, dl_cc: np.ndarray, v_cc: np.ndarray,
-                    act: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x0, references) of a guess given node by node (rows are nodes)."""
+                    act: np.ndarray, tau: np.ndarray, exc: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x0, references) of a guess given node by node (rows are nodes; ``exc``: the
+        excitations, with activation dynamics)."""
         N, lay = self.N, self.layout
         x0 = np.zeros((self.nw, N + 1))
         ref = np.array(q, dtype=float).T.copy()  # nq x (N+1)
@@ -649,6 +668,12 @@ class Transcription:
             x0[lay["vcc"]] = v_cc.T / self.v_scale[:, None]
             x0[lay["vcc"], 0] = 0.0
             x0[lay["act"]] = np.clip(act.T, self.a0[:, None], 1.0)
+            if self.ne:
+                if exc is None:
+                    raise OCPError("the start point of a problem with activation dynamics "
+                                   "needs its excitations", field="exc", value=None,
+                                   valid="(N + 1, n_muscles) excitations")
+                x0[lay["exc"]] = np.clip(np.asarray(exc).T, self.a0[:, None], 1.0)
         if self.nu:
             x0[lay["tau"]] = np.clip(tau.T / self.tau_unit[:, None],
                                      (self.tau_lower / self.tau_unit)[:, None],

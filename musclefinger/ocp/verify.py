@@ -8,6 +8,11 @@ frame target and final configuration, and a forward re-simulation of the optimal
 (the consistency gap: round-off where the solution satisfies the discrete equations), and
 ten times finer with the published, non-smooth curves (the discretisation and smoothing
 error). Every check is a number in :class:`Verification`; ``ok`` says whether all hold.
+With activation dynamics (``MuscleOptions.activation_dynamics``) the re-simulations are
+driven by the solved excitations, the activation integrated from them on the node grid
+by the problem's rule, and the verification adds the activation dynamics' residual and
+the largest difference of that activation from the solved one
+(:func:`~.excitation.activation_dynamics_check`).
 
 The same-step re-simulation replays the optimal controls open loop, so it reaches the
 optimum's end only where the forward step map is stable along the trajectory: round-off
@@ -41,6 +46,7 @@ from ..errors import ConvergenceError, MuscleFingerError
 from ..joints import quaternion_slice
 from ..muscles.hill import regularization_active
 from ..muscles.wrapping import wrap_state_changes
+from .excitation import activation_dynamics_check, resimulated_activation
 from .problem import FinalConfiguration, FrameTarget
 from .transcription import Transcription
 
@@ -67,6 +73,10 @@ class Verification:
     letting go (:func:`musclefinger.muscles.wrapping.wrap_state_changes`): where one
     changes, a path length has a kink (or, with a side site, a jump) between two nodes
     that the smooth NLP did not see; 0 for paths without such wraps.
+    ``activation_dynamics``: with activation dynamics, their numbers
+    (:func:`~.excitation.activation_dynamics_check`: the rows' largest residual, which
+    ``ok`` requires below 1e-6 as the DEL's, and the re-integrated activation's largest
+    difference from the solved one); empty otherwise.
     """
 
     del_residual_max: float
@@ -86,6 +96,7 @@ class Verification:
     regularized_nodes: int = 0
     wrap_state_changes: int = 0
     resim: dict = field(default_factory=dict)
+    activation_dynamics: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -93,12 +104,15 @@ class Verification:
         return bool(self.in_target and self.joint_bounds_ok and self.unit_norm_error < 1e-9
                     and self.del_residual_max < 1e-6
                     and (self.final_configuration_error is None
-                         or self.final_configuration_error < 1e-6))
+                         or self.final_configuration_error < 1e-6)
+                    and self.activation_dynamics.get("activation_dynamics_residual_max",
+                                                     0.0) < 1e-6)
 
     def summary(self) -> dict:
         """Flat JSON-ready numbers."""
         d = asdict(self)
         resim = d.pop("resim")
+        d.update(d.pop("activation_dynamics"))
         d.update(resim)
         d["verification_ok"] = self.ok
         return d
@@ -185,6 +199,8 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
         in_target=bool(tviol <= BOUND_TOL), target_violation_max_m=float(max(tviol, 0.0)),
         final_configuration_error=fc_err, shortening_speed_ratio_max=ratio,
         regularized_nodes=reg, wrap_state_changes=wraps)
+    if tr.ne:
+        out.activation_dynamics = activation_dynamics_check(tr, traj)
     if resimulate:
         out.resim = resimulate_solution(tr, traj, tau)
         if stability is None:
@@ -317,7 +333,13 @@ def resimulate_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray) ->
     out: dict[str, Any] = {"resim_dt": tr.h, "resim_fine_dt": tr.h / 10}
     muscles = tr.muscles
     sched = None
-    if tr.nm:
+    if tr.ne:  # from the excitations, as a forward simulation is driven by them
+        try:
+            sched = resimulated_activation(tr, traj)
+        except MuscleFingerError as exc:
+            return {**out, "resim_converged": False, "resim_fine_converged": False,
+                    "resim_gap_m": None, "resim_fine_gap_m": None, "resim_message": str(exc)}
+    elif tr.nm:
         sched = ActivationSchedule.sampled(traj.t_s, np.clip(
             traj.activation, tr.a0[None, :], 1.0), muscles.hill)
     kw: dict[str, Any] = {}
