@@ -20,7 +20,8 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
   (``MuscleOptions.max_shortening``);
 * a 5 x 5 grid of fingertip targets (2 mm boxes) across the finger's reachable workspace
   at N = 51 (:func:`target_grid`);
-* each registered muscle objective on the grasp at N = 51;
+* each registered muscle objective on the grasp at N = 51 (the excitation terms with
+  activation dynamics, the excitations as the controls);
 * rest-to-rest on a four-muscle finger (the bundled finger plus a central-slip-like
   extensor inserting on the medial phalanx), where it is feasible (:func:`rest_to_rest`);
 * torque-driven swing-ups: the cart-pole (T = 2 s) and the double pendulum (T = 1 s),
@@ -64,7 +65,7 @@ import numpy as np
 import musclefinger as mf
 from musclefinger.ocp.dmocc import DMOCC
 from musclefinger.ocp.grasp import grasp_problem
-from musclefinger.ocp.objectives import objective_names
+from musclefinger.ocp.objectives import EXCITATION_OBJECTIVES, objective_names
 from musclefinger.ocp.problem import (
     AUTO_MOMENTA_NODES,
     FinalConfiguration,
@@ -229,8 +230,10 @@ def battery(kind: str = "full", folder: Path | None = None,
         for name in objective_names():
             if name in ("forces", "torques"):
                 continue
+            # the excitation terms weigh the controls of the activation dynamics
+            dyn = {"activation_dynamics": True} if name in EXCITATION_OBJECTIVES else {}
             out.append(replace(grasp_problem(nodes=51, dt_s=GRASP_T_S / 50, objective=name,
-                                             passive=passive),
+                                             passive=passive, **dyn),
                                name=f"objective_{name}"))
     out += [rest_to_rest(folder), swingup("cartpole"), swingup("double_pendulum")]
     return out
