@@ -11,10 +11,16 @@ a ``time`` column [s]:
   joint; a spherical joint (quaternion) is three columns ``<joint>_rx``, ``<joint>_ry``,
   ``<joint>_rz``, its body-fixed X-Y-Z rotation sequence (the convention of OpenSim's
   BallJoint); a free flyer adds ``<joint>_tx``, ``_ty``, ``_tz`` [m] before its rotations;
-* ``<stem>_controls.{sto,csv}``: each muscle's activation A (OpenSim's controls of a
-  muscle-driven model), one column per muscle, dimensionless (``inDegrees=no``);
+* ``<stem>_controls.{sto,csv}``: the muscles' controls, one column per muscle named after
+  it, dimensionless (``inDegrees=no``). OpenSim's control of a muscle is its excitation:
+  when the trajectory has excitations (``Trajectory.excitation``, a DMOCC solved with
+  activation dynamics, a run driven by ``ActivationSchedule.from_excitation``) they are
+  the controls; otherwise the activation A is (the excitation of a muscle without
+  activation dynamics);
 * ``<stem>_muscle_states.{sto,csv}``: per muscle ``<name>.dl_cc_m`` (CC elongation [m]),
-  ``<name>.v_cc_m_s`` [m/s], ``<name>.l_mtc_m`` [m] and ``<name>.f_mtc_n`` [N].
+  ``<name>.v_cc_m_s`` [m/s], ``<name>.l_mtc_m`` [m] and ``<name>.f_mtc_n`` [N], and, when
+  the trajectory has excitations, ``<name>/activation`` (the activation A, dimensionless;
+  OpenSim's name of a muscle's activation state) after them.
 
 The Storage format is OpenSim's: a header of a name line and ``version=1``,
 ``nRows=``, ``nColumns=`` (the time column included), ``inDegrees=``, closed by
@@ -141,9 +147,13 @@ def export_result(result_dir: Path, fmt: str = "sto", out: Path | None = None,
                            ("l_mtc_m", traj.l_mtc_m), ("f_mtc_n", traj.f_mtc_n)):
             state_labels.append(f"{m}.{field}")
             states.append(arr[:, k])
+        if traj.excitation is not None:
+            state_labels.append(f"{m}/activation")
+            states.append(traj.activation[:, k])
+    controls = traj.activation if traj.excitation is None else traj.excitation
     tables = [
         (f"{stem}_coordinates", labels, coords, True),
-        (f"{stem}_controls", names, np.asarray(traj.activation).reshape(traj.t_s.size, -1),
+        (f"{stem}_controls", names, np.asarray(controls).reshape(traj.t_s.size, -1),
          False),
         (f"{stem}_muscle_states", state_labels,
          np.column_stack(states) if states else np.zeros((traj.t_s.size, 0)), False),
@@ -162,8 +172,10 @@ def add_parser(sub: argparse._SubParsersAction):
     p = sub.add_parser(
         "export", help="write a result's trajectory as OpenSim .sto or CSV tables",
         description="Write the coordinates (named after the joints, degrees), the muscle "
-        "activations (controls) and the muscle states of a result folder's trajectory.npz "
-        "or solution.npz as OpenSim Storage (.sto) or CSV files.")
+        "controls (the excitations where the result has them, else the activations) and "
+        "the muscle states (with the activations where the controls are excitations) of "
+        "a result folder's trajectory.npz or solution.npz as OpenSim Storage (.sto) or "
+        "CSV files.")
     p.add_argument("result", type=Path, help="a result folder (or an .npz file)")
     p.add_argument("--format", choices=FORMATS, default="sto", help="sto (default) or csv")
     p.add_argument("--out", type=Path, default=None,

@@ -1,6 +1,7 @@
 """Figures of the paper's kinds from trajectories (matplotlib's object-oriented API).
 
-* :func:`plot_muscles`: l_MTC, F_MTC, v_CC and A of each muscle over time (Fig. 3, 7, 9);
+* :func:`plot_muscles`: l_MTC, F_MTC, v_CC and A of each muscle over time (Fig. 3, 7, 9),
+  with each muscle's excitation beside its activation where the trajectory has them;
 * :func:`plot_fingertip`: the fingertip path in the x-z plane, with the logarithmic
   spirals and the target box of an optimal control problem (Fig. 6 left, Fig. 8);
 * :func:`plot_balance`: energy and angular momentum, absolute and their per-step balance
@@ -52,7 +53,10 @@ def plot_muscles(traj: Trajectory | Mapping[str, Trajectory], path: Path,
     """l_MTC [mm], F_MTC [N], v_CC [m/s] and activation of every muscle over time.
 
     Several trajectories (a mapping label -> trajectory) are drawn with different line
-    styles, e.g. integrators side by side.
+    styles, e.g. integrators side by side. A trajectory with excitations
+    (``Trajectory.excitation``) has each muscle's excitation drawn beside its activation,
+    in the muscle's colour, dashed (thinner), labelled ``<muscle> excitation``; the
+    activation panel then has a legend of its own.
     """
     trajs = traj if isinstance(traj, Mapping) else {traj.integrator: traj}
     fig, axes = _subplots(2, 2, figsize=(10, 7), sharex=True)
@@ -66,6 +70,9 @@ def plot_muscles(traj: Trajectory | Mapping[str, Trajectory], path: Path,
             axes[0, 1].plot(tr.t_s, tr.f_mtc_n[:, k], **kw)
             axes[1, 0].plot(tr.t_s, tr.v_cc_m_s[:, k], **kw)
             axes[1, 1].plot(tr.t_s, tr.activation[:, k], **kw)
+            if tr.excitation is not None:
+                axes[1, 1].plot(tr.t_s, tr.excitation[:, k], color=c, ls="--", lw=1.0,
+                                label=f"{lab} excitation")
     for ax, lab in zip(axes.flat, ("$l_{MTC}$ [mm]", "$F_{MTC}$ [N]", "$v_{CC}$ [m/s]",
                                    "activation A [-]"), strict=True):
         ax.set_ylabel(lab)
@@ -73,6 +80,9 @@ def plot_muscles(traj: Trajectory | Mapping[str, Trajectory], path: Path,
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     axes[0, 1].legend(fontsize=8)
+    if any(tr.excitation is not None for tr in trajs.values()):
+        axes[1, 1].set_ylabel("activation A, excitation e [-]")
+        axes[1, 1].legend(fontsize=7)
     fig.suptitle(title or "muscle quantities")
     return _save(fig, path)
 

@@ -138,3 +138,44 @@ def test_opensim_reads_the_sto(result, tmp_path):
     assert got["t_end"] == pytest.approx(tr.t_s[-1], rel=1e-15)
     _, _, data = read_sto(files[0])
     np.testing.assert_allclose(got["last"], data[-1, 1:], rtol=1e-15, atol=0)
+
+
+def test_excitations_are_the_controls_and_activations_states(result, tmp_path):
+    """With excitations, the controls are the excitations (OpenSim's convention) and the
+    activations are states ``<muscle>/activation``; the coordinates do not change."""
+    import dataclasses
+
+    _, tr, folder = result
+    exc = np.clip(tr.activation + 0.05 * np.sin(np.arange(tr.t_s.size))[:, None], 0.0, 1.0)
+    with_exc = dataclasses.replace(tr, excitation=exc)
+    src = tmp_path / "src"
+    src.mkdir()
+    with_exc.save(src / "solution.npz")
+    plain = export_result(folder, "sto", tmp_path / "plain")
+    files = export_result(src, "sto", tmp_path / "exc")
+    assert [f.name for f in files] == ["solution_coordinates.sto", "solution_controls.sto",
+                                       "solution_muscle_states.sto"]
+    _, lc, dc = read_sto(files[0])
+    _, lp, dp = read_sto(plain[0])
+    assert lc == lp
+    np.testing.assert_array_equal(dc, dp)
+    head, labels, data = read_sto(files[1])
+    assert head["inDegrees"] == "no" and labels == ["time", "MFDP", "MFDS", "MED"]
+    np.testing.assert_array_equal(data[:, 0], tr.t_s)
+    np.testing.assert_array_equal(data[:, 1:], exc)
+    assert not np.array_equal(data[:, 1:], tr.activation)
+    head, labels, data = read_sto(files[2])
+    assert labels[1:6] == ["MFDP.dl_cc_m", "MFDP.v_cc_m_s", "MFDP.l_mtc_m", "MFDP.f_mtc_n",
+                           "MFDP/activation"]
+    assert int(head["nColumns"]) == len(labels) == 1 + 5 * 3
+    for k, m in enumerate(("MFDP", "MFDS", "MED")):
+        np.testing.assert_array_equal(data[:, labels.index(f"{m}/activation")],
+                                      tr.activation[:, k])
+        np.testing.assert_array_equal(data[:, labels.index(f"{m}.f_mtc_n")],
+                                      tr.f_mtc_n[:, k])
+    # the plain export has no activation states
+    _, labels, _ = read_sto(plain[2])
+    assert not any(lab.endswith("/activation") for lab in labels)
+    lb, db = read_csv(export_result(src, "csv", tmp_path / "csv")[1])
+    assert lb == ["time", "MFDP", "MFDS", "MED"]
+    np.testing.assert_array_equal(db[:, 1:], exc)
