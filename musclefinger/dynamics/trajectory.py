@@ -114,7 +114,9 @@ class ActivationSchedule:
         [s], usually the simulation's nodes; the activation is integrated on those times
         by ``rule`` (:func:`~musclefinger.muscles.activation_dynamics.integrate_activation`)
         from ``a_start`` (default: the first excitation, at rest) and returned as a
-        :meth:`sampled` schedule through the node values.
+        :meth:`sampled` schedule through the node values. ``dynamics``: the constants
+        (None: :class:`ActivationDynamics`'s defaults); a muscle file's are
+        ``dynamics=muscles.activation_dynamics``.
         """
         params = cls._params(params)
         t = finite_array(t_s, "t_s", (None,), unit="s")

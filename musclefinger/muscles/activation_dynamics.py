@@ -59,7 +59,7 @@ import numpy as np
 from ..errors import ParameterError, SolverError
 
 __all__ = ["ACTIVATION_RULES", "ActivationDynamics", "activation_rate", "integrate_activation",
-           "step_residual", "time_constant_s"]
+           "optional_dynamics", "step_residual", "time_constant_s"]
 
 #: Rules of one step of the activation dynamics on the nodes (module docstring).
 ACTIVATION_RULES = ("backward_euler", "trapezoid")
@@ -95,6 +95,17 @@ class ActivationDynamics:
                 raise ParameterError("activation dynamics constant must be a positive "
                                      "finite number", field=name, value=value,
                                      valid="a float > 0")
+
+
+def optional_dynamics(value: Any, field: str = "activation_dynamics"
+                      ) -> ActivationDynamics | None:
+    """``value`` if it is an :class:`ActivationDynamics` or None, else a ParameterError
+    naming ``field`` (e.g. a muscle set's constants)."""
+    if value is not None and not isinstance(value, ActivationDynamics):
+        raise ParameterError("activation dynamics constants must be an ActivationDynamics "
+                             "or None", field=field, value=type(value).__name__,
+                             valid="ActivationDynamics(...) or None")
+    return value
 
 
 def _numeric(name: str, value: Any) -> np.ndarray:

@@ -9,6 +9,11 @@ Format (``format = "musclefinger-muscles"``, ``version = 1``)::
     [hill]                           # shared Hill parameters, SI, HillParameters field
     f_im_n = 2.4                     # names; omitted fields take Table 1 defaults
 
+    [activation]                     # optional: the muscles' excitation-activation
+    tau_activation_s = 0.015         # dynamics (De Groote et al. 2016), ActivationDynamics
+    tau_deactivation_s = 0.060       # field names, each optional (omitted: its default);
+    smoothing = 10.0                 # without the table the set states none
+
     [[muscles]]
     name = "MFDP"
     role = "flexor"                  # free text
@@ -43,6 +48,11 @@ informative, as in a muscle file: the tables are checked against the model they 
 loaded for). Bundled passive sets that are no model's default are named in
 :data:`BUNDLED_PASSIVE_SETS`.
 
+The ``[activation]`` constants are the set's
+(:attr:`~musclefinger.muscles.path.MuscleSet.activation_dynamics`); the DMOCC uses them
+where its problem leaves them unset (the precedence is written once, in
+:meth:`musclefinger.ocp.problem.MuscleOptions.activation_constants`).
+
 A misspelt or missing field is a :class:`~musclefinger.errors.MuscleFileError` that names
 the file, the field and the closest valid name. Python's ``tomllib`` reads TOML but does not
 write it, so the small writer for this schema is written here.
@@ -63,6 +73,7 @@ from ..model import BUNDLED, bundled_dir, bundled_path
 from ..model.mjcf import is_mjcf
 from ..model.myo import MYO_MODELS
 from ..passive import passive_from_tables
+from .activation_dynamics import ActivationDynamics
 from .hill import HillParameters
 from .mjcf_tendons import mjcf_muscles
 from .path import Muscle, MuscleSet, PathPoint, WrapCylinder
@@ -70,16 +81,18 @@ from .path import Muscle, MuscleSet, PathPoint, WrapCylinder
 if TYPE_CHECKING:
     from ..model import Model
 
-__all__ = ["load_muscles", "save_muscles", "read_muscle_file", "default_muscle_file",
-           "toml_value", "load_passive", "save_passive"]
+__all__ = ["load_muscles", "save_muscles", "read_muscle_file", "read_activation",
+           "default_muscle_file", "toml_value", "load_passive", "save_passive"]
 
 FORMAT = "musclefinger-muscles"
 VERSION = 1
-_TOP = {"format", "version", "model", "hill", "muscles", "description", "passive"}
+_TOP = {"format", "version", "model", "hill", "muscles", "description", "passive",
+        "activation"}
 _MUSCLE = {"name", "role", "description", "tendon_length_m", "hill", "points"}
 _POINT = {"frame", "position_m"}
 _WRAP = {"frame", "wrap_radius_m", "axis", "side", "centre_m"}
 _HILL = {f.name for f in dataclasses.fields(HillParameters)}
+_ACTIVATION = tuple(f.name for f in dataclasses.fields(ActivationDynamics))
 
 
 def _check_keys(table: dict, allowed: set[str], where: str, file: Path | None) -> None:
@@ -129,13 +142,34 @@ def _hill(base: HillParameters, overrides: dict, where: str, file: Path | None) 
         ) from exc
 
 
+def _activation(table: Any, file: Path | None) -> ActivationDynamics | None:
+    """The ``[activation]`` table as :class:`ActivationDynamics` (None without one)."""
+    if table is None:
+        return None
+    _table(table, "activation", file, "activation dynamics constant names = numbers")
+    _check_keys(table, set(_ACTIVATION), "activation", file)
+    for k, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v <= 0:
+            raise MuscleFileError("activation dynamics constants must be positive finite "
+                                  "numbers", file=file, field=f"activation.{k}", value=v,
+                                  valid="a number > 0" + (" [s]" if k.endswith("_s") else ""))
+    return ActivationDynamics(**{k: float(v) for k, v in table.items()})
+
+
+def read_activation(path: str | os.PathLike) -> ActivationDynamics | None:
+    """The ``[activation]`` constants of a muscle-set file (None if it has no table)."""
+    return _read(Path(path))[2]
+
+
 def read_muscle_file(path: str | os.PathLike) -> list[Muscle]:
     """Read a muscle-set file into :class:`Muscle` objects (not yet bound to a model)."""
     return _read(Path(path))[0]
 
 
-def _read(path: Path) -> tuple[list[Muscle], list]:
-    """The muscles of a muscle file and its ``[[passive]]`` tables (unchecked)."""
+def _read(path: Path) -> tuple[list[Muscle], list, ActivationDynamics | None]:
+    """The muscles of a muscle file, its ``[[passive]]`` tables (unchecked) and its
+    ``[activation]`` constants (None without the table)."""
     doc = read_toml(path, MuscleFileError, "muscle file")
     fmt = _require(doc, "format", "the file", path)
     if fmt != FORMAT:
@@ -146,6 +180,7 @@ def _read(path: Path) -> tuple[list[Muscle], list]:
         raise MuscleFileError("unsupported version", file=path, field="version",
                               value=doc.get("version"), valid=str(VERSION))
     shared = _hill(HillParameters(), doc.get("hill", {}), "hill", path)
+    activation = _activation(doc.get("activation"), path)
     muscles_doc = _require(doc, "muscles", "the file", path)
     if not isinstance(muscles_doc, list) or not muscles_doc:
         raise MuscleFileError("'muscles' must be a non-empty array of tables ([[muscles]])",
@@ -191,7 +226,7 @@ def _read(path: Path) -> tuple[list[Muscle], list]:
     if not isinstance(passive, list):
         raise MuscleFileError("'passive' must be an array of tables ([[passive]])", file=path,
                               field="passive", value=passive)
-    return out, passive
+    return out, passive, activation
 
 
 def default_muscle_file(model: Model) -> Path | None:
@@ -270,11 +305,11 @@ def load_muscles(model: Model, path_or_bundled_name: str | os.PathLike | None = 
     else:
         path = Path(path_or_bundled_name)
 
-    muscles, passive_tables = _read(Path(path))
+    muscles, passive_tables, activation = _read(Path(path))
     try:
         passive = passive_from_tables(model, passive_tables, file=path) if passive_tables \
             else None
-        return MuscleSet(model, muscles, passive=passive)
+        return MuscleSet(model, muscles, passive=passive, activation_dynamics=activation)
     except MuscleFingerError as exc:
         exc.with_file(path)
         raise
@@ -317,17 +352,21 @@ def _hill_diff(p: HillParameters, base: HillParameters) -> dict[str, float]:
 
 def save_muscles(
     muscles: MuscleSet | Sequence[Muscle], path: str | os.PathLike, *, model_name: str = "",
-    header: str = "", passive=None,
+    header: str = "", passive=None, activation_dynamics: ActivationDynamics | None = None,
 ) -> Path:
     """Write muscles to a muscle-set file (atomically); reading it back gives equal objects.
 
     Hill parameters shared by all muscles go to ``[hill]`` (as differences from Table 1),
     the rest to each muscle's ``hill`` table. ``passive`` (a sequence of
     :class:`~musclefinger.passive.PassiveDof`; default: those of a given MuscleSet) goes
-    to ``[[passive]]`` tables.
+    to ``[[passive]]`` tables. ``activation_dynamics`` (default: those of a given
+    MuscleSet) goes to ``[activation]``, all three constants; without it (None) the
+    file has no such table.
     """
     if passive is None and isinstance(muscles, MuscleSet) and muscles.passive is not None:
         passive = muscles.passive.dofs
+    if activation_dynamics is None and isinstance(muscles, MuscleSet):
+        activation_dynamics = muscles.activation_dynamics
     ms = tuple(muscles.muscles if isinstance(muscles, MuscleSet) else muscles)
     table1 = HillParameters()
     diffs = [_hill_diff(m.hill, table1) for m in ms]
@@ -341,6 +380,9 @@ def save_muscles(
     if model_name:
         lines.append(f"model = {toml_value(model_name)}")
     lines += ["", "[hill]"] + [f"{k} = {toml_value(v)}" for k, v in shared.items()]
+    if activation_dynamics is not None:
+        lines += ["", "[activation]"] + [
+            f"{k} = {toml_value(float(getattr(activation_dynamics, k)))}" for k in _ACTIVATION]
     for m in ms:
         lines += ["", "[[muscles]]", f"name = {toml_value(m.name)}"]
         if m.role:

@@ -68,6 +68,7 @@ from ..errors import (
 )
 from ..passive import PassiveJoints
 from ..symbolic import SymbolicModel
+from .activation_dynamics import ActivationDynamics, optional_dynamics
 from .hill import (
     HillParameters,
     MuscleNode,
@@ -76,13 +77,7 @@ from .hill import (
     sec_elongation,
     sec_force,
 )
-from .wrapping import (
-    NumericOps,
-    SymbolicOps,
-    WrapSurface,
-    as_tuple,
-    wrap_segment,
-)
+from .wrapping import NumericOps, SymbolicOps, WrapSurface, as_tuple, wrap_segment
 
 if TYPE_CHECKING:
     from ..model import Model
@@ -444,11 +439,20 @@ class MuscleSet:
     omitted:
         Names of muscles of the set this one was made from that were left out (by
         :meth:`acting`: they cross no free joint); a record for results, empty by default.
+    activation_dynamics:
+        The constants of the muscles' excitation-activation dynamics
+        (:class:`~musclefinger.muscles.activation_dynamics.ActivationDynamics`; a muscle
+        file's ``[activation]`` table), or None (the default: the set states none). The
+        DMOCC takes them where its problem leaves them unset
+        (:meth:`musclefinger.ocp.problem.MuscleOptions.activation_constants`).
     """
 
     def __init__(self, model: Model, muscles: Sequence[Muscle], *, passive=None,
-                 omitted: Sequence[str] = ()) -> None:
+                 omitted: Sequence[str] = (),
+                 activation_dynamics: ActivationDynamics | None = None) -> None:
         self.model = model
+        #: the constants of the activation dynamics the set states (None: none)
+        self.activation_dynamics = optional_dynamics(activation_dynamics)
         #: names of muscles left out of the set this one was made from (a record)
         self.omitted: tuple[str, ...] = tuple(str(n) for n in omitted)
         if passive is not None and not isinstance(passive, PassiveJoints):
@@ -579,7 +583,8 @@ class MuscleSet:
     # -- basic facts --------------------------------------------------------------------
     def with_passive(self, passive) -> MuscleSet:
         """A copy of this set with other passive joint properties (None: without)."""
-        return MuscleSet(self.model, self.muscles, passive=passive, omitted=self.omitted)
+        return MuscleSet(self.model, self.muscles, passive=passive, omitted=self.omitted,
+                         activation_dynamics=self.activation_dynamics)
 
     def fits(self, model: Model) -> bool:
         """Whether these muscles act on ``model``: the model they were loaded for, or one
@@ -601,7 +606,8 @@ class MuscleSet:
     def on_model(self, model: Model) -> MuscleSet:
         """These muscles, loaded for a full model, acting on its locked ``model``.
 
-        Same muscles and parameters; passive properties of locked joints are dropped
+        Same muscles, parameters and activation dynamics; passive properties of locked
+        joints are dropped
         (:mod:`musclefinger.model.locking`).
 
         Parameters
@@ -629,7 +635,8 @@ class MuscleSet:
         if self.passive is not None:
             passive = [d for d in self.passive.dofs if d.joint not in model.locked_joints]
             passive = passive or None
-        return MuscleSet(model, self.muscles, passive=passive)
+        return MuscleSet(model, self.muscles, passive=passive,
+                         activation_dynamics=self.activation_dynamics)
 
     def acting(self) -> MuscleSet:
         """The muscles of this set whose path crosses at least one joint of its model.
@@ -644,7 +651,7 @@ class MuscleSet:
         MuscleSet
             This set itself when nothing is left out; otherwise a new set whose
             :attr:`omitted` names the muscles left out (after any this set had omitted
-            already).
+            already), with this set's passive properties and activation dynamics.
 
         Raises
         ------
@@ -665,7 +672,8 @@ class MuscleSet:
                              valid="a muscle set with a muscle spanning two moving bodies")
         passive = self.passive.dofs if self.passive is not None else None
         return MuscleSet(self.model, keep, passive=passive,
-                         omitted=tuple(self.omitted) + tuple(m.name for m in drop))
+                         omitted=tuple(self.omitted) + tuple(m.name for m in drop),
+                         activation_dynamics=self.activation_dynamics)
 
     @staticmethod
     def _path_frames(muscle: Muscle) -> list[str]:

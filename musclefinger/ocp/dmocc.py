@@ -212,7 +212,15 @@ class DMOCC:
                         build_time_s=self.build_time_s,
                         verify_time_s=time.perf_counter() - t0, spiral=spiral,
                         muscles_omitted=tuple(getattr(self.muscles, "omitted", ()) or ()),
-                        guess_fit=self._fit_record(gtraj))
+                        guess_fit=self._fit_record(gtraj), **self._activation_record())
+
+    def _activation_record(self) -> dict:
+        """The activation constants used and their sources (with activation dynamics)."""
+        m = self.problem.muscle
+        if not m.activation_dynamics:
+            return {}
+        return {"activation_constants": m.activation_constants(self.muscles),
+                "activation_constant_sources": m.activation_constant_sources(self.muscles)}
 
     def _fit_record(self, guess: Trajectory) -> dict:
         """The fitted guess's record if ``guess`` is the last fitted guess, else empty."""

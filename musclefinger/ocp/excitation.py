@@ -11,8 +11,10 @@ dynamics (:mod:`musclefinger.muscles.activation_dynamics`):
 * on every interval, per muscle,
   ``step_residual(a_n, a_{n+1}, e_n, e_{n+1}, h, p, rule) = 0``
   (:func:`~musclefinger.muscles.activation_dynamics.step_residual`, the problem's
-  ``activation_rule`` and constants): exactly the equation a forward simulation solves
-  on the nodes (:meth:`~musclefinger.dynamics.trajectory.ActivationSchedule.from_excitation`),
+  ``activation_rule`` and the constants of ``MuscleOptions.activation_constants(muscles)``:
+  the problem's, else the muscle set's, else the defaults): exactly the equation a
+  forward simulation solves on the nodes
+  (:meth:`~musclefinger.dynamics.trajectory.ActivationSchedule.from_excitation`),
   so the optimum's activations are the re-simulation's to round-off;
 * at the first node the muscle is at rest, ``a_0 = e_0`` (one linear row per muscle).
 
@@ -50,7 +52,7 @@ def add_activation_dynamics(tr, add, a: dict[str, Any], b: dict[str, Any]) -> No
     ``a``, ``b``: the unpacked symbols of two consecutive nodes (``act``, ``exc``).
     """
     m = tr.problem.muscle
-    p, rule, h, N = m.activation_constants(), m.activation_rule, tr.h_sym, tr.N
+    p, rule, h, N = m.activation_constants(tr.muscles), m.activation_rule, tr.h_sym, tr.N
     res = step_residual(a["act"], b["act"], a["exc"], b["exc"], h, p, rule)
     # the residual as a term of each node (local node 0 of each part)
     g = activation_rate(a["exc"], a["act"], p)
@@ -71,7 +73,7 @@ def start_excitation(tr, activation: np.ndarray) -> tuple[np.ndarray, np.ndarray
     e = np.clip(np.asarray(activation, dtype=float).reshape(tr.N + 1, tr.nm),
                 tr.a0[None, :], 1.0)
     t = tr.h * np.arange(tr.N + 1)
-    a = integrate_activation(t, e, e[0], m.activation_constants(), m.activation_rule)
+    a = integrate_activation(t, e, e[0], m.activation_constants(tr.muscles), m.activation_rule)
     return e, a
 
 
@@ -80,7 +82,7 @@ def activation_dynamics_residuals(tr, activation: np.ndarray, excitation: np.nda
     """The rows' residuals on a solution ((N, nm) intervals, rows are intervals), numpy."""
     m = tr.problem.muscle
     a, e = np.asarray(activation, dtype=float), np.asarray(excitation, dtype=float)
-    return step_residual(a[:-1], a[1:], e[:-1], e[1:], tr.h, m.activation_constants(),
+    return step_residual(a[:-1], a[1:], e[:-1], e[1:], tr.h, m.activation_constants(tr.muscles),
                          m.activation_rule)
 
 
@@ -124,5 +126,5 @@ def resimulated_activation(tr, traj: Trajectory) -> ActivationSchedule:
     m = tr.problem.muscle
     e = np.clip(traj.excitation, tr.a0[None, :], 1.0)
     return ActivationSchedule.from_excitation(traj.t_s, e, tr.muscles.hill,
-                                              dynamics=m.activation_constants(),
+                                              dynamics=m.activation_constants(tr.muscles),
                                               rule=m.activation_rule)

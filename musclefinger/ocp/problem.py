@@ -460,8 +460,12 @@ class MuscleOptions:
         (:data:`~musclefinger.muscles.activation_dynamics.ACTIVATION_RULES`).
     tau_activation_s, tau_deactivation_s, activation_smoothing:
         The constants of the dynamics, ``tau_a`` and ``tau_d`` [s] and the smoothing
-        ``b`` (:class:`~musclefinger.muscles.activation_dynamics.ActivationDynamics`'s
-        defaults: 15 ms, 60 ms, 10); :meth:`activation_constants` gives them as one.
+        ``b``, or None (the default): not set by the problem. :meth:`activation_constants`
+        resolves them, each on its own: the problem's where set, else the muscle set's
+        (a muscle file's ``[activation]`` table,
+        :attr:`~musclefinger.muscles.path.MuscleSet.activation_dynamics`), else
+        :class:`~musclefinger.muscles.activation_dynamics.ActivationDynamics`'s defaults
+        (15 ms, 60 ms, 10).
     """
 
     smooth: bool = True
@@ -470,9 +474,9 @@ class MuscleOptions:
     max_shortening: float | None = None
     activation_dynamics: bool = False
     activation_rule: str = "backward_euler"
-    tau_activation_s: float = ActivationDynamics.tau_activation_s
-    tau_deactivation_s: float = ActivationDynamics.tau_deactivation_s
-    activation_smoothing: float = ActivationDynamics.smoothing
+    tau_activation_s: float | None = None
+    tau_deactivation_s: float | None = None
+    activation_smoothing: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("smooth", "rate_limit", "activation_dynamics"):
@@ -481,8 +485,10 @@ class MuscleOptions:
         _choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
         for name, unit in (("tau_activation_s", "s"), ("tau_deactivation_s", "s"),
                            ("activation_smoothing", "")):
-            object.__setattr__(self, name, _float(getattr(self, name), name, positive=True,
-                                                  owner="muscle", unit=unit))
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _float(getattr(self, name), name,
+                                                      positive=True, owner="muscle",
+                                                      unit=unit))
         if self.max_shortening is not None:
             c = _float(self.max_shortening, "max_shortening", owner="muscle")
             if c < 1.0:
@@ -491,10 +497,35 @@ class MuscleOptions:
                                valid="a number >= 1, e.g. 1.5, or no entry for no bound")
             object.__setattr__(self, "max_shortening", c)
 
-    def activation_constants(self) -> ActivationDynamics:
-        """The constants of the activation dynamics (:attr:`activation_dynamics`)."""
-        return ActivationDynamics(self.tau_activation_s, self.tau_deactivation_s,
-                                  self.activation_smoothing)
+    def activation_constants(self, muscles=None) -> ActivationDynamics:
+        """The constants of the activation dynamics (:attr:`activation_dynamics`).
+
+        The one place of their precedence, constant by constant: the problem's
+        (``tau_activation_s``, ``tau_deactivation_s``, ``activation_smoothing``, where not
+        None), else those of the muscle set ``muscles``
+        (:attr:`~musclefinger.muscles.path.MuscleSet.activation_dynamics`, a muscle file's
+        ``[activation]`` table; none without a set), else
+        :class:`~musclefinger.muscles.activation_dynamics.ActivationDynamics`'s defaults.
+        """
+        return ActivationDynamics(**{
+            field: own if own is not None else getattr(base, field)
+            for field, own, base in self._activation_sources(muscles)})
+
+    def activation_constant_sources(self, muscles=None) -> dict[str, str]:
+        """Where each constant of :meth:`activation_constants` comes from: ``"problem"``,
+        ``"muscles"`` or ``"default"`` (keys the fields of ``ActivationDynamics``)."""
+        return {field: "problem" if own is not None else
+                "muscles" if base is not _DEFAULT_ACTIVATION else "default"
+                for field, own, base in self._activation_sources(muscles)}
+
+    def _activation_sources(self, muscles):
+        base = getattr(muscles, "activation_dynamics", None) or _DEFAULT_ACTIVATION
+        return (("tau_activation_s", self.tau_activation_s, base),
+                ("tau_deactivation_s", self.tau_deactivation_s, base),
+                ("smoothing", self.activation_smoothing, base))
+
+
+_DEFAULT_ACTIVATION = ActivationDynamics()
 
 
 #: With ``TranscriptionOptions(momenta="auto")`` (the default), horizons of more nodes than

@@ -67,9 +67,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     activation_dynamics = true           # excitations as the controls, the activations
                                          # following them (default false: the activations)
     activation_rule = "backward_euler"   # or "trapezoid": one step of those dynamics
-    tau_activation_s = 0.015             # their constants (optional; these are the
-    tau_deactivation_s = 0.060           # defaults of ActivationDynamics)
-    activation_smoothing = 10.0
+    tau_activation_s = 0.015             # their constants, each optional: unset, the
+    tau_deactivation_s = 0.060           # muscle file's [activation] table gives it,
+    activation_smoothing = 10.0          # else ActivationDynamics's default (these)
 
     [transcription]
     momenta = "auto"                     # discrete momenta as variables: true, false, or
@@ -658,7 +658,7 @@ def dump_problem(problem: Problem) -> str:
                 ("tau_deactivation_s", m.tau_deactivation_s, "tau_d [s]"),
                 ("activation_smoothing", m.activation_smoothing, "b of tanh(b (e - a))")]
     if any(v != _MUSCLE_DEFAULTS[k] for k, v, _ in dynamics):  # else the file as before
-        mus += dynamics
+        mus += [d for d in dynamics if d[1] is not None]  # unset constants: no entry
     _section(lines, "[muscle]", "muscle discretisation", mus)
     _section(lines, "[transcription]", "the skeleton's constraints",
              [("momenta", p.transcription.momenta,

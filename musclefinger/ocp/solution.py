@@ -14,6 +14,7 @@ import numpy as np
 
 from ..dynamics.trajectory import Trajectory
 from ..errors import MuscleFingerError
+from ..muscles.activation_dynamics import ActivationDynamics
 from .problem import FrameTarget, Problem
 from .solver import SolveReport
 from .spiral import fit_spiral, spiral_through_endpoints
@@ -60,6 +61,11 @@ class Solution:
     guess_fit:
         With ``guess.fit``, the fitted guess's record (its activations, term violation,
         forward runs and time [s]; ``summary.json``'s ``guess_fit``); empty otherwise.
+    activation_constants, activation_constant_sources:
+        With activation dynamics, the constants the transcription used
+        (``MuscleOptions.activation_constants(muscles)``) and where each came from
+        (``"problem"``, ``"muscles"``, ``"default"``); ``summary.json``'s
+        ``activation_constants``. None and empty otherwise.
     """
 
     problem: Problem
@@ -82,6 +88,8 @@ class Solution:
     spiral: dict = field(default_factory=dict)
     muscles_omitted: tuple[str, ...] = ()
     guess_fit: dict = field(default_factory=dict)
+    activation_constants: ActivationDynamics | None = None
+    activation_constant_sources: dict = field(default_factory=dict)
 
     @property
     def iterations(self) -> int:
@@ -120,10 +128,13 @@ class Solution:
         }
         if p.muscle.activation_dynamics:
             out["activation_dynamics"] = True
+            used = self.activation_constants or p.muscle.activation_constants()
             out["activation_constants"] = {
-                k: getattr(p.muscle, k) for k in ("activation_rule", "tau_activation_s",
-                                                  "tau_deactivation_s",
-                                                  "activation_smoothing")}
+                "activation_rule": p.muscle.activation_rule,
+                "tau_activation_s": used.tau_activation_s,
+                "tau_deactivation_s": used.tau_deactivation_s,
+                "activation_smoothing": used.smoothing,
+                "sources": dict(self.activation_constant_sources)}
         if p.locked:
             out["locked_joints"] = {k: list(v) if isinstance(v, tuple) else v
                                     for k, v in p.locked.items()}
