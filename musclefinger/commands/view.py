@@ -24,6 +24,7 @@ from ..errors import ResultError, ViewerError
 from ..model import bundled_models, load_model
 from ..muscles import default_muscle_file, load_muscles
 from ..viz import MuscleViewer
+from ..viz.animation import COLOR_BY
 from ..viz.results import load_result
 
 __all__ = ["add_parser"]
@@ -49,8 +50,9 @@ def add_parser(sub: argparse._SubParsersAction) -> Command:
                    help="exit as soon as the scene is set up (shuts the server down)")
     p.add_argument("--slowdown", metavar="X", type=float, default=None,
                    help="playback slow-down factor (default: automatic, about 3 s of playback)")
-    p.add_argument("--color-by", choices=("activation", "force"), default="activation",
-                   help="muscle colour: activation (default) or force / F_im")
+    p.add_argument("--color-by", choices=COLOR_BY, default="activation",
+                   help="muscle colour: activation (default), excitation (where the result "
+                   "has excitations, else the activation) or force / F_im")
     p.add_argument("--muscles", metavar="FILE", default=None,
                    help="a muscle-set file (default: the model's own muscle set)")
     p.add_argument("--no-muscles", action="store_true", help="draw the skeleton only")

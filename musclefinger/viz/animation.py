@@ -30,8 +30,13 @@ with warnings.catch_warnings():  # pyzmq deprecates an ioloop meshcat still impo
 if TYPE_CHECKING:
     from ..dynamics.trajectory import Trajectory
 
-__all__ = ["choose_slowdown", "animate_scene", "Playback", "DEFAULT_FPS", "MAX_FPS",
-           "MAX_FRAMES", "MAX_COLOR_KEYS", "TARGET_PLAYBACK_S"]
+__all__ = ["choose_slowdown", "animate_scene", "Playback", "COLOR_BY", "DEFAULT_FPS",
+           "MAX_FPS", "MAX_FRAMES", "MAX_COLOR_KEYS", "TARGET_PLAYBACK_S", "colored_by"]
+
+#: What the muscles' colours can show: the activation A, the excitation e (where the
+#: trajectory has excitations; else the activation, the excitation of a muscle without
+#: activation dynamics, as in ``musclefinger export``) or the force F_MTC / F_im.
+COLOR_BY = ("activation", "excitation", "force")
 
 #: Playback: default and largest frames per second of playback, and frames in total (three.js
 #: interpolates between frames, so 30 keys a second play smoothly).
@@ -127,12 +132,21 @@ def _check_trajectory(model_nq: int, model_name: str,
     return q, t
 
 
+def colored_by(traj: Trajectory, color_by: str) -> str:
+    """What ``color_by`` shows of ``traj``: ``"excitation"`` falls back to
+    ``"activation"`` for a trajectory without excitations (:data:`COLOR_BY`)."""
+    if color_by == "excitation" and getattr(traj, "excitation", None) is None:
+        return "activation"
+    return color_by
+
+
 def _levels(scene: MuscleScene, traj: Trajectory, n: int, color_by: str) -> np.ndarray | None:
     """Colour levels (n, n_muscles) from the trajectory, NaN where it has no data."""
     muscles = scene.muscles
     if muscles is None:
         return None
-    arr = traj.activation if color_by == "activation" else traj.f_mtc_n
+    arr = {"activation": traj.activation, "excitation": traj.excitation,
+           "force": traj.f_mtc_n}[colored_by(traj, color_by)]
     if arr is None:
         return None
     arr = np.asarray(arr, dtype=float)

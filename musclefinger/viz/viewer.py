@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 from ..errors import ViewerError
 from ..fileio import atomic_write_text
 from ..model import model_identity
-from .animation import DEFAULT_FPS, animate_scene
+from .animation import COLOR_BY, DEFAULT_FPS, animate_scene, colored_by
 from .meshcat_compat import SceneRecorder, ViewerWindow, connect, shutdown, start_server
 from .page import static_page
 from .scene import HIGH_COLOR, LOW_COLOR, MuscleScene, css_color
@@ -62,7 +62,9 @@ class MuscleViewer:
         Start a meshcat-server subprocess (on 127.0.0.1) for a live view. Without a server
         (the default) the scene is only recorded, for :meth:`static_html`.
     color_by:
-        ``"activation"`` (A in [0, 1]) or ``"force"`` (F_MTC / F_im, clipped to [0, 1]).
+        ``"activation"`` (A in [0, 1]), ``"excitation"`` (e in [0, 1], where the
+        trajectory has excitations; else the activation) or ``"force"`` (F_MTC / F_im,
+        clipped to [0, 1]).
     bone_opacity:
         Opacity of the skeleton when muscles are drawn (the muscles run partly inside the
         bones); 1 keeps it opaque. A skeleton without muscles is always opaque.
@@ -101,9 +103,9 @@ class MuscleViewer:
         color_by: str = "activation",
         bone_opacity: float = 0.5,
     ) -> None:
-        if color_by not in ("activation", "force"):
+        if color_by not in COLOR_BY:
             raise ViewerError("unknown colouring", field="color_by", value=color_by,
-                              valid="'activation' or 'force'")
+                              valid=", ".join(repr(c) for c in COLOR_BY))
         if not (math.isfinite(float(bone_opacity)) and 0.0 < float(bone_opacity) <= 1.0):
             raise ViewerError("bone_opacity must be in (0, 1]", field="bone_opacity",
                               value=bone_opacity, valid="(0, 1]")
@@ -199,8 +201,8 @@ class MuscleViewer:
         q:
             A configuration (nq).
         levels:
-            Per muscle, the colour level in [0, 1] (activation, or force / F_im); NaN for
-            no data. Default: all at 0 (blue).
+            Per muscle, the colour level in [0, 1] (activation, excitation, or force /
+            F_im); NaN for no data. Default: all at 0 (blue).
         """
         self._check_open()
         self.scene.show(q, levels)
@@ -249,7 +251,8 @@ class MuscleViewer:
         self.info.update(
             slowdown=pb.slowdown, duration_s=pb.duration_s, playback_s=pb.playback_s,
             n_frames=pb.n_frames, fps=pb.fps, t0_s=pb.t0_s, label=pb.label,
-            target_box=pb.target_box, muscle_colors=self.color_by if pb.colored else None,
+            target_box=pb.target_box,
+            muscle_colors=colored_by(traj, self.color_by) if pb.colored else None,
             camera=self.scene.info["camera"],
         )
         name = self.model.name
@@ -263,7 +266,7 @@ class MuscleViewer:
             '<span id="mf-clock">t = 0 s</span>',
         ]
         if pb.colored:
-            what = "activation" if self.color_by == "activation" else "force / F<sub>im</sub>"
+            what = colored_by(traj, self.color_by).replace("force", "force / F<sub>im</sub>")
             self._lines.append(
                 f"{what} 0 <span style=\"display:inline-block;width:70px;height:9px;"
                 f"background:linear-gradient(90deg,{css_color(LOW_COLOR)},"

@@ -564,3 +564,43 @@ def test_simulation_summary_records_the_model_file(tmp_path):
     assert summary["model_file"] == str(load_model("finger").source.resolve())
     assert len(summary["model_sha256"]) == 64
     assert load_result(tmp_path).model.source.resolve() == Path(summary["model_file"])
+
+
+def test_colour_by_excitation(finger, finger_muscles, tmp_path):
+    """``color_by="excitation"`` colours the muscles by the excitations where the
+    trajectory has them, else by the activations (as the export's controls)."""
+    import dataclasses
+
+    from musclefinger.viz.animation import COLOR_BY, _levels
+
+    assert COLOR_BY == ("activation", "excitation", "force")
+    base = make_trajectory(finger, finger_muscles, n_nodes=41)
+    exc = base.activation[::-1].copy()  # falls 1 -> 0.01 while the activation rises
+    with_exc = dataclasses.replace(base, excitation=exc)
+
+    def first_colors(viewer, traj, name):
+        viewer.animate(traj)
+        text = viewer.save_html(tmp_path / name).read_text(encoding="utf-8")
+        anims = page_commands(text)[-1]["animations"]
+        track = next(t for a in anims if a["path"].startswith(
+            "/meshcat/musclefinger/muscles/MFDP/") for t in a["clip"]["tracks"]
+            if t["name"] == ".material.color")
+        return np.frombuffer(track["values"].data, dtype=np.float32)[:3], text
+
+    with MuscleViewer(finger, finger_muscles, color_by="excitation") as viewer:
+        levels = _levels(viewer.scene, with_exc, 41, "excitation")
+        np.testing.assert_array_equal(levels, np.clip(exc, 0.0, 1.0))
+        np.testing.assert_array_equal(_levels(viewer.scene, base, 41, "excitation"),
+                                      _levels(viewer.scene, base, 41, "activation"))
+        rgb, text = first_colors(viewer, with_exc, "e.html")
+        assert viewer.info["muscle_colors"] == "excitation" and "excitation 0" in text
+        np.testing.assert_allclose(rgb, HIGH_COLOR, atol=1e-6)  # e_0 = 1
+        rgb, text = first_colors(viewer, base, "a.html")
+        assert viewer.info["muscle_colors"] == "activation" and "excitation 0" not in text
+        np.testing.assert_allclose(rgb, level_color(0.01), atol=1e-6)
+    with MuscleViewer(finger, finger_muscles) as viewer:  # the default: the activation
+        rgb, _ = first_colors(viewer, with_exc, "d.html")
+        assert viewer.info["muscle_colors"] == "activation"
+        np.testing.assert_allclose(rgb, level_color(0.01), atol=1e-6)
+    with pytest.raises(errors.ViewerError, match="'excitation'"):
+        MuscleViewer(finger, finger_muscles, color_by="excitations")
