@@ -13,7 +13,8 @@ grasp`` is the bundled ``grasp.toml``). It writes into one folder:
 * ``summary.json``: status, iterations, times, objective terms and every verification
   number (:meth:`~musclefinger.ocp.solution.Solution.summary`), and the model file's identity;
 * ``fingertip.png`` (Fig. 8, where the problem targets the fingertip), ``muscles.png``
-  (Fig. 9: l_MTC, F_MTC, v_CC and A of each muscle), ``joints.png`` (coordinates and
+  (Fig. 9: l_MTC, F_MTC, v_CC and A of each muscle, with the excitations beside the
+  activations when the problem has activation dynamics), ``joints.png`` (coordinates and
   torques, for torque-driven problems);
 * ``animation.html``: the motion in the browser, self-contained.
 

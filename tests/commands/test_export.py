@@ -179,3 +179,36 @@ def test_excitations_are_the_controls_and_activations_states(result, tmp_path):
     lb, db = read_csv(export_result(src, "csv", tmp_path / "csv")[1])
     assert lb == ["time", "MFDP", "MFDS", "MED"]
     np.testing.assert_array_equal(db[:, 1:], exc)
+
+
+def test_solved_excitations_exported(finger, finger_muscles, tmp_path):
+    """A small DMOCC solve with activation dynamics, written as ``musclefinger solve``
+    writes it: its solution.npz exports the solved excitations as the controls and the
+    activations as states, and its muscles.png is drawn."""
+    from musclefinger.ocp import DMOCC
+    from musclefinger.ocp.grasp import grasp_problem
+    from musclefinger.ocp.problem import FrameTarget
+    from musclefinger.runs import write_solution
+
+    grasp = mf.load_problem("grasp")
+    (x0, z0), (x1, z1) = grasp.terms_of(FrameTarget)[0].lower_m, \
+        grasp.terms_of(FrameTarget)[0].upper_m
+    problem = grasp_problem(activation_dynamics=True, nodes=11,
+                            dt_s=grasp.horizon.duration_s / 10,
+                            target_box_m=(x0, x1, z0, z1), compile=False, print_level=0)
+    sol = DMOCC(finger, finger_muscles, problem).solve()
+    assert sol.success
+    out = tmp_path / "solved"
+    write_solution(sol, finger, finger_muscles, out, html=False)
+    assert (out / "muscles.png").is_file()
+    files = export_result(out / "solution.npz", "csv", tmp_path / "x")
+    tr = sol.trajectory
+    labels, data = read_csv(files[1])
+    assert labels == ["time", "MFDP", "MFDS", "MED"]
+    np.testing.assert_array_equal(data[:, 0], tr.t_s)
+    np.testing.assert_array_equal(data[:, 1:], tr.excitation)
+    labels, data = read_csv(files[2])
+    assert len(labels) == 1 + 5 * 3
+    for k, m in enumerate(labels[5::5]):
+        assert m == f"{tr.muscle_names[k]}/activation"
+        np.testing.assert_array_equal(data[:, 5 + 5 * k], tr.activation[:, k])
