@@ -125,6 +125,10 @@ def test_precedence_problem_then_muscles_then_defaults(finger, finger_muscles):
     assert some.activation_constant_sources(finger_muscles) == {
         "tau_activation_s": "problem", "tau_deactivation_s": "default",
         "smoothing": "default"}
+    full = MuscleOptions(activation_dynamics=True, tau_activation_s=0.01,
+                         tau_deactivation_s=0.03, activation_smoothing=0.1)
+    assert full.activation_constants(mset) == ActivationDynamics(0.01, 0.03, 0.1)
+    assert set(full.activation_constant_sources(mset).values()) == {"problem"}
 
 
 def test_problem_file_leaves_unset_constants_unwritten():
