@@ -46,6 +46,7 @@ import itertools
 import json
 import math
 import os
+import platform
 import shutil
 import sys
 import time
@@ -56,6 +57,8 @@ from copy import deepcopy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .checks import check_output_dir
 from .errors import (
@@ -360,8 +363,6 @@ def _number(v: Any) -> Any:
 
 def _summary_row(summary: Mapping[str, Any], traj) -> dict[str, Any]:
     """The numbers of a solve that go into its row."""
-    import numpy as np
-
     row: dict[str, Any] = {}
     for k in ("status", "success", "iterations", "restoration_iterations", "wall_time_s",
               "build_time_s", "verify_time_s", "objective", "initial_objective"):
@@ -400,8 +401,6 @@ def run_task(problem_text: str, source: str | None, overrides: Mapping[str, Any]
     the result files of :func:`~musclefinger.runs.write_solution`.
     """
     _env_threads()
-    import platform
-
     t0 = time.perf_counter()
     out = Path(out_dir)
     final = out / TASKS_DIR / tid

@@ -28,6 +28,12 @@ MAX_LINES_OF_CODE = 700
 #: Imported only inside the functions that need them: an install without the extra works.
 OPTIONAL = ("dask", "distributed", "mujoco", "myo_sim", "IPython", "opensim")
 
+#: Required, but imported inside the few functions that use them: SciPy's integrate,
+#: optimize, signal and spatial submodules take 1.5 s to import together, which would triple
+#: ``import musclefinger`` (0.5 s) and every command's start for the runs that never call
+#: them. Everything else a module needs is imported at its top.
+DEFERRED = ("scipy",)
+
 
 @dataclass(frozen=True)
 class Edge:
@@ -215,6 +221,13 @@ def test_package_imports_at_module_top():
 def test_optional_dependencies_only_inside_functions():
     top = [f"{m} line {n}: {t}" for m, t, n, f in EXTERNAL if t in OPTIONAL and not f]
     assert not top, "optional dependencies imported at module level:\n" + "\n".join(top)
+
+
+def test_other_imports_at_module_top():
+    inner = [f"{m} line {n}: {t}" for m, t, n, f in EXTERNAL
+             if f and t not in OPTIONAL + DEFERRED]
+    assert not inner, "imports inside functions (not optional, not deferred):\n" + \
+        "\n".join(inner)
 
 
 def lines_of_code(text: str) -> int:

@@ -41,6 +41,7 @@ postures within the joint ranges (**flagged**). Every flag is written into the m
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import MJCFParseError
 from .hill import HillParameters
@@ -76,8 +77,6 @@ def hill_from_mujoco(act, lengthrange_m: tuple[float, float], f0_n: float
 
 def _acc0(mset: MuscleSet, k: int) -> float:
     """MuJoCo's acc0 of a tendon actuator: |M(q0)^-1 J^T| at the neutral posture."""
-    import pinocchio as pin
-
     model = mset.model
     q = model.neutral()
     jac = mset.length_jacobian(q)[k]
