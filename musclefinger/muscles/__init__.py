@@ -18,8 +18,10 @@ from .hill import (
     force_velocity_inverse_in_domain,
     isometric_cc_state,
     pec_elongation,
+    pec_energy,
     pec_force,
     sec_elongation,
+    sec_energy,
     sec_force,
     trapezoidal_residual,
 )
@@ -65,10 +67,12 @@ __all__ = [
     "isometric_cc_state",
     "load_muscles",
     "pec_elongation",
+    "pec_energy",
     "pec_force",
     "read_muscle_file",
     "save_muscles",
     "sec_elongation",
+    "sec_energy",
     "sec_force",
     "trapezoidal_residual",
 ]

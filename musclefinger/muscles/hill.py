@@ -19,6 +19,10 @@ movements", EUROMECH Colloquium 511 (2011), implemented exactly as published:
   the linear part fixed by a C1 join (:func:`sec_force`,
   :attr:`HillParameters.sec_stiffness_n_per_m`);
 * eq. (17)  PEC force ``k1 (exp(k2 dl_PEC) - 1)`` (:func:`pec_force`);
+* the elastic energies of the SEC and PEC, the integrals of eq. (15)-(17) from
+  the slack side, whose derivatives are the forces (:func:`sec_energy`,
+  :func:`pec_energy`; closed forms, and Gauss-Legendre on the smoothing bands
+  of the C2 curves), for use as spring potentials;
 * eq. (18)  piecewise-linear force-length relation of the CC (:func:`force_length`);
 * eq. (19)  force-velocity relation: Hill hyperbola (concentric) and mirrored
   hyperbola (eccentric) (:func:`force_velocity`), with its closed-form inverse
@@ -142,6 +146,8 @@ __all__ = [
     "force_velocity_inverse_in_domain",
     "sec_force",
     "pec_force",
+    "sec_energy",
+    "pec_energy",
     "activation",
     "sec_elongation",
     "pec_elongation",
@@ -887,6 +893,173 @@ def pec_force(dl_pec_m: Value, p: HillParameters, smooth: bool | HillSmoothing =
     sm = _smoothing(smooth)
     xs = _ramp(o, x) if sm is None else _smooth_ramp(o, x, sm.pec_width_m)
     return o.finish(p.k1_n * o.expm1(p.k2_per_m * xs))
+
+
+# ------------------------------------------------------------------- elastic energies
+
+#: Gauss-Legendre rule for the smoothing bands of the energies: nodes mapped to [0, 1]
+#: and their weights (summing to 1).
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
+_GL_NODES = tuple(float(v) for v in 0.5 * (1.0 + _GL_X))
+_GL_WEIGHTS = tuple(float(v) for v in 0.5 * _GL_W)
+
+# |z| below which expm1(z) - z is summed as its Taylor series (11 terms, error < 1e-17
+# relative): the difference would cancel, and so would CasADi's derivative exp(z) - 1.
+_EM1MX_SERIES = 0.1
+_EM1MX_COEFFS = tuple(1.0 / math.factorial(n) for n in range(2, 13))
+
+
+def _expm1_minus_x(o: _Ops, z: Any) -> Any:
+    """``expm1(z) - z`` for ``z >= 0`` without cancellation, nor in its derivative."""
+    zs = o.at_most(z, _EM1MX_SERIES)
+    ze = o.at_least(z, _EM1MX_SERIES)
+    series = _EM1MX_COEFFS[-1]
+    for c in reversed(_EM1MX_COEFFS[:-1]):
+        series = c + zs * series
+    return o.where(z < _EM1MX_SERIES, zs * zs * series, o.expm1(ze) - ze)
+
+
+def _expm1_minus_x_const(z: float) -> float:
+    """:func:`_expm1_minus_x` of a float constant, by the same formula."""
+    return float(_expm1_minus_x(_Ops(False, True, ()), np.asarray(z, dtype=float)))
+
+
+def _piece(o: _Ops, x: Any, lo: float, hi: float) -> Any:
+    """``clamp(x, lo, hi)`` with derivative 1 on ``[lo, hi)`` only, so that the pieces
+    ``[lo, hi)`` of a sum of clamped integrals never count a breakpoint twice."""
+    return o.where(x < lo, lo, o.where(x < hi, x, hi))
+
+
+def _band_integral(force: Any, y: Any, lo: float) -> Any:
+    """``int_lo^y force(t) dt`` for ``y >= lo`` by the 10-point Gauss-Legendre rule."""
+    h = y - lo
+    total = 0.0
+    for c, wgt in zip(_GL_NODES, _GL_WEIGHTS, strict=True):
+        total = total + wgt * force(lo + c * h)
+    return h * total
+
+
+def sec_energy(dl_sec_m: Value, p: HillParameters, smooth: bool | HillSmoothing = False) -> Value:
+    """Elastic energy stored in the serial elastic component, the integral of eq. (15)-(16).
+
+    ``E_SEC(dl) = int_{-inf}^{dl} F_SEC(s) ds`` with :func:`sec_force`, so
+    ``dE_SEC/d dl_SEC = F_SEC``: the SEC as a spring potential (e.g. in a discrete
+    Lagrangian).  With ``a = F1/(exp(ksh) - 1)``
+    (:attr:`HillParameters.sec_exp_scale_n`) and ``k`` of eq. (16):
+
+    * 0 for ``dl <= 0``;
+    * ``a (dl_SEC1/ksh (exp(ksh dl/dl_SEC1) - 1) - dl)`` for ``0 < dl < dl_SEC1``;
+    * its value at ``dl_SEC1`` plus ``F1 (dl - dl_SEC1) + k/2 (dl - dl_SEC1)^2`` beyond.
+
+    ``expm1(z) - z`` is summed as a Taylor series for ``z < 0.1``, so neither the
+    energy nor its CasADi derivative cancels near the toe: the exact derivative
+    equals :func:`sec_force` to 1.3e-15 relative (round-off) for Table 1.
+
+    Parameters
+    ----------
+    dl_sec_m : float, array or CasADi
+        SEC elongation [m].
+    p : HillParameters
+        Muscle parameters.
+    smooth : bool or HillSmoothing
+        Energy of the C2 force curve (:func:`sec_force` with ``smooth``; a C3
+        energy).  Closed forms where that curve is exactly a closed-form expression:
+        0 below ``-w0``, the exponential of eq. (15) on ``[w0, dl_SEC1 - wj]`` and the
+        linear eq. (16) beyond ``dl_SEC1 + wj`` (``w0 = sec_toe_width_m``,
+        ``wj = sec_join_width_m``); on the two bands ``[-w0, w0]`` and
+        ``[dl_SEC1 - wj, dl_SEC1 + wj]`` a 10-point Gauss-Legendre rule from the
+        band's start to ``clamp(dl, band)``.  Measured for Table 1 and the
+        default smoothing over dl_SEC in [-1, 5] mm (``tests/muscles/test_hill.py``
+        checks 1e-10 and 1e-9 relative): the energy agrees with an adaptive
+        quadrature of the force to 1.4e-17 J (3e-15 relative) and with a 30-point
+        rule to 3.5e-18 J; its exact (CasADi) derivative equals the smooth force to
+        6e-14 relative wherever the force exceeds 1e-17 N (at the very start of
+        the toe band, where the force is below 1e-20 N and is itself computed
+        from the cancelling ``dl + w0``, to 6e-9 relative).  It differs from the
+        published energy by at most 1.7e-7 J (a constant beyond ``dl_SEC1 + wj``).
+
+    Returns
+    -------
+    float, array or CasADi
+        ``E_SEC`` [J], >= 0 and nondecreasing.  (Overflows to inf only for
+        ``dl > 1e152`` m.)
+    """
+    o, (x,) = _prepare(dl_sec_m)
+    d1, ksh, f1, k, a = p.dl_sec1_m, p.ksh, p.f1_n, p.sec_stiffness_n_per_m, p.sec_exp_scale_n
+    scale = a * d1 / ksh
+    sm = _smoothing(smooth)
+    if sm is None:
+        xe = _piece(o, x, 0.0, d1)
+        z = o.at_least(x, d1) - d1
+        e = scale * _expm1_minus_x(o, ksh * xe / d1) + z * (f1 + 0.5 * k * z)
+        return o.finish(e)
+    w0, wj = sm.sec_toe_width_m, sm.sec_join_width_m
+    sec_force(0.0, p, sm)  # validates the widths (w0 + wj < dl_SEC1)
+
+    def force(t: Any) -> Any:
+        return sec_force(t, p, sm)
+
+    def g(y: Any) -> Any:  # int_0^y of the exponential, eq. (15)
+        return scale * _expm1_minus_x(o, ksh * y / d1)
+
+    toe = _band_integral(force, _piece(o, x, -w0, w0), -w0)
+    expo = g(_piece(o, x, w0, d1 - wj)) - scale * _expm1_minus_x_const(ksh * w0 / d1)
+    join = _band_integral(force, _piece(o, x, d1 - wj, d1 + wj), d1 - wj)
+    z = o.at_least(x, d1 + wj) - (d1 + wj)
+    lin = z * (f1 + k * wj + 0.5 * k * z)
+    return o.finish(toe + expo + join + lin)
+
+
+def pec_energy(dl_pec_m: Value, p: HillParameters, smooth: bool | HillSmoothing = False) -> Value:
+    """Elastic energy stored in the parallel elastic component, the integral of eq. (17).
+
+    ``E_PEC(dl) = int_{-inf}^{dl} F_PEC(s) ds = k1 ((exp(k2 dl) - 1)/k2 - dl)`` for
+    ``dl > 0``, else 0, so ``dE_PEC/d dl_PEC = F_PEC`` (:func:`pec_force`): the PEC
+    as a spring potential.  ``expm1(z) - z`` is summed as a Taylor series for
+    ``z < 0.1``, so neither the energy nor its CasADi derivative cancels near 0:
+    the exact derivative equals :func:`pec_force` to 1.6e-15 relative (round-off)
+    for Table 1.
+
+    Parameters
+    ----------
+    dl_pec_m : float, array or CasADi
+        PEC elongation [m] (:func:`pec_elongation`).
+    p : HillParameters
+        Muscle parameters.
+    smooth : bool or HillSmoothing
+        Energy of the C2 force curve ``k1 (exp(k2 r_w(dl)) - 1)`` (a C3 energy):
+        0 below ``-w``, the closed form above from ``w`` on (where the smooth curve
+        is eq. 17 exactly; ``w = pec_width_m``) and a 10-point Gauss-Legendre rule
+        on ``[-w, clamp(dl, -w, w)]``.  Measured for Table 1 and the default
+        smoothing over dl_PEC in [-10, 25] mm (``tests/muscles/test_hill.py``
+        checks 1e-10 and 1e-9 relative): the energy agrees with an adaptive
+        quadrature of the force to 1.0e-17 J (6e-16 relative) and with a 30-point
+        rule to 1.1e-19 J; its exact (CasADi) derivative equals the smooth force
+        to 5e-13 relative wherever the force exceeds 1e-17 N (at the very start
+        of the band, where the force is below 1e-20 N and is itself computed
+        from the cancelling ``dl + w``, to 6e-8 relative).  It differs from the
+        published energy by at most 3.8e-6 J (a constant beyond ``w``).
+
+    Returns
+    -------
+    float, array or CasADi
+        ``E_PEC`` [J], >= 0 and nondecreasing.  (Overflows to inf where the force
+        does, ``dl > 709/k2``.)
+    """
+    o, (x,) = _prepare(dl_pec_m)
+    k1, k2 = p.k1_n, p.k2_per_m
+    sm = _smoothing(smooth)
+    if sm is None:
+        return o.finish(k1 / k2 * _expm1_minus_x(o, k2 * o.at_least(x, 0.0)))
+    w = sm.pec_width_m
+
+    def force(t: Any) -> Any:
+        return pec_force(t, p, sm)
+
+    band = _band_integral(force, _piece(o, x, -w, w), -w)
+    y = o.at_least(x, w)
+    tail = k1 / k2 * (_expm1_minus_x(o, k2 * y) - _expm1_minus_x_const(k2 * w))
+    return o.finish(band + tail)
 
 
 def activation(t_s: Value, p: HillParameters, smooth: bool | HillSmoothing = False) -> Value:

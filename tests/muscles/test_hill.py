@@ -23,8 +23,10 @@ from musclefinger.muscles.hill import (
     force_velocity_inverse_in_domain,
     isometric_cc_state,
     pec_elongation,
+    pec_energy,
     pec_force,
     sec_elongation,
+    sec_energy,
     sec_force,
     trapezoidal_residual,
 )
@@ -646,3 +648,171 @@ def test_regularised_branch_is_activation_independent_damping(act):
     # and the balance is unchanged inside the physiological range (v > v_max)
     v_in = 0.5 * P.v_max_m_s
     assert res(v_in) == float(hill.force_balance_residual(l_mtc, dl_cc, v_in, act, P))
+
+
+# ------------------------------------------------------------------ elastic energies
+# E_SEC, E_PEC: integrals of eq. (15)-(17), used as spring potentials, so dE/dl = F.
+
+
+def _energy_cases(p: HillParameters, smooth: bool):
+    """(energy, force, range [m], breakpoints [m], toe [m]) of the SEC and the PEC."""
+    d1 = p.dl_sec1_m
+    if smooth:
+        w0, wj, w = SM.sec_toe_width_m, SM.sec_join_width_m, SM.pec_width_m
+        sec_bp, pec_bp = [-w0, 0.0, w0, d1 - wj, d1, d1 + wj], [-w, 0.0, w]
+        toes = (-w0, -w)
+    else:
+        sec_bp, pec_bp, toes = [0.0, d1], [0.0], (0.0, 0.0)
+    return [
+        (sec_energy, sec_force, (-1e-3, 5e-3), sec_bp, toes[0]),
+        (pec_energy, pec_force, (-10e-3, 25e-3), pec_bp, toes[1]),
+    ]
+
+
+def _energy_grid(rng, bps) -> np.ndarray:
+    """Dense grid over ``rng`` plus points on and around every breakpoint (each band)."""
+    around = [b + s for b in bps for s in (-1e-7, -1e-8, 0.0, 1e-8, 1e-7)]
+    return np.sort(np.concatenate([np.linspace(*rng, 20_001) + 1.234567e-9, around]))
+
+
+_ENERGY_PARAMS = [pytest.param(P, id="table1"), pytest.param(PF, id="finger")]
+
+
+@pytest.mark.parametrize("p", _ENERGY_PARAMS)
+@pytest.mark.parametrize("smooth", [False, True])
+def test_energy_derivative_fd_equals_force(p: HillParameters, smooth: bool) -> None:
+    h = 1e-9
+    for energy, force, rng, bps, _ in _energy_cases(p, smooth):
+        x = _energy_grid(rng, bps)
+        if not smooth:  # the published forces have kinks (F' jumps): FD is wrong there
+            x = x[np.min(np.abs(x[:, None] - np.array(bps)[None, :]), axis=1) > 2 * h]
+        fd = (energy(x + h, p, smooth) - energy(x - h, p, smooth)) / (2 * h)
+        f = force(x, p, smooth)
+        e = energy(x, p, smooth)
+        # FD-limited: truncation ~1e-6 |F| and rounding ~eps |E| / h (2e-8 N at 5 mm)
+        tol = 1e-6 * np.abs(f) + 4 * np.finfo(float).eps * np.abs(e) / h + 1e-15
+        assert np.all(np.abs(fd - f) <= tol), (energy.__name__, x[np.abs(fd - f) > tol][:5])
+
+
+@pytest.mark.parametrize("p", _ENERGY_PARAMS)
+@pytest.mark.parametrize("smooth", [False, True])
+def test_energy_exact_derivative_equals_force(p: HillParameters, smooth: bool) -> None:
+    # measured: 1.6e-15 published, 5e-13 smooth where F > 1e-17 N; the floor 1e-20 N
+    # is for the start of a smooth band, where F ~ (dl + w)^3 is itself computed
+    # from the cancelling dl + w (8e-9 relative for F = 2.6e-27 N)
+    rtol, atol = (1e-9, 1e-20) if smooth else (1e-12, 0.0)
+    for energy, force, rng, bps, _ in _energy_cases(p, smooth):
+        x = np.concatenate(
+            [_energy_grid(rng, bps), [b + s for b in bps for s in (-1e-12, 1e-12)]]
+        )
+        xs = ca.SX.sym("x")
+        grad = ca.Function("g", [xs], [ca.gradient(energy(xs, p, smooth), xs)])
+        g = np.array(grad.map(len(x))(x[None, :])).ravel()
+        f = force(x, p, smooth)
+        bad = np.abs(g - f) > rtol * np.abs(f) + atol  # published: exact 0 where F is 0
+        assert not bad.any(), (energy.__name__, x[bad][:5], g[bad][:5], f[bad][:5])
+
+
+@pytest.mark.parametrize("p", _ENERGY_PARAMS)
+@pytest.mark.parametrize("smooth", [False, True])
+def test_energy_zero_below_toe_continuous_nondecreasing(p: HillParameters, smooth: bool) -> None:
+    for energy, force, rng, bps, toe in _energy_cases(p, smooth):
+        assert energy(toe, p, smooth) == 0.0
+        below = np.concatenate([np.linspace(rng[0], toe, 101), [-1e3, -1e300]])
+        np.testing.assert_array_equal(energy(below, p, smooth), 0.0)
+        d = 1e-12
+        for b in bps:
+            # across b the energy changes by the force times 2d, nothing more
+            jump = energy(b + d, p, smooth) - energy(b - d, p, smooth)
+            assert jump == pytest.approx(2 * d * force(b, p, smooth), rel=1e-3, abs=1e-20)
+        e = energy(_energy_grid(rng, bps), p, smooth)
+        assert np.all(np.diff(e) >= -1e-18) and e.min() >= 0.0 and e.max() > 0.0
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_energy_backends_agree(smooth: bool) -> None:
+    for energy, _, rng, bps, _ in _energy_cases(P, smooth):
+        x = _energy_grid(rng, bps)[::50]
+        ref = energy(x, P, smooth)
+        assert isinstance(ref, np.ndarray) and ref.shape == x.shape
+        scalars = [energy(float(v), P, smooth) for v in x]
+        assert all(type(v) is float for v in scalars)
+        np.testing.assert_array_equal(scalars, ref)
+        for sym in (ca.SX, ca.MX):
+            xs = sym.sym("x", x.size)
+            got = ca.Function("e", [xs], [energy(xs, P, smooth)])(x)
+            np.testing.assert_allclose(np.array(got).ravel(), ref, rtol=1e-13, atol=1e-20)
+        dm = energy(ca.DM(x), P, smooth)
+        assert isinstance(dm, ca.DM)
+        np.testing.assert_allclose(np.array(dm).ravel(), ref, rtol=1e-13, atol=1e-20)
+
+
+def test_energy_closed_forms() -> None:
+    a, d1, ksh, k = P.sec_exp_scale_n, P.dl_sec1_m, P.ksh, P.sec_stiffness_n_per_m
+    e1 = a * (d1 / ksh * math.expm1(ksh) - d1)
+    assert sec_energy(d1, P) == pytest.approx(e1, rel=1e-14)
+    x = 0.3e-3
+    expo = a * (d1 / ksh * math.expm1(ksh * x / d1) - x)
+    assert sec_energy(x, P) == pytest.approx(expo, rel=1e-13)
+    x = 3e-3
+    lin = e1 + P.f1_n * (x - d1) + 0.5 * k * (x - d1) ** 2
+    assert sec_energy(x, P) == pytest.approx(lin, rel=1e-14)
+    x = 10e-3
+    k1, k2 = P.k1_n, P.k2_per_m
+    assert pec_energy(x, P) == pytest.approx(k1 * (math.expm1(k2 * x) / k2 - x), rel=1e-13)
+    # no cancellation near the toe: the leading Taylor terms
+    for x in (1e-9, 1e-6):
+        assert pec_energy(x, P) == pytest.approx(k1 * k2 * x**2 / 2 * (1 + k2 * x / 3), rel=1e-12)
+        s = ksh / d1
+        assert sec_energy(x, P) == pytest.approx(a * s * x**2 / 2 * (1 + s * x / 3), rel=1e-9)
+    assert sec_energy(0.0, P) == 0.0 and pec_energy(0.0, P) == 0.0
+    assert sec_energy(-1.0, P) == 0.0 and pec_energy(-1.0, P) == 0.0
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_energy_against_adaptive_quadrature(smooth: bool) -> None:
+    from scipy.integrate import quad
+
+    for energy, force, rng, bps, toe in _energy_cases(P, smooth):
+        for x in np.linspace(toe, rng[1], 9)[1:] - 0.37e-4:
+            pts = [b for b in bps if toe < b < x]
+            q, _ = quad(
+                lambda t, force=force: force(t, P, smooth),
+                toe,
+                x,
+                points=pts or None,
+                epsabs=1e-22,
+                epsrel=1e-13,
+                limit=200,
+            )
+            assert energy(float(x), P, smooth) == pytest.approx(q, rel=1e-10), (energy, x)
+
+
+@pytest.mark.parametrize("p", _ENERGY_PARAMS)
+def test_smooth_energy_close_to_published(p: HillParameters) -> None:
+    for (energy, force, rng, bps, toe), _ in zip(
+        _energy_cases(p, True), _energy_cases(p, False), strict=True
+    ):
+        x = _energy_grid(rng, bps)
+        dev_f = np.abs(force(x, p, True) - force(x, p)).max()
+        dev_e = np.abs(energy(x, p, True) - energy(x, p))
+        # the energies differ by int_toe^x (F_smooth - F): at most dev_F (x - toe)
+        assert np.all(dev_e <= dev_f * np.maximum(x - toe, 0.0) * (1 + 1e-9) + 1e-18)
+        assert dev_e.max() > 0.0
+
+
+def test_energy_numpy_never_warns_and_propagates_nan() -> None:
+    x = np.concatenate([np.linspace(-1e3, 1e3, 2001), [-1e300, 0.0, -0.0, 1e-300]])
+    xp = np.concatenate([np.linspace(-1e3, 8.0, 2001), [-1e300, 0.0]])  # PEC is exp
+    for smooth in (False, True):
+        assert np.all(np.isfinite(sec_energy(x, P, smooth)))
+        assert np.all(np.isfinite(pec_energy(xp, P, smooth)))
+        assert math.isnan(sec_energy(float("nan"), P, smooth))
+        assert math.isnan(pec_energy(float("nan"), P, smooth))
+
+
+def test_energy_exported() -> None:
+    from musclefinger import muscles
+
+    assert muscles.sec_energy is sec_energy and muscles.pec_energy is pec_energy
+    assert "sec_energy" in muscles.__all__ and "pec_energy" in hill.__all__
