@@ -30,7 +30,7 @@ from .dynamics.balance import balance
 from .dynamics.classic import simulate_classic
 from .dynamics.trajectory import ActivationSchedule, Trajectory
 from .dynamics.variational import VariationalIntegrator
-from .errors import ConvergenceError, UnknownNameError, ViewerError
+from .errors import ConvergenceError, ParameterError, UnknownNameError, ViewerError
 from .fileio import atomic_write_json
 from .model import Model, load_model, model_identity
 from .muscles import MuscleSet, load_muscles, load_passive
@@ -164,6 +164,10 @@ def simulate(exp: Experiment, integrator: str = "variational", *, dt_s: float | 
              **kw: Any) -> Trajectory:
     """Integrate an experiment with ``variational``, ``rk45`` or ``rk8``.
 
+    ``elastic`` (in ``kw``): the variational integrator's form of the muscles' elastic
+    elements (:data:`~musclefinger.dynamics.discrete.ELASTIC_FORMS`, default the paper's
+    ``"forcing"``).
+
     Every integrator refuses an end time that is not a whole number of steps
     (:func:`musclefinger.checks.time_grid`) and raises
     :class:`~musclefinger.errors.ConvergenceError` (with ``exc.trajectory``) on failure.
@@ -175,8 +179,13 @@ def simulate(exp: Experiment, integrator: str = "variational", *, dt_s: float | 
     time_grid(dt, t_end)
     if integrator == "variational":
         vi = VariationalIntegrator(exp.model, exp.muscles, dt, compile=compile,
-                                   **{k: v for k, v in kw.items() if k in ("tol", "smooth")})
+                                   **{k: v for k, v in kw.items()
+                                      if k in ("tol", "smooth", "elastic")})
         return vi.run(exp.schedule, t_end, progress=progress)
+    if kw.pop("elastic", "forcing") != "forcing":
+        raise ParameterError("the classic integrators have the muscles' elastic elements as "
+                             "forces only", field="elastic", value="potential",
+                             valid="'forcing' with rk45 or rk8; 'potential' with variational")
 
     return simulate_classic(exp.model, exp.muscles, exp.schedule, method=integrator,
                             t_end_s=t_end, dt_s=dt, progress=progress, **kw)
@@ -184,14 +193,14 @@ def simulate(exp: Experiment, integrator: str = "variational", *, dt_s: float | 
 
 def simulate_keeping_partial(exp: Experiment, integrator: str, *, dt_s: float | None = None,
                              t_end_s: float | None = None, compile: bool | str = "auto",
-                             progress: bool = True) -> Trajectory:
+                             progress: bool = True, elastic: str = "forcing") -> Trajectory:
     """:func:`simulate`, but a Newton failure returns its partial trajectory (converged
     False) instead of raising; ``info["wall_time_total_s"]`` includes the set-up."""
     bar = ProgressBar(f"{exp.name}/{integrator}") if progress else None
     t0 = time.perf_counter()
     try:
         tr = simulate(exp, integrator, dt_s=dt_s, t_end_s=t_end_s, compile=compile,
-                      progress=bar)
+                      progress=bar, elastic=elastic)
     except ConvergenceError as exc:
         if exc.trajectory is None:
             raise
@@ -265,9 +274,9 @@ def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | 
                    t_end_s: float | None = None, out: Path | None = None,
                    activation: str | None = None, compile: bool | str = "auto",
                    html: bool = True, plots: bool = True, progress: bool = True,
-                   passive: str | None = None) -> dict:
+                   passive: str | None = None, elastic: str = "forcing") -> dict:
     """Run an experiment end to end; returns the summary (also written to ``out``);
-    ``passive`` as in :func:`prepare_experiment`."""
+    ``passive`` as in :func:`prepare_experiment`, ``elastic`` as in :func:`simulate`."""
     if out is not None:
         check_output_dir(out)
     exp = prepare_experiment(name, activation=activation, passive=passive)
@@ -275,7 +284,7 @@ def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | 
     bar = ProgressBar(f"{name}/{integrator}") if progress else None
     try:
         traj = simulate(exp, integrator, dt_s=dt_s, t_end_s=t_end_s, compile=compile,
-                        progress=bar)
+                        progress=bar, elastic=elastic)
     except ConvergenceError as exc:
         if bar:
             bar.close()

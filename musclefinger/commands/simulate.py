@@ -40,6 +40,10 @@ def add_parser(sub: argparse._SubParsersAction):
                    help="passive joint properties: a bundled set (e.g. finger, off by "
                    "default for the paper's finger, or kamper2002), a passive or muscle "
                    "file, or none")
+    p.add_argument("--elastic", choices=("forcing", "potential"), default="forcing",
+                   help="the muscles' SEC and PEC: forces at the nodes (the paper's, the "
+                   "default) or springs in the discrete Lagrangian (stable at any step); "
+                   "variational only")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -53,7 +57,8 @@ def _run(args: argparse.Namespace) -> int:
         summary = run_simulation(args.model, args.integrator, dt_s=args.dt, t_end_s=args.t_end,
                                  out=out, activation=args.activation, compile=comp,
                                  html=not args.no_html, plots=not args.no_plots,
-                                 progress=not args.quiet, passive=args.passive)
+                                 progress=not args.quiet, passive=args.passive,
+                                 elastic=args.elastic)
     except ConvergenceError as exc:  # both integrator families fail this way
         print(f"musclefinger simulate: error: {exc}; the trajectory up to the step before "
               f"is in {out}", file=sys.stderr)

@@ -69,11 +69,48 @@ planar joints use the literal definitions.
 The muscles' generalised force is evaluated the same way, as the tangent gradient
 ``Q = -d/de (F . l_MTC(integrate(q, e)))`` with F held fixed, one reverse sweep through
 the path kinematics.
+
+Elastic elements (:data:`ELASTIC_FORMS`)
+----------------------------------------
+In the paper's form (``"forcing"``) the MTC force ``F_SEC(l_MTC(q_n) - dl_CC(n) - l_m)``
+enters at the nodes as the trapezoidal discrete forces, which for the stiff tendon mode
+is the Stormer-Verlet recursion: stable only for ``omega h < 2`` (about 0.65 ms on the
+finger). In the ``"potential"`` form the muscle is a system of its own: the CC elongation
+``dl`` is a massless coordinate, the SEC and PEC are springs with the potentials
+``V_SEC(l_MTC(q) - dl - l_m)`` and ``V_PEC(dl + l_m - l_mslack)``
+(:func:`~musclefinger.muscles.hill.sec_energy`, :func:`~musclefinger.muscles.hill.pec_energy`),
+and the CC force ``A F_im f_l f_v`` is the applied force on ``dl``. Both springs sit inside
+the midpoint discrete Lagrangian like gravity,
+
+    ``L_d = h [T(q_m, u/h) - V(q_m) - V_SEC(l_MTC(q_m) - dl_m - l_m) - V_PEC(dl_m ...)]``,
+
+``q_m = integrate(q_0, u/2)``, ``dl_m = (dl_0 + dl_1)/2``, with the CC force at the
+interval's midpoint as the discrete forcing of ``dl``, ``f-_dl = f+_dl = -h/2 F_CC``. Its
+slot derivatives in ``q`` are those above with the muscles' generalised force at the
+midpoint, ``Q_m = -(dl_MTC/du)^T F_SEC(...)`` at ``(q_m, dl_m)``, added to ``a = dL/dq``
+(:meth:`DiscreteMechanics.increment_sx` with ``midpoint_force``); those in ``dl`` are
+``h/2 (F_SEC - F_PEC)`` at the midpoint. A massless coordinate's discrete momentum
+``D2 L_d + f+`` vanishes on every interval, which is the force balance (13) at the
+interval's midpoint with the CC velocity of the interval (the implicit midpoint rule for
+the CC's first-order equation, :attr:`DiscreteMechanics.midpoint_balance`):
+
+    ``F_SEC(l_MTC(q_m) - dl_m - l_m) - F_PEC(dl_m ...) = A_m F_im f_l(dl_m) f_v((dl_1 - dl_0)/h)``,
+
+``A_m = (A_0 + A_1)/2``. On a linear spring this is the recursion
+``m (q2 - 2 q1 + q0)/h^2 = -k (q0 + 2 q1 + q2)/4``, whose eigenvalues lie on the unit
+circle for every h; with the CC's damping they lie inside it. The discrete momentum of a
+node has no muscle term (``p+_1 = D2 L_d``), the energy of the system includes the springs'
+(``T + V + V_SEC + V_PEC``), the muscles' work is the CC's, ``-F_CC,m (dl_1 - dl_0)``, and
+the impulse of their moment about the balance point is ``h`` times the moment of ``Q_m``
+(a rotation about the balance point changes the springs' energy through ``q_m`` only and
+leaves ``dl`` alone, so the discrete momentum map changes by exactly that impulse, as it
+does by gravity's).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -94,14 +131,25 @@ from ..lie import (
 )
 from ..muscles.hill import (
     force_balance_residual,
+    pec_elongation,
+    pec_energy,
+    pec_force,
     sec_elongation,
+    sec_energy,
     sec_force,
     trapezoidal_residual,
 )
 from ..muscles.path import MuscleSet
 from .balance import balance_joint
 
-__all__ = ["DiscreteMechanics", "INCREMENT_JOINTS"]
+__all__ = ["DiscreteMechanics", "ELASTIC_FORMS", "INCREMENT_JOINTS"]
+
+#: How the muscles' elastic elements enter the discrete mechanics (module docstring,
+#: "Elastic elements"): ``"forcing"``, the paper's (the MTC force at the nodes, the
+#: trapezoidal discrete forces ``f-_n = f+_n = h/2 Q_n``), and ``"potential"`` (the SEC and
+#: PEC as potentials inside the midpoint discrete Lagrangian, the CC force as the discrete
+#: forcing of the interval).
+ELASTIC_FORMS = ("forcing", "potential")
 
 
 #: Joint kinds for which :attr:`DiscreteMechanics.d12_increment` has a closed form.
@@ -405,6 +453,7 @@ class DiscreteMechanics:
             return
         mdl = sym.model
         sl = slice(mdl.joints[j].idx_v, mdl.joints[j].idx_v + 3)
+        self._balance_slice = sl
         placement = sym.frame_placement(mdl.names[j])
         rot, centre = placement(q)
 
@@ -431,7 +480,7 @@ class DiscreteMechanics:
         self.muscle_moment = muscle_moment
 
     # ----------------------------------------------------------------------------------
-    def increment_sx(self, q0, u, h):
+    def increment_sx(self, q0, u, h, midpoint_force=None):
         """Slot derivatives of L_d(q0, integrate(q0, u)) as SX expressions of the increment.
 
         Returns ``(D1, D2, qm, M)``: the two slot derivatives, the midpoint configuration
@@ -439,12 +488,58 @@ class DiscreteMechanics:
         ``dD1/du = -M/h + O(1)``, which the integrator's Newton iteration uses).
         Closed form (see the module docstring) when every joint is in
         :data:`INCREMENT_JOINTS`, else the literal ``d1``/``d2`` at ``integrate(q0, u)``.
+
+        ``midpoint_force``: None, or ``qm -> f`` (nv), a generalised force at the midpoint
+        that is minus the tangent gradient of a potential inside ``L_d`` (the muscles'
+        springs of the ``"potential"`` form, module docstring); it is added to
+        ``a = dL/dq``, so the slot derivatives are those of ``L_d`` with that potential.
         """
         sym = self.sym
         if not self.increment_form:
             q1 = sym.integrate_sx(q0, u)
             qm = sym.interpolate_sx(q0, q1, 0.5)
-            return self.d1(q0, q1, h), self.d2(q0, q1, h), qm, sym.mass_matrix_sx(qm)
+            d1, d2 = self.d1(q0, q1, h), self.d2(q0, q1, h)
+            if midpoint_force is not None:
+                # the tangent gradients of the potential's midpoint in each node, with the
+                # force held fixed: -d/de (f . qm(integrate(q0, e), q1)) has no closed form
+                # here, so through the virtual work of f on the chart at qm
+                f = midpoint_force(qm)
+                e = ca.SX.sym("e_mid", self.sizes.nv)
+                zero = ca.DM.zeros(self.sizes.nv)
+                work_a = ca.dot(f, sym.difference_sx(
+                    qm, sym.interpolate_sx(sym.integrate_sx(q0, e), q1, 0.5)))
+                work_b = ca.dot(f, sym.difference_sx(
+                    qm, sym.interpolate_sx(q0, sym.integrate_sx(q1, e), 0.5)))
+                d1 = d1 + h * ca.substitute(ca.gradient(work_a, e), e, zero)
+                d2 = d2 + h * ca.substitute(ca.gradient(work_b, e), e, zero)
+            return d1, d2, qm, sym.mass_matrix_sx(qm)
+        qm, blocks = self._midpoint_blocks(q0, u)
+        a, b, mass = self.lagrangian_gradient(qm, u / h)
+        if midpoint_force is not None:
+            a = a + midpoint_force(qm)
+        d1, d2 = [], []
+        for j in sym.joints:
+            sv = slice(j.idx_v, j.idx_v + j.nv)
+            aj, bj = a[sv], b[sv]
+            if j.index in blocks:
+                a1, b1, a2, b2 = blocks[j.index]
+                d1.append(h * ca.mtimes(b1.T, aj) + ca.mtimes(a1.T, bj))
+                d2.append(h * ca.mtimes(b2.T, aj) + ca.mtimes(a2.T, bj))
+            else:
+                d1.append(0.5 * h * aj - bj)
+                d2.append(0.5 * h * aj + bj)
+        fd = self.damping_force_sx(u)
+        return ca.vertcat(*d1) + fd, ca.vertcat(*d2) + fd, qm, mass
+
+    def midpoint_sx(self, q0, u):
+        """The midpoint ``qm = integrate(q0, u/2)`` of a step, as :meth:`increment_sx` has it."""
+        if not self.increment_form:
+            return self.sym.interpolate_sx(q0, self.sym.integrate_sx(q0, u), 0.5)
+        return self._midpoint_blocks(q0, u)[0]
+
+    def _midpoint_blocks(self, q0, u):
+        """``(qm, blocks)``: the midpoint and the Lie-group blocks of :meth:`increment_sx`."""
+        sym = self.sym
         half = sym.integrate_sx(q0, u / 2)
         parts, blocks = [], {}
         for j in sym.joints:
@@ -463,21 +558,115 @@ class DiscreteMechanics:
                 parts.append(first_order_normalize(quaternion_product(quat0, qh)))
             else:
                 parts.append(half[sq])
-        qm = ca.vertcat(*parts) if parts else half
-        a, b, mass = self.lagrangian_gradient(qm, u / h)
-        d1, d2 = [], []
-        for j in sym.joints:
-            sv = slice(j.idx_v, j.idx_v + j.nv)
-            aj, bj = a[sv], b[sv]
-            if j.index in blocks:
-                a1, b1, a2, b2 = blocks[j.index]
-                d1.append(h * ca.mtimes(b1.T, aj) + ca.mtimes(a1.T, bj))
-                d2.append(h * ca.mtimes(b2.T, aj) + ca.mtimes(a2.T, bj))
-            else:
-                d1.append(0.5 * h * aj - bj)
-                d2.append(0.5 * h * aj + bj)
-        fd = self.damping_force_sx(u)
-        return ca.vertcat(*d1) + fd, ca.vertcat(*d2) + fd, qm, mass
+        return (ca.vertcat(*parts) if parts else half), blocks
+
+    # -- the "potential" form of the elastic elements (module docstring) ------------------
+    def midpoint_force_sx(self, qm, dl0, dl1):
+        """``Q_m`` [N m]: the muscles' generalised force at a step's midpoint, potential form.
+
+        Minus the tangent gradient of the springs' potential at ``qm`` with the CC
+        elongation ``dl_m = (dl0 + dl1)/2``: ``-(dl_MTC/du)^T F_SEC(l_MTC(qm) - dl_m - l_m)``.
+        """
+        return self.muscle_state_sx(qm, 0.5 * (dl0 + dl1))[2]
+
+    def midpoint_balance_sx(self, qm, dl0, dl1, a0, a1, h, velocity=None):
+        """Force balance (13) at a step's midpoint, potential form, scaled by F_im [-].
+
+        ``F_SEC - F_PEC - A_m F_im f_l(dl_m) f_v((dl1 - dl0)/h)`` at ``l_MTC(qm)``,
+        ``dl_m = (dl0 + dl1)/2``, ``A_m = (a0 + a1)/2`` (regularised as the node-wise
+        balance, :func:`~musclefinger.muscles.hill.force_balance_residual`);
+        ``velocity``: the interval's CC velocity [m/s] where it is a variable of its own
+        (the DMOCC's, tied to ``(dl1 - dl0)/h`` by a constraint), else computed.
+        """
+        if not self.sizes.nm:
+            return ca.SX.zeros(0)
+        lengths = self.muscle_lengths(qm)
+        dlm, am = 0.5 * (dl0 + dl1), 0.5 * (a0 + a1)
+        vel = (dl1 - dl0) / h if velocity is None else velocity
+        return ca.vertcat(*[
+            force_balance_residual(lengths[k], dlm[k], vel[k], am[k], m.hill, self.smooth,
+                                   regularize=True)
+            for k, m in enumerate(self.muscles.muscles)])
+
+    def elastic_energy_sx(self, q, dl):
+        """``sum V_SEC + V_PEC`` [J]: the energy stored in the muscles' springs (eq. 15-17)."""
+        if not self.sizes.nm:
+            return 0
+        lengths = self.muscle_lengths(q)
+        return sum(sec_energy(sec_elongation(lengths[k], dl[k], m.hill), m.hill, self.smooth)
+                   + pec_energy(pec_elongation(dl[k], m.hill), m.hill, self.smooth)
+                   for k, m in enumerate(self.muscles.muscles))
+
+    def cc_work_sx(self, qm, dl0, dl1):
+        """Work of the CC forces over a step, potential form [J]: ``-sum F_CC,m (dl1 - dl0)``.
+
+        ``F_CC,m = F_SEC - F_PEC`` at the midpoint (equal to ``A_m F_im f_l f_v`` where the
+        midpoint balance holds); positive while the CCs shorten under tension.
+        """
+        if not self.sizes.nm:
+            return 0
+        lengths = self.muscle_lengths(qm)
+        dlm = 0.5 * (dl0 + dl1)
+        return -sum((sec_force(sec_elongation(lengths[k], dlm[k], m.hill), m.hill, self.smooth)
+                     - pec_force(pec_elongation(dlm[k], m.hill), m.hill, self.smooth))
+                    * (dl1[k] - dl0[k]) for k, m in enumerate(self.muscles.muscles))
+
+    @cached_property
+    def elastic(self) -> dict[str, ca.Function]:
+        """The potential form's functions of two nodes, built on first use.
+
+        ``d12(q0, q1, dl0, dl1, h) -> (D1, D2)``: the slot derivatives of ``L_d`` with the
+        springs inside (and the step's damping forces, as ``d1``/``d2``);
+        ``left``, ``right`` ``(q0, q1, dl0, dl1, h)``: the discrete Legendre transforms
+        ``p-_0 = -D1`` and ``p+_1 = D2`` (no nodal muscle force; applied torques add their
+        trapezoidal ``h/2 tau`` as in the forcing form);
+        ``balance(q0, q1, dl0, dl1, a0, a1, h) -> r``: the midpoint force balance
+        (:meth:`midpoint_balance_sx`); ``energy(q, dl) -> V_el`` [J]; ``work(q0, q1, dl0,
+        dl1) -> W_CC`` [J]; ``impulse(q0, q1, dl0, dl1, h) -> dI`` [N m s]: the step's
+        angular impulse of gravity, the springs and the damping about the balance point
+        (world frame; None without a balance joint).
+        """
+        nq, nm = self.sizes.nq, self.sizes.nm
+        sym = self.sym
+        q0, q1, q = (ca.SX.sym(n, nq) for n in ("q0", "q1", "q"))
+        dl0, dl1, dl = (ca.SX.sym(n, nm) for n in ("dl0", "dl1", "dl"))
+        a0, a1 = ca.SX.sym("a0", nm), ca.SX.sym("a1", nm)
+        h = ca.SX.sym("h")
+        u = sym.difference_sx(q0, q1)
+
+        def force(qm):
+            return self.midpoint_force_sx(qm, dl0, dl1)
+
+        d1, d2, qm, _ = self.increment_sx(q0, u, h, midpoint_force=force if nm else None)
+        qm = self.midpoint_sx(q0, u)
+        out = {
+            "d12": ca.Function("D12Ld_elastic", [q0, q1, dl0, dl1, h], [d1, d2],
+                               ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["D1", "D2"]),
+            "balance": ca.Function(
+                "midpoint_balance", [q0, q1, dl0, dl1, a0, a1, h],
+                [self.midpoint_balance_sx(qm, dl0, dl1, a0, a1, h)],
+                ["q0", "q1", "dl_cc0", "dl_cc1", "a0", "a1", "h"], ["r13"]),
+            "energy": ca.Function("elastic_energy", [q, dl], [self.elastic_energy_sx(q, dl)],
+                                  ["q", "dl_cc"], ["V"]),
+            "work": ca.Function("cc_work", [q0, q1, dl0, dl1],
+                                [self.cc_work_sx(qm, dl0, dl1)],
+                                ["q0", "q1", "dl_cc0", "dl_cc1"], ["W"]),
+            "left": ca.Function("p_minus_elastic", [q0, q1, dl0, dl1, h], [-d1],
+                                ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["p0"]),
+            "right": ca.Function("p_plus_elastic", [q0, q1, dl0, dl1, h], [d2],
+                                 ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["p1"]),
+            "impulse": None,
+        }
+        if self.angular_momentum is not None:
+            sl = self._balance_slice
+            fd = self.damping_force_sx(u)
+            rot0 = sym.frame_placement(sym.model.names[self.balance_joint])(q0)[0]
+            rot1 = sym.frame_placement(sym.model.names[self.balance_joint])(q1)[0]
+            inc = (h * self.gravity_moment(qm) + h * self.muscle_moment(qm, 0.5 * (dl0 + dl1))
+                   + ca.mtimes(rot0, fd[sl]) + ca.mtimes(rot1, fd[sl]))
+            out["impulse"] = ca.Function("angular_impulse_elastic", [q0, q1, dl0, dl1, h],
+                                         [inc], ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["dI"])
+        return out
 
     def muscle_state_sx(self, q, dl):
         """``(l_MTC, F_MTC, Q)`` at configuration ``q`` and CC elongations ``dl`` (SX)."""

@@ -80,7 +80,7 @@ class VariationalIntegrator(VariationalStep):
     model, muscles, dt_s, gravity, smooth, compile, compile_threshold, sym, mechanics:
         As for :class:`~musclefinger.dynamics.variational_step.VariationalStep`, which
         builds the step from them; so are ``max_iter``, ``del_iterations``,
-        ``muscle_iterations``, ``wrench_frames`` and ``muscle_rule``.
+        ``muscle_iterations``, ``wrench_frames``, ``muscle_rule`` and ``elastic``.
     tol:
         Acceptance threshold on the largest scaled residual of a step: the DEL residual
         (eq. 8) is divided by the run's momentum scale
@@ -98,7 +98,7 @@ class VariationalIntegrator(VariationalStep):
                  chunk: int = 2000, compile_threshold: int = 50000, sym=None,
                  mechanics: DiscreteMechanics | None = None,
                  wrench_frames: Sequence[str] = (),
-                 muscle_rule: str = "trapezoid") -> None:
+                 muscle_rule: str = "trapezoid", elastic: str = "forcing") -> None:
         positive_number(tol, "tol")
         self.tol = float(tol)
         self.chunk = positive_int(chunk, "chunk")
@@ -106,7 +106,8 @@ class VariationalIntegrator(VariationalStep):
                          max_iter=max_iter, del_iterations=del_iterations,
                          muscle_iterations=muscle_iterations, compile=compile,
                          compile_threshold=compile_threshold, sym=sym, mechanics=mechanics,
-                         wrench_frames=wrench_frames, muscle_rule=muscle_rule)
+                         wrench_frames=wrench_frames, muscle_rule=muscle_rule,
+                         elastic=elastic)
         # scales: generalised force scale (gravity at neutral plus the muscles' reach); the
         # momentum scale of a run adds its joint torques and initial momentum (run())
         self.tau_scale_nm = generalized_force_scale(self.model, self.muscles)
@@ -154,10 +155,13 @@ class VariationalIntegrator(VariationalStep):
         if wrench0 is not None:
             for frame, w in zip(self.wrench_frames, np.asarray(wrench0, float), strict=True):
                 tau0 = tau0 + wrench_generalized_force(self.model, q0, frame, w)
-        q_f = np.asarray(self.dm.generalized_force(q0, dl)).reshape(-1) + tau0
+        # the nodal generalised force: the muscles' in the forcing form, none in the potential
+        q_f = (np.zeros(self.nv) if self.potential
+               else np.asarray(self.dm.generalized_force(q0, dl)).reshape(-1)) + tau0
         xs = self.layout.x_slices()
         X = np.zeros(self.layout.nx)
         X[xs["q"]], X[xs["p"]], X[xs["dl"]] = q0, m @ v0, dl
+        X[xs["a"]] = np.asarray(act0, dtype=float).reshape(-1)[:self.nm]
         X[xs["u"]] = X[xs["u_prev"]] = self.h * v0
         X[xs["Q"]] = q_f
         X[xs["s"]] = self.p_scale if p_scale is None else p_scale
@@ -386,6 +390,7 @@ class VariationalIntegrator(VariationalStep):
             info={"tau_scale_nm": self.tau_scale_nm, "tol": self.tol, "smooth": self.smooth,
                   "del_iterations": self.del_iterations,
                   "muscle_iterations": self.muscle_iterations,
+                  "elastic": self.elastic,
                   "fallback_steps": self.fallback_steps,
                   "rootfinder_steps": self.rootfinder_steps,
                   "regularized_nodes": reg,

@@ -39,6 +39,25 @@ solves in sequence, not one coupled solve:
    the root, steps leaving the bracket become bisections and no step exceeds |v_max|
    (the residual is nearly flat where a slack CC shortens at v_max on the f_l floor).
 
+Potential form
+--------------
+With ``elastic="potential"`` the SEC and PEC are springs inside the midpoint discrete
+Lagrangian and the CC force is the interval's forcing (:mod:`.discrete`, "Elastic
+elements"): the DEL equation of step n -> n+1 has the springs' generalised force at the
+step's midpoint, which depends on the unknown CC elongations dl_CC(n+1), and each muscle's
+force balance holds at the midpoint with the interval's CC velocity
+``v_CC(n+1) = (dl_CC(n+1) - dl_CC(n))/h``. The step is then one coupled solve in
+``(u, dl_CC(n+1))``, done as Newton in u on the DEL equation with the CC elongations
+following u: each iteration first solves every muscle's midpoint balance at the
+midpoint's MTC lengths (the safeguarded scalar Newton above, in the interval's velocity),
+then steps u with the Schur complement of the coupled Jacobian
+``dr/du - dr/d(dl) (dg/d(dl))^-1 dg/du`` (diagonal in the muscles), factorised once and
+reused (chord) as in the forcing form; after the last iteration the balance is solved once
+more at the final u. The carried momentum has no muscle term, the carried nodal force
+only the joint torques' and wrenches'. On the finger the step is about 45k SX
+instructions (11k in the forcing form), four fifths of them the exact Jacobian of the
+springs' midpoint force.
+
 Every step returns the largest scaled residual of all its equations at the returned point
 (DEL scaled by the run's momentum scale, carried in the state; force balance by F_im,
 trapezoid by |v_max|), which the run checks (:mod:`.variational`, "Acceptance"). The
@@ -85,7 +104,7 @@ from ..errors import ParameterError
 from ..muscles.hill import force_balance_residual, trapezoidal_residual
 from ..muscles.path import MuscleSet
 from ..symbolic import SymbolicModel
-from .discrete import DiscreteMechanics
+from .discrete import ELASTIC_FORMS, DiscreteMechanics
 from .wrenches import wrench_generalized_force_sx
 
 __all__ = ["MUSCLE_RULES", "VariationalStep"]
@@ -179,7 +198,7 @@ class _Layout:
         out, i = {}, 0
         for name, n in (("q", self.nq), ("p", self.nv), ("dl", self.nm), ("v", self.nm),
                         ("u", self.nv), ("u_prev", self.nv), ("Q", self.nv),
-                        ("v_prev", self.nm), ("s", 1)):
+                        ("v_prev", self.nm), ("a", self.nm), ("s", 1)):
             out[name] = slice(i, i + n)
             i += n
         return out
@@ -195,7 +214,7 @@ class _Layout:
 
     @property
     def nx(self) -> int:
-        return self.nq + 4 * self.nv + 3 * self.nm + 1
+        return self.nq + 4 * self.nv + 4 * self.nm + 1
 
     @property
     def na(self) -> int:
@@ -247,7 +266,14 @@ class VariationalStep:
         function, so the frames are fixed here).
     muscle_rule:
         The CC state between nodes: ``"trapezoid"`` (eq. 22, the paper's) or
-        ``"backward_euler"`` (:data:`MUSCLE_RULES`).
+        ``"backward_euler"`` (:data:`MUSCLE_RULES`); the ``"forcing"`` form's only (the
+        ``"potential"`` form has its own, the midpoint rule).
+    elastic:
+        How the SEC and PEC enter the step (:data:`~musclefinger.dynamics.discrete.
+        ELASTIC_FORMS`): ``"forcing"`` (the default, the paper's: the MTC force at the
+        nodes) or ``"potential"`` (springs inside the midpoint discrete Lagrangian, the CC
+        force the forcing of the interval; stable at any step, see "Potential form" in
+        the module docstring).
     """
 
     def __init__(self, model, muscles: MuscleSet | None, dt_s: float, *,
@@ -256,8 +282,13 @@ class VariationalStep:
                  compile: bool | str = "auto", compile_threshold: int = 50000, sym=None,
                  mechanics: DiscreteMechanics | None = None,
                  wrench_frames: Sequence[str] = (),
-                 muscle_rule: str = "trapezoid") -> None:
+                 muscle_rule: str = "trapezoid", elastic: str = "forcing") -> None:
         positive_number(dt_s, "dt_s", unit="s")
+        if elastic not in ELASTIC_FORMS:
+            raise ParameterError("unknown form of the muscles' elastic elements",
+                                 field="elastic", value=elastic, valid=", ".join(ELASTIC_FORMS))
+        self.elastic = elastic
+        self.potential = elastic == "potential"
         boolean(smooth, "smooth")
         if compile not in (True, False, "auto") or not isinstance(compile, (bool, str)):
             raise ParameterError("compile must be True, False or 'auto'", field="compile",
@@ -326,17 +357,19 @@ class VariationalStep:
 
         # the coupled residual of the step (used by the rootfinder fallback)
         x = ca.SX.sym("x", nv + 2 * nm)
-        par = ca.SX.sym("par", nq + nv + 3 * nm + 1)
+        par = ca.SX.sym("par", nq + nv + 4 * nm + 1)
         pq, pc = par[:nq], par[nq:nq + nv]
-        pdl, pv, pa = (par[nq + nv + k * nm:nq + nv + (k + 1) * nm] for k in range(3))
+        pdl, pv, pa, pa0 = (par[nq + nv + k * nm:nq + nv + (k + 1) * nm] for k in range(4))
         self.residual = ca.Function("step_residual", [x, par], [
             self._residual_sx(pq, pc, pdl, pv, pa, x[:nv], x[nv:nv + nm], x[nv + nm:],
-                              par[-1])],
+                              par[-1], pa0)],
             ["x", "par"], ["r"])
         self._pars = ca.Function("step_parameters", [X, A],
-                                 [ca.vertcat(q0, c, dl0, v0, A[:nm], X[xs["s"]])])
-        guess = ca.vertcat(2 * u_last - u_prev, dl0 + 0.5 * h * (3 * v0 - v_prev),
-                           2 * v0 - v_prev)
+                                 [ca.vertcat(q0, c, dl0, v0, A[:nm], X[xs["a"]], X[xs["s"]])])
+        v_guess = 2 * v0 - v_prev
+        dl_guess = (dl0 + h * v_guess if self.potential
+                    else dl0 + 0.5 * h * (3 * v0 - v_prev))
+        guess = ca.vertcat(2 * u_last - u_prev, dl_guess, v_guess)
         self._guess = ca.Function("step_guess", [X], [guess])
 
         # the outputs of a step from its solution (u, dl1, v1), shared by all solvers
@@ -368,7 +401,7 @@ class VariationalStep:
                                          self._finish, self._node)]
         return definition_key("variational-step", *parts, self.h, self.del_iterations,
                               self.muscle_iterations, self.muscle_rule, self.smooth,
-                              code=(__name__,))
+                              self.elastic, code=(__name__,))
 
     @cached_property
     def step(self) -> ca.Function:
@@ -427,9 +460,19 @@ class VariationalStep:
         outm = self._finish(Xm, Am, solm[:nv], solm[nv:nv + nm], solm[nv + nm:])
         return ca.Function("vi_step_robust", [Xm, Am], list(outm), ["X", "A"], ["X_next", "Y"])
 
-    def _residual_sx(self, q0, c, dl0, v0, a1, u, dl1, v1, p_scale):
-        """Scaled residual of one step: DEL (eq. 8), force balance (13), trapezoid (22)."""
+    def _residual_sx(self, q0, c, dl0, v0, a1, u, dl1, v1, p_scale, a0):
+        """Scaled residual of one step: DEL (eq. 8), force balance (13), trapezoid (22).
+
+        The potential form: the DEL with the springs inside ``L_d``, the force balance at
+        the interval's midpoint and ``v1 = (dl1 - dl0)/h`` (module docstring).
+        """
         dm, h = self.dm, self.h
+        if self.potential:
+            d1 = dm.increment_sx(q0, u, h, midpoint_force=self._spring_force(dl0, dl1))[0]
+            qm = dm.midpoint_sx(q0, u)
+            return ca.vertcat((c + d1) / p_scale,
+                              dm.midpoint_balance_sx(qm, dl0, dl1, a0, a1, h),
+                              self._trapezoid(dl0, dl1, v0, v1))
         d1 = dm.increment_sx(q0, u, h)[0]
         q1 = self.sym.integrate_sx(q0, u)
         l1 = dm.muscle_lengths(q1) if self.nm else ca.SX.zeros(0)
@@ -442,14 +485,23 @@ class VariationalStep:
                                    regularize=True)
             for k, m in enumerate(self.muscles.muscles)]) if self.nm else ca.SX.zeros(0)
 
+    def _spring_force(self, dl0, dl1):
+        """``qm -> Q_m``: the springs' generalised force at a step's midpoint (or None)."""
+        if not self.nm:
+            return None
+        return lambda qm: self.dm.midpoint_force_sx(qm, dl0, dl1)
+
     def _dl_next(self, dl0, v0, v1):
-        """CC elongation at the next node from the rule: eq. (22) or backward Euler."""
-        if self.muscle_rule == "backward_euler":
+        """CC elongation at the next node from the rule: eq. (22) or backward Euler.
+
+        The potential form's CC velocity is that of the interval: ``dl0 + h v1``.
+        """
+        if self.muscle_rule == "backward_euler" or self.potential:
             return dl0 + self.h * v1
         return dl0 + 0.5 * self.h * (v0 + v1)
 
     def _trapezoid(self, dl0, dl1, v0, v1):
-        if self.muscle_rule == "backward_euler" and self.nm:
+        if (self.muscle_rule == "backward_euler" or self.potential) and self.nm:
             return ((dl1 - dl0) / self.h - v1) / ca.DM(
                 [abs(m.hill.v_max_m_s) for m in self.muscles.muscles])
         return ca.vertcat(*[
@@ -469,6 +521,12 @@ class VariationalStep:
         them: in SX they are inlined (:meth:`_solve` with SX symbols, the fast step); in
         MX they stay calls (the deep fallback, cheap to build). Without muscles the last
         two are None.
+
+        The potential form (with muscles): ``del_newton(u, dl1, X, A)`` and
+        ``del_residual(u, dl1, X, A)`` take the next CC elongations too, and the Jacobian
+        is the Schur complement of the coupled system in u (dl1 following u through the
+        balance); ``lengths`` are those at the midpoint and ``muscle_newton`` solves the
+        midpoint balance in the interval's CC velocity.
         """
         dm, h, nm = self.dm, self.h, self.nm
         xs = self.layout.x_slices()
@@ -476,16 +534,49 @@ class VariationalStep:
         q0, p0, dl0, v0 = X[xs["q"]], X[xs["p"]], X[xs["dl"]], X[xs["v"]]
         c = p0 + 0.5 * h * X[xs["Q"]]
         us = ca.SX.sym("us", self.nv)
-        r_u = c + dm.increment_sx(q0, us, h)[0]
-        jac = ca.Function("del_newton", [us, X], [r_u, ca.jacobian(r_u, us)])
-        res = ca.Function("del_residual", [us, X], [r_u])
+        if not (self.potential and nm):
+            r_u = c + dm.increment_sx(q0, us, h)[0]
+            jac = ca.Function("del_newton", [us, X], [r_u, ca.jacobian(r_u, us)])
+            res = ca.Function("del_residual", [us, X], [r_u])
         if not nm:
             return jac, res, None, None
-        lengths = ca.Function("muscle_lengths_next", [us, X],
-                              [dm.muscle_lengths(self.sym.integrate_sx(q0, us))])
         vs, l1 = ca.SX.sym("vs", nm), ca.SX.sym("l1", nm)
+        if self.potential:
+            # the midpoint balance at the midpoint's MTC lengths l1, in the interval's CC
+            # velocity vs (dl1 = dl0 + h vs), activation the mean of the two nodes'
+            dl1 = dl0 + h * vs
+            lengths = ca.Function("muscle_lengths_mid", [us, X],
+                                  [dm.muscle_lengths(dm.midpoint_sx(q0, us))])
+            g = ca.vertcat(*[
+                force_balance_residual(l1[k], 0.5 * (dl0[k] + dl1[k]), vs[k],
+                                       0.5 * (X[xs["a"]][k] + A[k]), m.hill, self.smooth,
+                                       regularize=True)
+                for k, m in enumerate(self.muscles.muscles)])
+            # the DEL residual at (u, dl1) and its Jacobian in u with dl1 = dl1(u) solving
+            # the balance: the Schur complement r_u - r_dl diag(g_dl)^-1 g_u
+            dls = ca.SX.sym("dls", nm)
+            d1 = dm.increment_sx(q0, us, h, midpoint_force=self._spring_force(dl0, dls))[0]
+            r_u = c + d1
+            gu = dm.midpoint_balance_sx(dm.midpoint_sx(q0, us), dl0, dls, X[xs["a"]], A[:nm], h)
+            schur = ca.jacobian(r_u, us) - ca.mtimes(
+                ca.jacobian(r_u, dls), ca.mtimes(ca.diag(1 / ca.diag(ca.jacobian(gu, dls))),
+                                                 ca.jacobian(gu, us)))
+            jac = ca.Function("del_newton", [us, dls, X, A], [r_u, schur])
+            res = ca.Function("del_residual", [us, dls, X, A], [r_u])
+        else:
+            lengths = ca.Function("muscle_lengths_next", [us, X],
+                                  [dm.muscle_lengths(self.sym.integrate_sx(q0, us))])
+            g = self._force_balance(l1, self._dl_next(dl0, v0, vs), vs, A)
+        return jac, res, lengths, self._rtsafe(g, vs, l1, X, A)
+
+    def _rtsafe(self, g, vs, l1, X, A) -> ca.Function:
+        """One safeguarded Newton step of every muscle's scalar equation ``g(v) = 0``.
+
+        ``muscle_newton(v, lo, hi, dx, l1, X, A) -> (v, lo, hi, dx)``; ``g`` decreases in
+        ``v`` and each of its entries depends on its own muscle's ``v`` only.
+        """
+        nm = self.nm
         lo, hi = ca.SX.sym("lo", nm), ca.SX.sym("hi", nm)
-        g = self._force_balance(l1, self._dl_next(dl0, v0, vs), vs, A)
         # each residual depends on its own muscle's v only: the Jacobian is diagonal
         dg = ca.diag(ca.jacobian(g, vs))
         # safeguarded Newton ("rtsafe") for the decreasing scalar residual g(v): the
@@ -507,9 +598,8 @@ class VariationalStep:
         # a settled muscle stays (its round-off steps would look "slow" and bisect)
         done = ca.fabs(g) <= _SETTLED
         v_n = ca.if_else(done, vs, ca.if_else(bisect, 0.5 * (lo_n + hi_n), cand))
-        newton = ca.Function("muscle_newton", [vs, lo, hi, dx, l1, X, A],
-                             [v_n, lo_n, hi_n, v_n - vs])
-        return jac, res, lengths, newton
+        return ca.Function("muscle_newton", [vs, lo, hi, dx, l1, X, A],
+                           [v_n, lo_n, hi_n, v_n - vs])
 
     def _solve(self, X, A, *, exact: bool, n_del: int, n_mus: int):
         """Unrolled iterations of one step (module docstring); returns (u, v_CC(n+1)).
@@ -519,6 +609,8 @@ class VariationalStep:
         """
         nm = self.nm
         xs = self.layout.x_slices()
+        if self.potential and nm:
+            return self._solve_potential(X, A, exact=exact, n_del=n_del, n_mus=n_mus)
         jac, res, lengths, newton = self._iteration_functions
         u = 2 * X[xs["u"]] - X[xs["u_prev"]]
         if exact:  # Newton with a fresh Jacobian every iteration
@@ -541,6 +633,46 @@ class VariationalStep:
             v1, lo_k, hi_k, dx_k = newton(v1, lo_k, hi_k, dx_k, l1, X, A)
         return u, v1
 
+    def _solve_potential(self, X, A, *, exact: bool, n_del: int, n_mus: int):
+        """Unrolled iterations of one step of the potential form; returns (u, v_CC).
+
+        Newton in u on the DEL equation with the CC elongations following u: each
+        iteration first solves every muscle's midpoint balance at the midpoint's MTC
+        lengths (``n_mus`` safeguarded Newton steps in the interval's CC velocity, from the
+        last iterate), then takes a step with the Schur complement of the coupled
+        Jacobian (fresh every iteration with ``exact``, else factorised once and reused);
+        after the last, the balance is solved once more at the final u.
+        """
+        nm, h = self.nm, self.h
+        xs = self.layout.x_slices()
+        jac, res, lengths, newton = self._iteration_functions
+        dl0 = X[xs["dl"]]
+        u = 2 * X[xs["u"]] - X[xs["u_prev"]]
+        v1 = 2 * X[xs["v"]] - X[xs["v_prev"]]
+        big = _BIG * ca.DM.ones(nm)
+
+        def balance(u, v1):
+            l_mid = lengths(u, X)
+            lo_k, hi_k, dx_k = -big, big, big
+            for _ in range(n_mus):
+                v1, lo_k, hi_k, dx_k = newton(v1, lo_k, hi_k, dx_k, l_mid, X, A)
+            return v1
+
+        solve = None
+        for _ in range(n_del):
+            v1 = balance(u, v1)
+            dl1 = dl0 + h * v1
+            if exact:
+                r, j = jac(u, dl1, X, A)
+                u = u - ca.solve(j, r)
+            elif solve is None:
+                r, j = jac(u, dl1, X, A)
+                solve = _lu_solver(j)
+                u = u - solve(r)
+            else:
+                u = u - solve(res(u, dl1, X, A))
+        return u, balance(u, v1)
+
     def _finish_sx(self, X, A, u, dl1, v1):
         """Next state and per-step outputs Y (module docstring) from a step's solution."""
         dm, sym, h = self.dm, self.sym, self.h
@@ -548,39 +680,59 @@ class VariationalStep:
         q0, p0, dl0, v0 = X[xs["q"]], X[xs["p"]], X[xs["dl"]], X[xs["v"]]
         q_f0 = X[xs["Q"]]
         c = p0 + 0.5 * h * q_f0
-        d1, d2, qm, _ = dm.increment_sx(q0, u, h)
+        pot = self.potential and self.nm
+        d1, d2, qm, _ = dm.increment_sx(q0, u, h, midpoint_force=(
+            self._spring_force(dl0, dl1) if pot else None))
         q1 = sym.integrate_sx(q0, u)
         l1, f1, q_f1 = dm.muscle_state_sx(q1, dl1)
-        # the generalised force at n+1: muscles, joint torques and wrenches on frames
+        # the generalised force at n+1: muscles (the forcing form's), joint torques and
+        # wrenches on frames
+        if pot:
+            q_f1 = ca.SX.zeros(self.nv)
         q_f1 = q_f1 + A[self.nm:self.nm + self.nv]
         for k, frame in enumerate(self.wrench_frames):
             w = A[self.nm + self.nv + 6 * k:self.nm + self.nv + 6 * (k + 1)]
             q_f1 = q_f1 + wrench_generalized_force_sx(self.sym, q1, frame, w)
         p1 = d2 + 0.5 * h * q_f1
-        res = ca.vertcat((c + d1) / X[xs["s"]], self._force_balance(l1, dl1, v1, A),
-                         self._trapezoid(dl0, dl1, v0, v1))
+        if pot:
+            balance = dm.midpoint_balance_sx(qm, dl0, dl1, X[xs["a"]], A[:self.nm], h)
+        else:
+            balance = self._force_balance(l1, dl1, v1, A)
+        res = ca.vertcat((c + d1) / X[xs["s"]], balance, self._trapezoid(dl0, dl1, v0, v1))
         # the largest residual, and their sum: NaN if any is (max may drop a NaN)
         rmax, rsum = ca.mmax(ca.fabs(res)), ca.sum1(ca.fabs(res))
-        x_next = ca.vertcat(q1, p1, dl1, v1, u, X[xs["u"]], q_f1, v0, X[xs["s"]])
-        node = self._node_sx(q1, p1, l1, f1)
+        x_next = ca.vertcat(q1, p1, dl1, v1, u, X[xs["u"]], q_f1, v0, A[:self.nm],
+                            X[xs["s"]])
+        node = self._node_sx(q1, p1, l1, f1, dl1)
         # work of the applied forces: trapezoidal muscle/torque/wrench forces and the
-        # discrete damping forces, (f-_n + f+_n)/h . u = -u^T C u / h (passive damping)
+        # discrete damping forces, (f-_n + f+_n)/h . u = -u^T C u / h (passive damping);
+        # in the potential form the muscles' is the CC's
         f_damp = dm.damping_force_sx(u)
         d_work = 0.5 * ca.dot(q_f0 + q_f1, u) + 2 * ca.dot(f_damp, u) / h
+        if pot:
+            d_work = d_work + dm.cc_work_sx(qm, dl0, dl1)
         parts = [rmax, rsum, node, d_work]
         if self.layout.mom:
             d_imp = (h * dm.gravity_moment(qm)
                      + 0.5 * h * (dm.angular_momentum(q0, q_f0) + dm.angular_momentum(q1, q_f1))
                      + dm.angular_momentum(q0, f_damp) + dm.angular_momentum(q1, f_damp))
+            if pot:
+                d_imp = d_imp + h * dm.muscle_moment(qm, 0.5 * (dl0 + dl1))
             parts.append(d_imp)
         return x_next, ca.vertcat(*parts)
 
-    def _node_sx(self, q, p, l_mtc, f_mtc):
-        """Per-node outputs: v = M^-1 p, T, V, fingertip, angular momentum, l_MTC, F_MTC."""
+    def _node_sx(self, q, p, l_mtc, f_mtc, dl):
+        """Per-node outputs: v = M^-1 p, T, V, fingertip, angular momentum, l_MTC, F_MTC.
+
+        V includes the springs' energy in the potential form.
+        """
         sym = self.sym
         mass = self.dm.lagrangian_gradient(q, ca.DM.zeros(self.nv))[2]
         vel = _ldl_solver(mass)(p)
-        parts = [vel, 0.5 * ca.dot(p, vel), self.dm.potential_energy(q)]
+        pot = self.dm.potential_energy(q)
+        if self.potential and self.nm:
+            pot = pot + self.dm.elastic_energy_sx(q, dl)
+        parts = [vel, 0.5 * ca.dot(p, vel), pot]
         if self.layout.tip:
             parts.append(sym.frame_position_sx(q, self._tip_frame))
         if self.layout.mom:
@@ -591,7 +743,9 @@ class VariationalStep:
         q, p = ca.SX.sym("q", self.nq), ca.SX.sym("p", self.nv)
         dl = ca.SX.sym("dl", self.nm)
         l_mtc, f_mtc, q_f = self.dm.muscle_state_sx(q, dl)
-        return ca.Function("vi_node", [q, p, dl], [self._node_sx(q, p, l_mtc, f_mtc), q_f])
+        if self.potential:  # no nodal muscle force: the springs are in L_d
+            q_f = ca.SX.zeros(self.nv)
+        return ca.Function("vi_node", [q, p, dl], [self._node_sx(q, p, l_mtc, f_mtc, dl), q_f])
 
     # ----------------------------------------------------------------------------------
     def _step_fn(self, compiled: bool) -> ca.Function:

@@ -256,21 +256,29 @@ class DMOCC:
             v[i] = np.linalg.solve(m, pm[i])
             kin[i] = 0.5 * pm[i] @ v[i]
             pot[i] = float(dm.potential_energy(Q[:, i]))  # gravity + passive elastic
+            if tr.potential:  # + the muscles' springs
+                pot[i] += float(dm.elastic["energy"](Q[:, i], L[:, i]))
             if fid is not None:
                 pin.framesForwardKinematics(mdl, data, Q[:, i])
                 tip[i] = data.oMf[fid].translation
         u = np.asarray(self.sym.difference.map(N)(Q[:, :-1], Q[:, 1:]))
-        qf = np.asarray(dm.generalized_force.map(N + 1)(Q, L)) + gen
+        if tr.potential:  # the actuators' nodal forces and the CCs' work
+            qf = np.asarray(gen, dtype=float).reshape(self.sym.nv, N + 1)
+        else:
+            qf = np.asarray(dm.generalized_force.map(N + 1)(Q, L)) + gen
         work = np.zeros(N + 1)
         dw = np.sum(0.5 * (qf[:, :-1] + qf[:, 1:]) * u, axis=0)
+        if tr.potential and tr.nm:
+            dw = dw + np.asarray(dm.elastic["work"].map(N)(Q[:, :-1], Q[:, 1:], L[:, :-1],
+                                                           L[:, 1:])).ravel()
         if dm.damping is not None:  # work of the discrete damping forces, -u^T C u / h
             dw = dw - np.sum(u * (np.asarray(dm.damping) @ u), axis=0) / h
         work[1:] = np.cumsum(dw)
         ang = imp = None
         if dm.angular_momentum is not None and not tr.nu:
             ang = np.asarray(dm.angular_momentum.map(N + 1)(Q, pm.T)).T
-            inc = np.asarray(dm.moment_increment.map(N)(Q[:, :-1], Q[:, 1:], L[:, :-1],
-                                                        L[:, 1:], h)).T
+            impulse = dm.elastic["impulse"] if tr.potential else dm.moment_increment
+            inc = np.asarray(impulse.map(N)(Q[:, :-1], Q[:, 1:], L[:, :-1], L[:, 1:], h)).T
             imp = np.vstack([np.zeros(3), np.cumsum(inc, axis=0)])
         nm = tr.nm
         traj = Trajectory(

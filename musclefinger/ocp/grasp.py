@@ -43,7 +43,7 @@ GRASP_OVERRIDES: dict[str, str] = {
     "smooth": "muscle.smooth", "activation_rate_limit": "muscle.rate_limit",
     "muscle_rule": "muscle.rule", "max_shortening": "muscle.max_shortening",
     "activation_dynamics": "muscle.activation_dynamics",
-    "activation_rule": "muscle.activation_rule",
+    "activation_rule": "muscle.activation_rule", "elastic": "muscle.elastic",
     "guess": "guess.kind", "guess_activation": "guess.activation", "guess_fit": "guess.fit",
     "passive": "passive", "momenta": "transcription.momenta",
     "max_iter": "solver.max_iter", "tol": "solver.tol", "print_level": "solver.print_level",
@@ -54,7 +54,7 @@ GRASP_OVERRIDES: dict[str, str] = {
 
 _MUSCLE = {"smooth": "smooth", "activation_rate_limit": "rate_limit", "muscle_rule": "rule",
            "max_shortening": "max_shortening", "activation_dynamics": "activation_dynamics",
-           "activation_rule": "activation_rule"}
+           "activation_rule": "activation_rule", "elastic": "elastic"}
 _SOLVER = {"max_iter": "max_iter", "tol": "tol", "print_level": "print_level",
            "hessian": "hessian", "objective_scaling": "objective_scaling",
            "objective_scaling_target": "objective_scaling_target", "compile": "compile"}
@@ -102,6 +102,9 @@ def grasp_problem(**overrides: Any) -> Problem:
         :class:`~.problem.MuscleOptions`: the excitations as the controls, the activations
         following them by first-order dynamics (off in the file), and the rule of their
         step (``backward_euler`` or ``trapezoid``).
+    elastic:
+        :class:`~.problem.MuscleOptions`: ``"forcing"`` (the paper's, the file's) or
+        ``"potential"`` (the SEC and PEC as springs in the discrete Lagrangian).
     guess, guess_activation:
         ``"forward"`` or a previous ``solution.npz``; the forward guess's constant
         activations, or with ``guess_fit`` where its search starts (the file's: the

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..codegen import has_compiler
+from ..dynamics.discrete import ELASTIC_FORMS
 from ..errors import OCPError, closest
 from ..muscles.activation_dynamics import ACTIVATION_RULES, ActivationDynamics
 from .objectives import EXCITATION_OBJECTIVES, get_objective
@@ -458,6 +459,18 @@ class MuscleOptions:
         The rule of one step of the activation dynamics: ``"backward_euler"`` (the
         default, L-stable) or ``"trapezoid"``
         (:data:`~musclefinger.muscles.activation_dynamics.ACTIVATION_RULES`).
+    elastic:
+        How the SEC and PEC enter the discrete mechanics
+        (:data:`~musclefinger.dynamics.discrete.ELASTIC_FORMS`). ``"forcing"`` (the
+        default), the paper's: the MTC force at the nodes as the trapezoidal discrete
+        forces, the force balance (13) at every node, the CC state by ``rule``; the
+        explicit tendon force makes the step stable only for ``omega h < 2`` (0.65 ms on
+        the finger). ``"potential"``: the springs inside the midpoint discrete Lagrangian,
+        the CC force as the interval's forcing, the force balance at every interval's
+        midpoint with the interval's CC velocity ``(dl_CC(n+1) - dl_CC(n))/h = v_CC(n+1)``
+        (``rule`` does not apply) and at the first node with ``v_CC(0) = 0``; stable at any
+        step (:mod:`musclefinger.dynamics.discrete`, "Elastic elements"). The forward
+        re-simulation uses the same form.
     tau_activation_s, tau_deactivation_s, activation_smoothing:
         The constants of the dynamics, ``tau_a`` and ``tau_d`` [s] and the smoothing
         ``b``, or None (the default): not set by the problem. :meth:`activation_constants`
@@ -477,11 +490,13 @@ class MuscleOptions:
     tau_activation_s: float | None = None
     tau_deactivation_s: float | None = None
     activation_smoothing: float | None = None
+    elastic: str = "forcing"
 
     def __post_init__(self) -> None:
         for name in ("smooth", "rate_limit", "activation_dynamics"):
             object.__setattr__(self, name, _bool(getattr(self, name), name, "muscle"))
         _choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
+        _choice(self.elastic, "elastic", ELASTIC_FORMS, owner="muscle")
         _choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
         for name, unit in (("tau_activation_s", "s"), ("tau_deactivation_s", "s"),
                            ("activation_smoothing", "")):

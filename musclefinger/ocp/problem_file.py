@@ -70,6 +70,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     tau_activation_s = 0.015             # their constants, each optional: unset, the
     tau_deactivation_s = 0.060           # muscle file's [activation] table gives it,
     activation_smoothing = 10.0          # else ActivationDynamics's default (these)
+    elastic = "potential"                # SEC and PEC as springs in the discrete
+                                         # Lagrangian, stable at any step (default
+                                         # "forcing": the paper's nodal tendon force)
 
     [transcription]
     momenta = "auto"                     # discrete momenta as variables: true, false, or
@@ -158,7 +161,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening", "activation_dynamics",
                "activation_rule", "tau_activation_s", "tau_deactivation_s",
-               "activation_smoothing"),
+               "activation_smoothing", "elastic"),
     "transcription": ("momenta",),
     "guess": ("kind", "activation", "torque", "fit"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
@@ -659,6 +662,8 @@ def dump_problem(problem: Problem) -> str:
                 ("activation_smoothing", m.activation_smoothing, "b of tanh(b (e - a))")]
     if any(v != _MUSCLE_DEFAULTS[k] for k, v, _ in dynamics):  # else the file as before
         mus += [d for d in dynamics if d[1] is not None]  # unset constants: no entry
+    if m.elastic != _MUSCLE_DEFAULTS["elastic"]:
+        mus.append(("elastic", m.elastic, "SEC and PEC: nodal forces, or springs in L_d"))
     _section(lines, "[muscle]", "muscle discretisation", mus)
     _section(lines, "[transcription]", "the skeleton's constraints",
              [("momenta", p.transcription.momenta,

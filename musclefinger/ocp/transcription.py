@@ -201,6 +201,8 @@ class Transcription:
         self.pcsa = np.array([p.pcsa_m2 for p in hills])
         self.tau_s = np.array([p.tau_s for p in hills])
         nv, nu = self.nv, self.nu
+        #: the muscles' elastic elements as springs in L_d (MuscleOptions.elastic)
+        self.potential = problem.muscle.elastic == "potential" and nm > 0
         self.momenta = problem.transcription.uses_momenta(problem.horizon.nodes)
         npv = nv if self.momenta else 0
         base = nv + 3 * nm + nu
@@ -310,8 +312,16 @@ class Transcription:
                        dl_cc=ca.SX.zeros(0), vcc=ca.SX.zeros(0), Q=ca.SX.zeros(self.nv))
         out["p"] = self.momentum_unit * w[lay["p"]]
         out["exc"] = w[lay["exc"]]
+        # Q: the nodal generalised force of the discrete forcing (eq. 6), the muscles'
+        # (forcing form only) and the actuators'; Q_joint: muscles' and actuators' at the
+        # node, whatever the form (what the objectives see)
+        out["Q_joint"] = out["Q"]
+        if self.potential:
+            out["Q"] = ca.SX.zeros(self.nv)
         if self.nu:
-            out["Q"] = out["Q"] + ca.mtimes(ca.DM(self.selection), out["tau"])
+            gen = ca.mtimes(ca.DM(self.selection), out["tau"])
+            out["Q"] = out["Q"] + gen
+            out["Q_joint"] = out["Q_joint"] + gen
         return out
 
     def _stage(self, name: str, span: int, expr) -> ca.Function:
@@ -343,7 +353,11 @@ class Transcription:
             mass = np.triu(mass) + np.triu(mass, 1).T
             p_start = mass @ np.asarray(p.start.velocity)
         self.p_start = p_start
-        d1_step, d2_step = self._slot_derivatives(a["q"], b["q"])
+        d1_step, d2_step = self._slot_derivatives(a, b)
+        if self.potential:  # the literal forms are the increment forms with the springs
+            d1_lit, d2_lit = d1_step, d2_step
+        else:
+            d1_lit, d2_lit = dm.d1(a["q"], b["q"], h), dm.d2(a["q"], b["q"], h)
         if self.momenta:
             # per step, its left discrete Legendre transform p_n = p-_n (the kinematic
             # rows, by the momentum scale) and the momentum balance p_{n+1} - p_n =
@@ -353,19 +367,21 @@ class Transcription:
             # family mixes a large kinematic term with the small forces (module docstring);
             # the start and final rest are bounds on p_0 and p_N
             pm = self.momentum_unit
-            leg = (a["p"] + dm.d1(a["q"], b["q"], h) + 0.5 * h * a["Q"]) / pm
+            leg = (a["p"] + d1_lit + 0.5 * h * a["Q"]) / pm
             add("legendre", 2, leg, N, 0, 0.0, 0.0, over_horizon=True,
                 parts=((0, 2, (a["p"] + d1_step) / pm), (0, 1, 0.5 * h * a["Q"] / pm)))
-            bal = (b["p"] - a["p"] - dm.d1(a["q"], b["q"], h) - dm.d2(a["q"], b["q"], h)
-                   - 0.5 * h * (a["Q"] + b["Q"])) / ps
+            bal = (b["p"] - a["p"] - d1_lit - d2_lit - 0.5 * h * (a["Q"] + b["Q"])) / ps
             add("momentum_balance", 2, bal, N, 0, 0.0, 0.0, over_horizon=True,
                 parts=((0, 2, (b["p"] - a["p"] - d1_step - d2_step) / ps),
                        (0, 1, -0.5 * h * a["Q"] / ps), (1, 1, -0.5 * h * a["Q"] / ps)))
         else:
-            p0 = -dm.d1(a["q"], b["q"], h) - 0.5 * h * a["Q"]
+            p0 = -d1_lit - 0.5 * h * a["Q"]
             add("start_momentum", 2, p0 / ps, 1, 0, p_start / (self.h * self.tau_scale),
                 p_start / (self.h * self.tau_scale))
-            r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
+            if self.potential:
+                r8 = d2_step + self._slot_derivatives(b, c)[0] + h * b["Q"]
+            else:
+                r8 = dm.d2(a["q"], b["q"], h) + dm.d1(b["q"], c["q"], h) + h * b["Q"]
             # its derivatives from three terms: the slot derivatives of one step (in
             # the parts' local nodes 0, 1), D2 L_d of the step into the node and D1 L_d of
             # the step out of it, summed by the assembly with the other stages' over each
@@ -378,7 +394,7 @@ class Transcription:
             hills = [m.hill for m in self.muscles.muscles]
             smooth = p.muscle.smooth
             vs = ca.DM(self.v_scale)
-            if p.muscle.rule == "trapezoid":
+            if p.muscle.rule == "trapezoid" and not self.potential:
                 tr = ca.vertcat(*[trapezoidal_residual(a["dl_cc"][k], b["dl_cc"][k],
                                                        a["vcc"][k], b["vcc"][k], h,
                                                        scale_m_s=self.v_scale[k])
@@ -396,7 +412,16 @@ class Transcription:
             fb = ca.vertcat(*[force_balance_residual(a["l_mtc"][k], a["dl_cc"][k], a["vcc"][k],
                                                      a["act"][k], hp, smooth, regularize=True)
                               for k, hp in enumerate(hills)])
-            add("force_balance", 1, fb, N + 1, 0, 0.0, 0.0, over_horizon=True)
+            if self.potential:
+                # the start isometric (v_CC(0) = 0, a bound), then the balance at every
+                # interval's midpoint with the interval's CC velocity v_CC(n+1)
+                add("force_balance", 1, fb, 1, 0, 0.0, 0.0)
+                qm = self.sym.interpolate(a["q"], b["q"], 0.5)
+                fbm = dm.midpoint_balance_sx(qm, a["dl_cc"], b["dl_cc"], a["act"], b["act"],
+                                             h, velocity=b["vcc"])
+                add("midpoint_balance", 2, fbm, N, 0, 0.0, 0.0, over_horizon=True)
+            else:
+                add("force_balance", 1, fb, N + 1, 0, 0.0, 0.0, over_horizon=True)
             if p.muscle.rate_limit:
                 # |A(n+1) - A(n)| tau / h <= 1: scaled so that the slack of a constant
                 # activation is 1 (unscaled, a slack of h/tau ~ 3e-3 makes IPOPT's barrier
@@ -408,7 +433,7 @@ class Transcription:
             if self.ne:
                 add_activation_dynamics(self, add, a, b)
         if p.final_rest and not self.momenta:
-            pn = dm.d2(a["q"], b["q"], h) + 0.5 * h * b["Q"]
+            pn = d2_lit + 0.5 * h * b["Q"]
             add("final_rest", 2, pn / ps, 1, N - 1, 0.0, 0.0, term=True)
         for k, t in enumerate(p.terms_of(FrameTarget)):
             scale = self.length_scale(t.frame)
@@ -437,16 +462,22 @@ class Transcription:
                 add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi, over_horizon=True, term=True)
         return rows
 
-    def _slot_derivatives(self, q0, q1):
+    def _slot_derivatives(self, a, b):
         """``(D1, D2)`` of ``L_d(q0, q1)`` (with the step's damping forces) to differentiate.
 
-        The same functions as ``dm.d1`` and ``dm.d2``, in the increment form
+        ``a``, ``b``: the two nodes (:meth:`_unpack`). The same functions as ``dm.d1`` and
+        ``dm.d2``, in the increment form
         (:attr:`~musclefinger.dynamics.discrete.DiscreteMechanics.d12_increment` at
         ``u = difference(q0, q1)``, ``|u| <= pi`` per spherical joint) where the model's
         joints have it: one kinematic pass at the midpoint for both, whose second
         derivatives cost less than half of the literal forms' (module :mod:`.assembly`).
+        In the potential form, those of ``L_d`` with the muscles' springs
+        (``dm.elastic["d12"]``, also in the increment form where the joints have it).
         """
         dm, h = self.dm, self.h_sym
+        q0, q1 = a["q"], b["q"]
+        if self.potential:
+            return dm.elastic["d12"](q0, q1, a["dl_cc"], b["dl_cc"], h)
         if dm.increment_form:
             return dm.d12_increment(q0, self.sym.difference(q0, q1), h)
         return dm.d1(q0, q1, h), dm.d2(q0, q1, h)
@@ -533,7 +564,8 @@ class Transcription:
             self._integrators[key] = VariationalIntegrator(
                 self.model, self.muscles, self.h / k, smooth=smooth,
                 compile=self.problem.solver.compiles(), sym=self.sym,
-                mechanics=self._mechanics[smooth], muscle_rule=self.problem.muscle.rule)
+                mechanics=self._mechanics[smooth], muscle_rule=self.problem.muscle.rule,
+                elastic=self.problem.muscle.elastic)
         return self._integrators[key]
 
     def scales(self) -> Scales:
@@ -552,7 +584,7 @@ class Transcription:
             return sym.frame_position(frame)(a["q"])
 
         return Node(a["q"], a["dl_cc"], a["vcc"], a["act"], a["force"], ca.DM(self.f_im),
-                    ca.DM(self.pcsa), a["tau"], joint_torque=a["Q"],
+                    ca.DM(self.pcsa), a["tau"], joint_torque=a["Q_joint"],
                     v_max_m_s=-ca.DM(self.v_scale), frame_position=frame_position,
                     exc=a["exc"] if self.ne else None)
 
@@ -698,7 +730,12 @@ class Transcription:
         """
         N, h, dm = self.N, self.h, self.dm
         gen = self.selection @ np.asarray(tau).T if self.nu else np.zeros((self.nv, N + 1))
-        left = np.asarray(dm.momentum_left.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, :-1], h))
-        right = np.asarray(dm.momentum_right.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, 1:], h))
+        if self.potential:  # springs in L_d: no nodal muscle force
+            args = (q[:, :-1], q[:, 1:], dl_cc[:, :-1], dl_cc[:, 1:], h)
+            left = np.asarray(dm.elastic["left"].map(N)(*args))
+            right = np.asarray(dm.elastic["right"].map(N)(*args))
+        else:
+            left = np.asarray(dm.momentum_left.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, :-1], h))
+            right = np.asarray(dm.momentum_right.map(N)(q[:, :-1], q[:, 1:], dl_cc[:, 1:], h))
         return (left.reshape(self.nv, N) - 0.5 * h * gen[:, :-1],
                 right.reshape(self.nv, N) + 0.5 * h * gen[:, 1:])

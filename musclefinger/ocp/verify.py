@@ -135,16 +135,29 @@ def verify_solution(tr: Transcription, traj: Trajectory, tau: np.ndarray,
     S = tr.selection
     gen = np.zeros((tr.nv, N + 1)) if not tr.nu else S @ tau.T
     ps = h * tr.tau_scale
-    p0 = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel() - 0.5 * h * gen[:, 0]
+    if tr.potential:  # springs in L_d: the Legendre transforms of every step
+        args = (Q[:, :-1], Q[:, 1:], L[:, :-1], L[:, 1:], h)
+        left = np.asarray(dm.elastic["left"].map(N)(*args)) - 0.5 * h * gen[:, :-1]
+        right = np.asarray(dm.elastic["right"].map(N)(*args)) + 0.5 * h * gen[:, 1:]
+        p0, pn = left[:, 0], right[:, -1]
+        r_del = right[:, :-1] - left[:, 1:]
+    else:
+        p0 = np.asarray(dm.momentum_left(Q[:, 0], Q[:, 1], L[:, 0], h)).ravel() \
+            - 0.5 * h * gen[:, 0]
+        r_del = np.asarray(dm.del_residual.map(N - 1)(Q[:, :-2], Q[:, 1:-1], Q[:, 2:],
+                                                      L[:, 1:-1], h)) + h * gen[:, 1:-1]
+        pn = np.asarray(dm.momentum_right(Q[:, -2], Q[:, -1], L[:, -1], h)).ravel() \
+            + 0.5 * h * gen[:, -1]
     r_start = p0 - tr.p_start
-    r_del = np.asarray(dm.del_residual.map(N - 1)(Q[:, :-2], Q[:, 1:-1], Q[:, 2:], L[:, 1:-1],
-                                                  h)) + h * gen[:, 1:-1]
     del_max = float(max(np.max(np.abs(r_del), initial=0.0), np.max(np.abs(r_start))))
-    pn = np.asarray(dm.momentum_right(Q[:, -2], Q[:, -1], L[:, -1], h)).ravel() \
-        + 0.5 * h * gen[:, -1]
     if tr.nm:
         fb = np.asarray(dm.force_balance.map(N + 1)(Q, L, traj.v_cc_m_s.T, traj.activation.T))
-        if tr.problem.muscle.rule == "trapezoid":
+        if tr.potential:  # the start's node balance, then the intervals' midpoint ones
+            act = traj.activation.T
+            fbm = np.asarray(dm.elastic["balance"].map(N)(Q[:, :-1], Q[:, 1:], L[:, :-1],
+                                                          L[:, 1:], act[:, :-1], act[:, 1:], h))
+            fb = np.hstack([fb[:, :1], fbm])
+        if tr.problem.muscle.rule == "trapezoid" and not tr.potential:
             trz = np.asarray(dm.trapezoid.map(N)(L[:, :-1], L[:, 1:], traj.v_cc_m_s.T[:, :-1],
                                                   traj.v_cc_m_s.T[:, 1:], h))
         else:
@@ -225,37 +238,46 @@ UNSTABLE_TOL = 1e-6
 
 
 def _step_jacobian_function(tr: Transcription) -> ca.Function:
-    """``(q0, dl0, v0, u, v1, a1, q1) -> (R_z, R_x, O_z, O_x)``: the step's linearisation.
+    """``(q0, dl0, v0, u, v1, a0, a1, q1) -> (R_z, R_x, O_z, O_x)``: the step's linearisation.
 
     The step's equations R(x; z) = 0 in the unknowns x = (u, v_CC(n+1)) and the state
     z = (e, p, dl_CC, v_CC)(n) at q(n) = q0 (+) e: the forced DEL (8) with the trapezoidal
     forces at node n and the force balance (13) at n+1 with the CC rule; the next state
     O = (q(n+1) (-) q1, p(n+1), dl_CC(n+1), v_CC(n+1)). Joint torques are given functions
-    of time, so they drop out of the derivatives (and so does the value of p).
+    of time, so they drop out of the derivatives (and so does the value of p). In the
+    potential form: the DEL with the springs in ``L_d`` and the midpoint balance of the
+    interval, ``dl_CC(n+1) = dl_CC(n) + h v_CC(n+1)`` (``v_CC(n)`` does not enter).
     """
     dm, sym, h = tr.dm, tr.sym, tr.h
     nq, nv, nm = tr.model.pin.nq, tr.nv, tr.nm
     q0, q1b = ca.SX.sym("q0", nq), ca.SX.sym("q1", nq)
     e, p = ca.SX.sym("e", nv), ca.SX.sym("p", nv)
-    dl0, v0, v1, a1 = (ca.SX.sym(n, nm) for n in ("dl0", "v0", "v1", "a1"))
+    dl0, v0, v1, a0, a1 = (ca.SX.sym(n, nm) for n in ("dl0", "v0", "v1", "a0", "a1"))
     u = ca.SX.sym("u", nv)
     qa = sym.integrate_sx(q0, e)
-    d1, d2, _, _ = dm.increment_sx(qa, u, h)
     qb = sym.integrate_sx(qa, u)
-    if tr.problem.muscle.rule == "backward_euler":
+    if tr.potential:
         dl1 = dl0 + h * v1
+        d1, d2, qm, _ = dm.increment_sx(
+            qa, u, h, midpoint_force=lambda qm: dm.midpoint_force_sx(qm, dl0, dl1))
+        res = [p + d1, dm.midpoint_balance_sx(qm, dl0, dl1, a0, a1, h)]
+        o = ca.vertcat(sym.difference_sx(q1b, qb), d2, dl1, v1)
     else:
-        dl1 = dl0 + 0.5 * h * (v0 + v1)
-    res = [p + 0.5 * h * dm.generalized_force(qa, dl0) + d1]
-    if nm:
-        res.append(dm.force_balance(qb, dl1, v1, a1))
+        d1, d2, _, _ = dm.increment_sx(qa, u, h)
+        if tr.problem.muscle.rule == "backward_euler":
+            dl1 = dl0 + h * v1
+        else:
+            dl1 = dl0 + 0.5 * h * (v0 + v1)
+        res = [p + 0.5 * h * dm.generalized_force(qa, dl0) + d1]
+        if nm:
+            res.append(dm.force_balance(qb, dl1, v1, a1))
+        o = ca.vertcat(sym.difference_sx(q1b, qb),
+                       d2 + 0.5 * h * dm.generalized_force(qb, dl1), dl1, v1)
     r = ca.vertcat(*res)
-    o = ca.vertcat(sym.difference_sx(q1b, qb), d2 + 0.5 * h * dm.generalized_force(qb, dl1),
-                   dl1, v1)
     z, x = ca.vertcat(e, p, dl0, v0), ca.vertcat(u, v1)
     outs = [ca.jacobian(r, z), ca.jacobian(r, x), ca.jacobian(o, z), ca.jacobian(o, x)]
     outs = [ca.substitute(m, e, ca.DM.zeros(nv)) for m in outs]
-    return ca.Function("step_linearisation", [q0, dl0, v0, u, v1, a1, q1b], outs)
+    return ca.Function("step_linearisation", [q0, dl0, v0, u, v1, a0, a1, q1b], outs)
 
 
 def forward_step_stability(tr: Transcription, traj: Trajectory) -> dict:
@@ -280,7 +302,7 @@ def forward_step_stability(tr: Transcription, traj: Trajectory) -> dict:
     fn = _step_jacobian_function(tr).map(N)
     rz, rx, oz, ox = (np.asarray(m) for m in fn(
         traj.q[:-1].T, traj.dl_cc_m[:-1].T, traj.v_cc_m_s[:-1].T, u.T,
-        traj.v_cc_m_s[1:].T, act[1:].T, traj.q[1:].T))
+        traj.v_cc_m_s[1:].T, act[:-1].T, act[1:].T, traj.q[1:].T))
     nz, nx = rz.shape[1] // N, rx.shape[1] // N
     if not all(np.all(np.isfinite(m)) for m in (rz, rx, oz, ox)):
         raise ValueError("the step's linearisation is not finite along the trajectory")

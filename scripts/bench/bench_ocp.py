@@ -47,6 +47,10 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
     # the muscle problems' forward guesses as given (the grasp's: the paper's guess, no
     # Guess.fit) and their objectives unscaled: grasp.toml's settings before the fit
     python scripts/bench/bench_ocp.py --paper-guess
+    # the muscle problems with MuscleOptions fields over their own (here the muscles'
+    # springs in the discrete Lagrangian), and the linear stability of the same-step
+    # forward map along each optimum (forward_step_stability: step_* keys)
+    python scripts/bench/bench_ocp.py --muscle elastic=potential --stability
 """
 
 from __future__ import annotations
@@ -249,8 +253,10 @@ def prepare(problem: Problem, print_level: int = 0, compile: bool | str = "auto"
     return model, muscles, problem
 
 
-def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") -> dict:
-    """Build (cold, then warm), solve and verify one problem; the record."""
+def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto",
+        stability: bool = False) -> dict:
+    """Build (cold, then warm), solve and verify one problem; the record (``stability``:
+    with the same-step forward map's spectral radii along the optimum)."""
     model, muscles, problem = prepare(problem, print_level, compile)
     t0 = time.perf_counter()
     DMOCC(model, muscles, problem)
@@ -286,12 +292,26 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto") ->
         "shortening_speed_ratio_max": s.get("shortening_speed_ratio_max"),
         "regularized_nodes": s.get("regularized_nodes"),
         "guess_fit": s.get("guess_fit"),
+        "elastic": problem.muscle.elastic if muscles is not None and len(muscles) else None,
+        **(_stability(oc, sol) if stability else {}),
     }
+
+
+def _stability(oc, sol) -> dict:
+    """The step map's largest spectral radius along the optimum and its growth rate."""
+    from musclefinger.ocp.verify import forward_step_stability
+
+    try:
+        st = forward_step_stability(oc.tr, sol.trajectory)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return {"step_stability_error": str(exc)}
+    return {k: st[k] for k in ("step_spectral_radius_max", "step_growth_rate_max_1_s",
+                               "step_unstable_steps", "horizon_amplification_log10")}
 
 
 def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | None = None,
                    momenta: bool | str | None = None, guess_fit: bool = False,
-                   paper_guess: bool = False) -> Problem:
+                   paper_guess: bool = False, muscle: dict | None = None) -> Problem:
     """The problem with IPOPT options and SolverOptions fields over its own, with
     ``TranscriptionOptions(momenta=momenta)`` unless ``momenta`` is None (the problem's
     own, ``"auto"`` by default: the discrete momenta as variables above 501 nodes), and
@@ -313,6 +333,8 @@ def with_overrides(problem: Problem, ipopt: dict | None = None, solver: dict | N
         problem = replace(problem, solver=replace(problem.solver, **solver))
     if momenta is not None:
         problem = replace(problem, transcription=TranscriptionOptions(momenta=momenta))
+    if muscle and problem.muscles is not None:
+        problem = replace(problem, muscle=replace(problem.muscle, **muscle))
     return problem
 
 
@@ -401,10 +423,16 @@ def main(argv: list[str] | None = None) -> dict:
                          "objective_scaling=guess")
     ap.add_argument("--passive", default=None,
                     help="passive joint properties for the finger's problems, e.g. finger")
+    ap.add_argument("--muscle", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="MuscleOptions fields over the muscle problems' own, e.g. "
+                         "elastic=potential")
+    ap.add_argument("--stability", action="store_true",
+                    help="add the same-step forward map's spectral radii (step_* keys)")
     add_momenta_argument(ap)
     add_guess_arguments(ap)
     args = ap.parse_args(argv)
     overrides, solver_fields = parse_options(args.ipopt), parse_options(args.solver)
+    muscle_fields = parse_options(args.muscle)
     momenta = args.momenta
     comp = {"auto": "auto", "true": True, "false": False}[args.compile]
     problems = battery(args.battery, passive=args.passive)
@@ -413,8 +441,8 @@ def main(argv: list[str] | None = None) -> dict:
     rows = []
     for p in problems:
         p = with_overrides(p, overrides, solver_fields, momenta, args.guess_fit,
-                           args.paper_guess)
-        row = run(p, args.print_level, comp)
+                           args.paper_guess, muscle_fields)
+        row = run(p, args.print_level, comp, args.stability)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("problem", "status", "iterations",
                                               "restoration_iterations", "inertia_corrections",
@@ -423,7 +451,8 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"benchmark": "dmocc_battery", "machine": platform.machine(),
            "python": platform.python_version(), "versions": versions(),
            "ipopt_overrides": overrides,
-           "solver_overrides": solver_fields, "passive": args.passive,
+           "solver_overrides": solver_fields, "muscle_overrides": muscle_fields,
+           "passive": args.passive,
            "momenta": momenta, "guess_fit": args.guess_fit,
            "paper_guess": args.paper_guess, "runs": rows,
            "targets": {"iterations": "<= 80, no restoration", "N=50 grasp solve": "<= 1 s",

@@ -504,22 +504,25 @@ def test_hessian_matches_finite_differences(nlp_parts):
                                atol=1e-12 * scale)
 
 
-@pytest.mark.parametrize("rule, passive, momenta", [("backward_euler", False, False),
-                                                    ("trapezoid", True, False),
-                                                    ("backward_euler", True, True)])
-def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, momenta):
+@pytest.mark.parametrize("rule, passive, momenta, elastic", [
+    ("backward_euler", False, False, "forcing"), ("trapezoid", True, False, "forcing"),
+    ("backward_euler", True, True, "forcing"), ("backward_euler", False, False, "potential"),
+    ("backward_euler", True, True, "potential")])
+def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, momenta,
+                                                elastic):
     """The terms a family's second derivatives are taken of (``Block.parts``: the DEL's
     slot derivatives of one step in the increment form and the muscles' generalised force
     at its node, the CC rule's node terms) add up to its rows, and the Hessian assembled
     from them window by window equals CasADi's automatic Hessian of the Lagrangian of the
     literal rows to round-off; with the paper's rule (22) and passive joints (whose damping
-    forces are inside the slot derivatives)."""
+    forces are inside the slot derivatives), and with the muscles' springs in L_d (the
+    slot derivatives then carry them and the balance sits at each interval's midpoint)."""
     if passive:
         muscles = muscles.with_passive(mf.load_passive(finger, "finger"))
         assert muscles.passive.damped
     problem = grasp_problem(nodes=6, dt_s=DT, guess_activation=GA, rest_to_rest=True,
                             joint_bounds="model", muscle_rule=rule, print_level=0,
-                            compile=False, momenta=momenta)
+                            compile=False, momenta=momenta, elastic=elastic)
     oc = DMOCC(finger, muscles, problem)
     x0, par = oc.start_point(*oc.initial_guess())
     rng = np.random.default_rng(314)
