@@ -53,10 +53,15 @@ midpoint's MTC lengths (the safeguarded scalar Newton above, in the interval's v
 then steps u with the Schur complement of the coupled Jacobian
 ``dr/du - dr/d(dl) (dg/d(dl))^-1 dg/du`` (diagonal in the muscles), factorised once and
 reused (chord) as in the forcing form; after the last iteration the balance is solved once
-more at the final u. The carried momentum has no muscle term, the carried nodal force
-only the joint torques' and wrenches'. On the finger the step is about 45k SX
-instructions (11k in the forcing form), four fifths of them the exact Jacobian of the
-springs' midpoint force.
+more at the final u. The Jacobian is exact in the skeleton's terms and Gauss-Newton in the
+springs': ``-(h/4) J^T diag(k) J`` with J the MTC lengths' tangent Jacobian at the
+midpoint and k the SEC stiffness in series with the CC's balance,
+``F' (1 + F' / (2 F_im dg/d(dl)))`` (the midpoint's derivative taken as u/2, the
+springs' geometric term ``F d^2 l/du^2`` dropped: about 1.5 % of the stiffness term on the
+finger). The exact Jacobian of the springs' midpoint force was four fifths of the step
+(finger: 45k SX instructions, now 31k; the forcing form's 11k) and gave the same steps and
+the same fallbacks on the finger's runs from 0.1 to 5 ms. The carried momentum has no
+muscle term, the carried nodal force only the joint torques' and wrenches'.
 
 Every step returns the largest scaled residual of all its equations at the returned point
 (DEL scaled by the run's momentum scale, carried in the state; force balance by F_im,
@@ -101,7 +106,12 @@ from ..codegen import (
     load_compiled,
 )
 from ..errors import ParameterError
-from ..muscles.hill import force_balance_residual, trapezoidal_residual
+from ..muscles.hill import (
+    force_balance_residual,
+    sec_elongation,
+    sec_force,
+    trapezoidal_residual,
+)
 from ..muscles.path import MuscleSet
 from ..symbolic import SymbolicModel
 from .discrete import ELASTIC_FORMS, DiscreteMechanics
@@ -553,14 +563,24 @@ class VariationalStep:
                                        regularize=True)
                 for k, m in enumerate(self.muscles.muscles)])
             # the DEL residual at (u, dl1) and its Jacobian in u with dl1 = dl1(u) solving
-            # the balance: the Schur complement r_u - r_dl diag(g_dl)^-1 g_u
+            # the balance: the Schur complement r_u - r_dl diag(g_dl)^-1 g_u, with the
+            # skeleton's part exact and the springs' by their stiffness (Gauss-Newton,
+            # module docstring)
             dls = ca.SX.sym("dls", nm)
             d1 = dm.increment_sx(q0, us, h, midpoint_force=self._spring_force(dl0, dls))[0]
             r_u = c + d1
-            gu = dm.midpoint_balance_sx(dm.midpoint_sx(q0, us), dl0, dls, X[xs["a"]], A[:nm], h)
-            schur = ca.jacobian(r_u, us) - ca.mtimes(
-                ca.jacobian(r_u, dls), ca.mtimes(ca.diag(1 / ca.diag(ca.jacobian(gu, dls))),
-                                                 ca.jacobian(gu, us)))
+            qm = dm.midpoint_sx(q0, us)
+            gu = dm.midpoint_balance_sx(qm, dl0, dls, X[xs["a"]], A[:nm], h)
+            jac_l = dm.muscle_symbolic.length_jacobian(qm)  # nm x nv, tangent at qm
+            k_sec = ca.vertcat(*[self._sec_stiffness(m.hill, dm.muscle_lengths(qm)[k],
+                                                     0.5 * (dl0[k] + dls[k]))
+                                 for k, m in enumerate(self.muscles.muscles)])
+            f_im = ca.DM([m.hill.f_im_n for m in self.muscles.muscles])
+            g_dl = ca.diag(ca.jacobian(gu, dls))
+            # springs' stiffness in series with the CC's balance: F' (1 + F' / (2 F_im g_dl))
+            k_eff = k_sec * (1 + k_sec / (2 * f_im * g_dl))
+            schur = ca.jacobian(c + dm.increment_sx(q0, us, h)[0], us) - 0.25 * h * ca.mtimes(
+                jac_l.T, ca.mtimes(ca.diag(k_eff), jac_l))
             jac = ca.Function("del_newton", [us, dls, X, A], [r_u, schur])
             res = ca.Function("del_residual", [us, dls, X, A], [r_u])
         else:
@@ -568,6 +588,12 @@ class VariationalStep:
                                   [dm.muscle_lengths(self.sym.integrate_sx(q0, us))])
             g = self._force_balance(l1, self._dl_next(dl0, v0, vs), vs, A)
         return jac, res, lengths, self._rtsafe(g, vs, l1, X, A)
+
+    def _sec_stiffness(self, hill, l_mtc, dl_cc):
+        """``dF_SEC/d(dl_SEC)`` [N/m] at the SEC elongation of ``l_mtc``, ``dl_cc`` (SX)."""
+        x = ca.SX.sym("x")
+        slope = ca.Function("sec_slope", [x], [ca.jacobian(sec_force(x, hill, self.smooth), x)])
+        return slope(sec_elongation(l_mtc, dl_cc, hill))
 
     def _rtsafe(self, g, vs, l1, X, A) -> ca.Function:
         """One safeguarded Newton step of every muscle's scalar equation ``g(v) = 0``.

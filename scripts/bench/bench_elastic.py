@@ -7,7 +7,8 @@ and ``"potential"`` (the SEC and PEC inside the midpoint discrete Lagrangian, th
 the interval's forcing). Three sections:
 
 * ``forward``: the paper's finger experiment (flexors at A = 1, the extensor at A0) and
-  index7 (FDP and FDS at A = 1, the others at A0), 50 ms from rest, in both forms at steps
+  index7 (FDP and FDS at A = 0.1, the others at A0: :data:`INDEX7_FLEXORS`), 50 ms from
+  rest, in both forms at steps
   from 25 us to 5 ms: converged or not, the fingertip's largest distance over the run from
   a fine reference (the potential form at 10 us; the forcing form's own 10 us run is
   reported beside it, their distance the forms' first-order difference), the final
@@ -63,6 +64,10 @@ QUICK_STEPS_S = (1e-4, 1e-3, 2e-3)
 PROBLEMS = ("grasp", "grasp_passive", "arm_lift", "index7_grasp_rest", "index7_reach_ulnar",
             "index7_reach_radial")
 OCP_STEP_S = 2e-3
+#: index7's FDP and FDS activation in the forward runs: at A = 1 (144 N each) the finger
+#: is thrown against its passive limits and the motion is so sensitive that runs at 10 and
+#: 25 us differ by 24 mm (either form): no reference to measure accuracy against
+INDEX7_FLEXORS = 0.1
 
 
 def prepare(name: str):
@@ -72,7 +77,8 @@ def prepare(name: str):
         return exp.model, exp.muscles, exp.schedule
     model = mf.load_model(name)
     muscles = mf.load_muscles(model, name)
-    levels = [1.0 if m.name in ("FDP", "FDS") else m.hill.a0 for m in muscles.muscles]
+    levels = [INDEX7_FLEXORS if m.name in ("FDP", "FDS") else m.hill.a0
+              for m in muscles.muscles]
     return model, muscles, ActivationSchedule.constant(levels, muscles.hill)
 
 
