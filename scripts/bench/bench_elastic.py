@@ -17,8 +17,9 @@ the interval's forcing). Three sections:
   (``largest_step_within_1mm_s``);
 * ``energy_drift``: the finger with its passive joint properties (``finger_passive.toml``)
   in the potential form at h = 2 ms for ``--drift-steps`` steps (1e5 by default: 200 s),
-  its flexors and extensor driven in antiphase at 2.5 Hz so that it keeps moving: the per-step energy balance (``T + V + V_SEC + V_PEC`` against
-  the CCs' and the damping's work) and its running sum over the first and the last tenth
+  its flexors and extensor driven in antiphase at 2.5 Hz so that it keeps moving: the
+  per-step energy balance (``T + V + V_SEC + V_PEC`` against the CCs' and the damping's
+  work) and its running sum over the first and the last tenth
   of the run (a drift would grow from one to the other), over the run's energy scale;
 * ``ocp``: the bundled muscle problems (``grasp``, ``grasp_passive``, ``arm_lift`` and the
   three index7 files) in both forms at their own step and at h = 2 ms (nodes
