@@ -374,3 +374,20 @@ def test_progress_bar_quiet_for_short_runs():
     lines = s.getvalue().splitlines()
     assert "\r" not in s.getvalue() and len(lines) == 11
     assert lines[0].startswith("x:   0.0%") and lines[-1].startswith("x: 100.0%")
+
+
+def test_cli_simulate_potential_form_at_two_milliseconds(tmp_path):
+    """``--elastic potential``: the finger at 2 ms (unstable in the paper's form) runs,
+    says its form, and its momentum balance holds to the solver's tolerance."""
+    proc = _cli("finger", "--elastic", "potential", "--dt", "0.002", "--out", "pot",
+                "--no-html", "--no-plots", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "pot" / "summary.json").read_text())
+    assert s["converged"] and s["info"]["elastic"] == "potential" and s["steps"] == 25
+    assert s["momentum_balance_max_rel"] < 1e-8
+
+
+def test_classic_integrators_refuse_the_potential_form():
+    exp = prepare_experiment("finger")
+    with pytest.raises(ParameterError, match="elastic"):
+        simulate(exp, "rk45", t_end_s=1e-3, elastic="potential")
