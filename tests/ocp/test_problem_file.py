@@ -52,8 +52,8 @@ else:  # pragma: no cover
 
 REPO = Path(__file__).resolve().parents[2]
 BUNDLED = ("arm_lift", "cartpole_swingup", "double_pendulum_swingup", "grasp",
-           "grasp_passive", "index7_grasp_rest", "index7_reach_radial",
-           "index7_reach_ulnar")
+           "grasp_passive", "index7_flexion", "index7_flexion_slow", "index7_grasp_rest",
+           "index7_reach_radial", "index7_reach_ulnar")
 
 
 # --------------------------------------------------------------------------------------
