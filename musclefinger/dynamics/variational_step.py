@@ -60,7 +60,9 @@ midpoint and k the SEC stiffness in series with the CC's balance,
 springs' geometric term ``F d^2 l/du^2`` dropped: about 1.5 % of the stiffness term on the
 finger). The exact Jacobian of the springs' midpoint force was four fifths of the step
 (finger: 45k SX instructions, now 31k; the forcing form's 11k) and gave the same steps and
-the same fallbacks on the finger's runs from 0.1 to 5 ms. The carried momentum has no
+the same fallbacks on the finger's runs from 0.1 to 5 ms; the deep fallback keeps it
+(exact Newton: at 5 ms on index7's fast flexion the Gauss-Newton iteration does not
+converge where the exact one does). The carried momentum has no
 muscle term, the carried nodal force only the joint torques' and wrenches'.
 
 Every step returns the largest scaled residual of all its equations at the returned point
@@ -583,6 +585,11 @@ class VariationalStep:
                 jac_l.T, ca.mtimes(ca.diag(k_eff), jac_l))
             jac = ca.Function("del_newton", [us, dls, X, A], [r_u, schur])
             res = ca.Function("del_residual", [us, dls, X, A], [r_u])
+            # the exact Schur complement, for the deep fallback (exact Newton)
+            exact = ca.jacobian(r_u, us) - ca.mtimes(
+                ca.jacobian(r_u, dls), ca.mtimes(ca.diag(1 / g_dl), ca.jacobian(gu, us)))
+            self._exact_newton = ca.Function("del_newton_exact", [us, dls, X, A],
+                                             [r_u, exact])
         else:
             lengths = ca.Function("muscle_lengths_next", [us, X],
                                   [dm.muscle_lengths(self.sym.integrate_sx(q0, us))])
@@ -688,8 +695,8 @@ class VariationalStep:
         for _ in range(n_del):
             v1 = balance(u, v1)
             dl1 = dl0 + h * v1
-            if exact:
-                r, j = jac(u, dl1, X, A)
+            if exact:  # the exact Jacobian (the fast step's is Gauss-Newton in the springs)
+                r, j = self._exact_newton(u, dl1, X, A)
                 u = u - ca.solve(j, r)
             elif solve is None:
                 r, j = jac(u, dl1, X, A)

@@ -9,7 +9,7 @@ the interval's forcing). Three sections:
 * ``forward``: the paper's finger experiment (flexors at A = 1, the extensor at A0) and
   index7 (FDP and FDS at A = 0.1, the others at A0: :data:`INDEX7_FLEXORS`), 50 ms from
   rest, in both forms at steps
-  from 25 us to 5 ms: converged or not, the fingertip's largest distance over the run from
+  from 20 us to 5 ms: converged or not, the fingertip's largest distance over the run from
   a fine reference (the potential form at 10 us; the forcing form's own 10 us run is
   reported beside it, their distance the forms' first-order difference), the final
   distance, the energy and momentum balances, fallback steps and the wall time per step;
@@ -60,7 +60,7 @@ from musclefinger.experiments import prepare_experiment
 
 T_END_S = 0.05
 REFERENCE_STEP_S = 1e-5
-STEPS_S = (2.5e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+STEPS_S = (2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 QUICK_STEPS_S = (1e-4, 1e-3, 2e-3)
 PROBLEMS = ("grasp", "grasp_passive", "arm_lift", "index7_grasp_rest", "index7_reach_ulnar",
             "index7_reach_radial")
@@ -104,6 +104,8 @@ def forward_run(model, muscles, schedule, h: float, form: str, t_end: float = T_
 def tip_distance(traj, ref, h: float) -> tuple[float, float]:
     """Largest and final fingertip distance [m] of ``traj`` from ``ref`` at its nodes."""
     k = int(round(h / ref.dt_s))
+    if abs(k * ref.dt_s - h) > 1e-9 * h:
+        raise ValueError(f"the step {h} s is not a multiple of the reference's {ref.dt_s} s")
     d = np.linalg.norm(traj.fingertip_m - ref.fingertip_m[::k][:traj.t_s.size], axis=1)
     return float(d.max()), float(d[-1])
 
