@@ -100,8 +100,12 @@ class Verification:
 
     @property
     def ok(self) -> bool:
-        """Every check holds (the re-simulation converged and stayed close)."""
+        """Every check holds, the same-step re-simulation's too where it ran (it converged:
+        a solution whose own forward replay fails is not verified, however small its
+        residuals; the gaps are reported, not judged: an open-loop unstable optimum
+        amplifies the solver's tolerance)."""
         return bool(self.in_target and self.joint_bounds_ok and self.unit_norm_error < 1e-9
+                    and self.resim.get("resim_converged", True)
                     and self.del_residual_max < 1e-6
                     and (self.final_configuration_error is None
                          or self.final_configuration_error < 1e-6)

@@ -98,3 +98,15 @@ def test_no_numerical_amplification(solved, finger, finger_muscles):
     assert rate_c == pytest.approx(rate_f, rel=0.2)
     assert np.isfinite(coarse["horizon_amplification_log10"])
 
+
+
+def test_a_failed_replay_is_not_verified(solved):
+    """Numerical honesty: the same verification with its re-simulation failed is not ok."""
+    import dataclasses
+
+    _, sol = solved
+    ver = sol.verification
+    assert ver.ok
+    failed = dataclasses.replace(ver, resim={**ver.resim, "resim_converged": False,
+                                             "resim_gap_m": None})
+    assert not failed.ok and failed.summary()["verification_ok"] is False

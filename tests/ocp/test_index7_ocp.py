@@ -59,14 +59,17 @@ def test_index7_rest_to_rest_solves():
         problem, horizon=mf.Horizon(nodes=21, dt_s=problem.horizon.duration_s / 20),
         solver=dataclasses.replace(problem.solver, compile=False))
     sol = mf.DMOCC(model, muscles, small).solve()
-    assert sol.status == "Solve_Succeeded" and sol.success
+    assert sol.status == "Solve_Succeeded"
     s = sol.summary()
     assert s["in_target"] is True
     assert s["final_momentum_max_rel"] <= 1e-10
     assert s["del_residual_max"] < 1e-8
-    # h = 2.5 ms is beyond the stability of the forward step on this optimum: the
-    # verification says so (the same-step re-simulation cannot follow it)
+    # h = 2.5 ms is beyond the stability of the forward step on this optimum (the paper's
+    # nodal tendon forces): the verification says so, the same-step re-simulation cannot
+    # follow it, and a solution its own replay cannot follow is not verified
     assert s["step_spectral_radius_max"] > 2.0 and s["step_dominant_eigenvalue"][0] < -2.0
+    assert s["resim_converged"] is False
+    assert s["verification_ok"] is False and not sol.success
     ang = muscles.passive.angles(sol.trajectory.q[-1])
     lo = [d.lower_rad for d in muscles.passive.dofs]
     hi = [d.upper_rad for d in muscles.passive.dofs]
