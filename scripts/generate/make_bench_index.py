@@ -66,6 +66,13 @@ CURRENT = (
      "python scripts/bench/bench_myohand_pinch.py > docs/bench/myohand_pinch.json"),
     ("sweep.json", "`musclefinger sweep` on Dask: 1 and 2 workers",
      "python scripts/bench/bench_sweep.py --out docs/bench/sweep.json"),
+    ("elastic.json", "the muscles' elastic elements as nodal forces or as springs in L_d: "
+     "forward steps and accuracy, energy drift over 1e5 steps, the bundled muscle problems "
+     "at their step and at 2 ms with the step map's stability",
+     "python scripts/bench/bench_elastic.py --out docs/bench/elastic.json"),
+    ("index7_flexion.json", "index7's free flexion in 150 and 400 ms: the optimum and its "
+     "coordination beside measured free flexion",
+     "python scripts/bench/bench_index7_flexion.py --out docs/bench/index7_flexion.json"),
 )
 
 #: Runs no longer in the folder: (file, commit that holds it, what it was).
