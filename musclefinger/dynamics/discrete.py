@@ -638,7 +638,6 @@ class DiscreteMechanics:
             return self.midpoint_force_sx(qm, dl0, dl1)
 
         d1, d2, qm, _ = self.increment_sx(q0, u, h, midpoint_force=force if nm else None)
-        qm = self.midpoint_sx(q0, u)
         out = {
             "d12": ca.Function("D12Ld_elastic", [q0, q1, dl0, dl1, h], [d1, d2],
                                ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["D1", "D2"]),

@@ -57,6 +57,9 @@ from musclefinger.dynamics.trajectory import ActivationSchedule
 from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import ConvergenceError
 from musclefinger.experiments import prepare_experiment
+from musclefinger.fileio import atomic_write_json
+from musclefinger.ocp.dmocc import DMOCC, load_problem_models
+from musclefinger.ocp.verify import forward_step_stability
 
 T_END_S = 0.05
 REFERENCE_STEP_S = 1e-5
@@ -168,8 +171,6 @@ def drift_section(n_steps: int, h: float = 2e-3) -> dict:
 
 
 def solve_record(problem) -> dict:
-    from musclefinger.ocp.dmocc import DMOCC, load_problem_models
-    from musclefinger.ocp.verify import forward_step_stability
 
     model, muscles = load_problem_models(problem)
     t0 = time.perf_counter()
@@ -260,7 +261,6 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(args.out, out)
     return out

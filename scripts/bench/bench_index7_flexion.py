@@ -23,6 +23,7 @@ from pathlib import Path
 
 import musclefinger as mf
 from musclefinger.coordination import coordination
+from musclefinger.fileio import atomic_write_json
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.verify import forward_step_stability
 
@@ -84,7 +85,6 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--print-level", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     args = ap.parse_args(argv)
-    from musclefinger.fileio import atomic_write_json
 
     rows: list[dict] = []
     out = {"benchmark": "index7_flexion", "machine": platform.machine(),

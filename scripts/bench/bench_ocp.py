@@ -81,6 +81,7 @@ from musclefinger.ocp.problem import (
     TorqueActuator,
     TranscriptionOptions,
 )
+from musclefinger.ocp.verify import forward_step_stability
 
 GRASP_T_S = 0.05
 
@@ -299,8 +300,6 @@ def run(problem: Problem, print_level: int = 0, compile: bool | str = "auto",
 
 def _stability(oc, sol) -> dict:
     """The step map's largest spectral radius along the optimum and its growth rate."""
-    from musclefinger.ocp.verify import forward_step_stability
-
     try:
         st = forward_step_stability(oc.tr, sol.trajectory)
     except (np.linalg.LinAlgError, ValueError) as exc:

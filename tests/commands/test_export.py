@@ -15,6 +15,10 @@ from scipy.spatial.transform import Rotation
 import musclefinger as mf
 from musclefinger.commands.export import export_result
 from musclefinger.errors import ResultError, UnknownNameError
+from musclefinger.ocp import DMOCC
+from musclefinger.ocp.grasp import grasp_problem
+from musclefinger.ocp.problem import FrameTarget
+from musclefinger.runs import write_solution
 
 
 def read_sto(path: Path) -> tuple[dict[str, str], list[str], np.ndarray]:
@@ -185,10 +189,6 @@ def test_solved_excitations_exported(finger, finger_muscles, tmp_path):
     """A small DMOCC solve with activation dynamics, written as ``musclefinger solve``
     writes it: its solution.npz exports the solved excitations as the controls and the
     activations as states, and its muscles.png is drawn."""
-    from musclefinger.ocp import DMOCC
-    from musclefinger.ocp.grasp import grasp_problem
-    from musclefinger.ocp.problem import FrameTarget
-    from musclefinger.runs import write_solution
 
     grasp = mf.load_problem("grasp")
     (x0, z0), (x1, z1) = grasp.terms_of(FrameTarget)[0].lower_m, \

@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from musclefinger import muscles
 from musclefinger.errors import DomainError, ParameterError, UnknownNameError
 from musclefinger.muscles import hill
 from musclefinger.muscles.hill import (
@@ -812,7 +813,5 @@ def test_energy_numpy_never_warns_and_propagates_nan() -> None:
 
 
 def test_energy_exported() -> None:
-    from musclefinger import muscles
-
     assert muscles.sec_energy is sec_energy and muscles.pec_energy is pec_energy
     assert "sec_energy" in muscles.__all__ and "pec_energy" in hill.__all__

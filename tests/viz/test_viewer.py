@@ -36,6 +36,7 @@ from musclefinger.viz import (
     load_result,
     write_animation_html,
 )
+from musclefinger.viz.animation import COLOR_BY, _levels
 
 DURATION_S = 0.05
 TARGET_BOX = (0.055, 0.08, -0.05, -0.03)
@@ -571,7 +572,6 @@ def test_colour_by_excitation(finger, finger_muscles, tmp_path):
     trajectory has them, else by the activations (as the export's controls)."""
     import dataclasses
 
-    from musclefinger.viz.animation import COLOR_BY, _levels
 
     assert COLOR_BY == ("activation", "excitation", "force")
     base = make_trajectory(finger, finger_muscles, n_nodes=41)
