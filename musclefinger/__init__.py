@@ -42,6 +42,7 @@ from .dynamics import (  # noqa: E402
 )
 from .model import Model, load_model, lock_joints  # noqa: E402
 from .muscles import (  # noqa: E402
+    DeGrooteParameters,
     HillParameters,
     Muscle,
     MuscleSet,
@@ -85,7 +86,7 @@ __all__ = [
     "load_model", "Model", "lock_joints",
     # muscles
     "load_muscles", "MuscleSet", "Muscle", "PathPoint", "WrapCylinder", "WrapSurface",
-    "Pulley", "HillParameters", "load_passive", "PassiveJoints",
+    "Pulley", "HillParameters", "DeGrooteParameters", "load_passive", "PassiveJoints",
     # the CasADi mirror
     "SymbolicModel",
     # forward dynamics

@@ -135,7 +135,7 @@ def boolean(value: Any, field: str) -> bool:
     return bool(value)
 
 
-def tuple_of(value: Any, kind: type, field: str, valid: str) -> tuple:
+def tuple_of(value: Any, kind: type | tuple[type, ...], field: str, valid: str) -> tuple:
     """``value`` (an iterable of ``kind``, or a single one) as a tuple; ParameterError
     naming the field and the type found otherwise."""
     if isinstance(value, kind):
@@ -145,7 +145,8 @@ def tuple_of(value: Any, kind: type, field: str, valid: str) -> tuple:
     except TypeError:
         out = None
     if out is None or not all(isinstance(x, kind) for x in out):
-        raise ParameterError(f"{field} must be {kind.__name__} objects", field=field,
+        what = " or ".join(k.__name__ for k in kind) if isinstance(kind, tuple) else kind.__name__
+        raise ParameterError(f"{field} must be {what} objects", field=field,
                              value=type(value).__name__, valid=valid)
     return out
 

@@ -57,7 +57,8 @@ class Experiment:
 
 
 def prepare_experiment(name: str, *, activation: str | None = None,
-                       passive: str | None = None) -> Experiment:
+                       passive: str | None = None, muscle_model: str = "maas2011",
+                       ) -> Experiment:
     """Set up the ``arm`` or ``finger`` experiment of the paper.
 
     ``activation`` overrides the paper's choice: ``"constant"`` (flexors / the arm's muscle
@@ -65,11 +66,14 @@ def prepare_experiment(name: str, *, activation: str | None = None,
     passive joint properties (a bundled name such as ``"finger"`` or a file, read by
     :func:`~musclefinger.muscles.load_passive`) or, as ``"none"``, removes the muscle set's
     own; None (the default) keeps the set as bundled (the paper's finger without them).
+    ``muscle_model`` (:data:`~musclefinger.muscles.hill.MUSCLE_MODELS`): the paper's
+    ``"maas2011"`` (the default) or ``"degroote2016"``, the set's muscles mapped
+    (:meth:`~musclefinger.MuscleSet.with_muscle_model`).
     """
     if name not in EXPERIMENTS:
         raise UnknownNameError("experiment", name, EXPERIMENTS)
     model = load_model(name)
-    muscles = load_muscles(model, name)
+    muscles = load_muscles(model, name).with_muscle_model(muscle_model)
     if passive == "none":
         muscles = muscles.with_passive(None)
     elif passive is not None:
@@ -274,12 +278,15 @@ def run_simulation(name: str, integrator: str = "variational", *, dt_s: float | 
                    t_end_s: float | None = None, out: Path | None = None,
                    activation: str | None = None, compile: bool | str = "auto",
                    html: bool = True, plots: bool = True, progress: bool = True,
-                   passive: str | None = None, elastic: str = "forcing") -> dict:
+                   passive: str | None = None, elastic: str = "forcing",
+                   muscle_model: str = "maas2011") -> dict:
     """Run an experiment end to end; returns the summary (also written to ``out``);
-    ``passive`` as in :func:`prepare_experiment`, ``elastic`` as in :func:`simulate`."""
+    ``passive`` and ``muscle_model`` as in :func:`prepare_experiment`, ``elastic`` as in
+    :func:`simulate`."""
     if out is not None:
         check_output_dir(out)
-    exp = prepare_experiment(name, activation=activation, passive=passive)
+    exp = prepare_experiment(name, activation=activation, passive=passive,
+                             muscle_model=muscle_model)
     time_grid(exp.dt_s if dt_s is None else dt_s, exp.t_end_s if t_end_s is None else t_end_s)
     bar = ProgressBar(f"{name}/{integrator}") if progress else None
     try:

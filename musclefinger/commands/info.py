@@ -89,4 +89,20 @@ def _muscle_summary(model, muscles_file: str | None) -> tuple[list[dict] | None,
         return None, []
     mset = load_muscles(model, source)
     passive = mset.passive.as_tables() if mset.passive is not None else []
-    return mset.summary(model.neutral()), passive
+    return muscle_table(mset, model.neutral()), passive
+
+
+def muscle_table(mset, q) -> list[dict]:
+    """Per muscle at ``q``: its model, l_MTC, path and tendon lengths [m], ``l_m`` (eq. 20:
+    the unit's length at a slack SEC and an optimal CC) [m], F_im [N] and the moment arms
+    by joint [m]."""
+    arms = mset.moment_arms(q)
+    lengths = mset.lengths(q)
+    paths = mset.path_lengths(q)
+    slices = mset.model.joint_tangent_slices()
+    return [{"name": m.name, "role": m.role, "muscle_model": m.hill.model,
+             "length_m": float(lengths[k]), "path_length_m": float(paths[k]),
+             "tendon_length_m": m.tendon_length_m, "optimal_length_m": m.hill.l_m_m,
+             "max_isometric_force_n": m.hill.f_im_n,
+             "moment_arms_m": {j: [float(x) for x in arms[k, s]] for j, s in slices.items()}}
+            for k, m in enumerate(mset.muscles)]

@@ -11,6 +11,7 @@ from pathlib import Path
 from ..checks import check_output_dir
 from ..errors import ConvergenceError
 from ..experiments import EXPERIMENTS, INTEGRATORS, run_simulation
+from ..muscles.degroote2016 import MUSCLE_MODELS
 
 __all__ = ["add_parser"]
 
@@ -44,6 +45,9 @@ def add_parser(sub: argparse._SubParsersAction):
                    help="the muscles' SEC and PEC: forces at the nodes (the paper's, the "
                    "default) or springs in the discrete Lagrangian (stable at any step); "
                    "variational only")
+    p.add_argument("--muscle-model", choices=MUSCLE_MODELS, default="maas2011",
+                   help="the muscle model: the paper's [CC] (maas2011, the default) or De "
+                   "Groote et al. 2016's curves (degroote2016), the set's muscles mapped")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -58,7 +62,7 @@ def _run(args: argparse.Namespace) -> int:
                                  out=out, activation=args.activation, compile=comp,
                                  html=not args.no_html, plots=not args.no_plots,
                                  progress=not args.quiet, passive=args.passive,
-                                 elastic=args.elastic)
+                                 elastic=args.elastic, muscle_model=args.muscle_model)
     except ConvergenceError as exc:  # both integrator families fail this way
         print(f"musclefinger simulate: error: {exc}; the trajectory up to the step before "
               f"is in {out}", file=sys.stderr)

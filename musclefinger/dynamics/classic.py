@@ -52,7 +52,7 @@ State ``y = [q (nq), v (nv), dl_CC (n_muscles), W (1), I (3)]``:
 * ``dl_CC_dot = v_CC`` from the node-wise muscle evaluation (eq. 13 -> ``f_v`` -> the
   closed-form inverse of eq. 19), the way Simulink's paper model works. Where ``f_v`` is
   outside the invertible range the regularised (clipped) inverse of
-  :func:`~musclefinger.muscles.hill.evaluate_node` is used; such evaluations are counted
+  :func:`~musclefinger.muscles.cc_state.evaluate_node` is used; such evaluations are counted
   and reported in ``Trajectory.info`` (never NaN);
 * ``W_dot = tau . v``: the power of the muscle forces (eq. 3);
 * ``I_dot = R_j (Q_j - g_j)``: the moment about the balance point (the centre of the
@@ -74,7 +74,7 @@ The right-hand side is called ~1e5 times per run, so by default (``muscle_eval=
 "compiled"``) the muscle part (paths, Hill model, generalised force) is one CasADi
 function built once from the very same expressions (the CasADi mirror of the paths,
 :class:`~musclefinger.muscles.path.SymbolicMuscles`, and
-:func:`~musclefinger.muscles.hill.evaluate_node` on ``SX``) and evaluated through a
+:func:`~musclefinger.muscles.cc_state.evaluate_node` on ``SX``) and evaluated through a
 preallocated CasADi buffer. ``muscle_eval="reference"`` calls
 :meth:`MuscleSet.tensions`, :meth:`MuscleSet.evaluate` and
 :meth:`MuscleSet.generalized_force` literally (Pinocchio kinematics, ~40x slower);
@@ -122,7 +122,8 @@ from ..errors import (
     UnsupportedJointError,
 )
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
-from ..muscles.hill import HillSmoothing, activation, evaluate_node
+from ..muscles.cc_state import evaluate_node
+from ..muscles.hill import HillSmoothing, activation
 from ..muscles.path import MuscleSet
 from .balance import balance_joint
 from .momentum import angular_momentum_about
@@ -871,6 +872,7 @@ def simulate_classic(
     dom_nodes = (nodes["in_domain"] < 0.5).sum(axis=0)
     info: dict[str, Any] = {
         "method": integrator,
+        "muscle_model": muscles.muscle_model,
         "scipy_solver": "RK45" if integrator == "rk45" else "DOP853 (fixed step)",
         "rtol": rtol if integrator == "rk45" else None,
         "atol": atol if integrator == "rk45" else None,

@@ -129,15 +129,14 @@ from ..lie import (
     safe_sqrt,
     series,
 )
+from ..muscles.cc_state import force_balance_residual, trapezoidal_residual
 from ..muscles.hill import (
-    force_balance_residual,
     pec_elongation,
     pec_energy,
     pec_force,
     sec_elongation,
     sec_energy,
     sec_force,
-    trapezoidal_residual,
 )
 from ..muscles.path import MuscleSet
 from .balance import balance_joint
@@ -574,7 +573,7 @@ class DiscreteMechanics:
 
         ``F_SEC - F_PEC - A_m F_im f_l(dl_m) f_v((dl1 - dl0)/h)`` at ``l_MTC(qm)``,
         ``dl_m = (dl0 + dl1)/2``, ``A_m = (a0 + a1)/2`` (regularised as the node-wise
-        balance, :func:`~musclefinger.muscles.hill.force_balance_residual`);
+        balance, :func:`~musclefinger.muscles.cc_state.force_balance_residual`);
         ``velocity``: the interval's CC velocity [m/s] where it is a variable of its own
         (the DMOCC's, tied to ``(dl1 - dl0)/h`` by a constraint), else computed.
         """

@@ -34,7 +34,8 @@ from ..checks import finite_array, tuple_of
 from ..errors import ParameterError, ResultError
 from ..fileio import atomic_save_npz, load_npz
 from ..muscles.activation_dynamics import ActivationDynamics, integrate_activation
-from ..muscles.hill import HillParameters, activation
+from ..muscles.degroote2016 import DeGrooteParameters
+from ..muscles.hill import HillParameters, MuscleParameters, activation
 from .momentum import centre_of_mass, spatial_momentum
 
 __all__ = ["ActivationSchedule", "Trajectory", "NODE_FIELDS", "TRAJECTORY_FIELDS"]
@@ -51,12 +52,12 @@ class ActivationSchedule:
     kind: str
     levels: tuple[float, ...] = ()
     stimulated: tuple[bool, ...] = ()
-    params: tuple[HillParameters, ...] = ()
+    params: tuple[MuscleParameters, ...] = ()
     t_s: np.ndarray | None = field(default=None, compare=False)
     samples: np.ndarray | None = field(default=None, compare=False)
 
     @staticmethod
-    def _check(values: np.ndarray, params: tuple[HillParameters, ...], what: str) -> None:
+    def _check(values: np.ndarray, params: tuple[MuscleParameters, ...], what: str) -> None:
         a0 = np.array([p.a0 for p in params])
         vals = np.atleast_2d(values)
         bad = ~np.isfinite(vals) | (vals < a0 - 1e-12) | (vals > 1.0 + 1e-12)
@@ -131,9 +132,9 @@ class ActivationSchedule:
         return cls.sampled(t, a, params)
 
     @staticmethod
-    def _params(params: Any) -> tuple[HillParameters, ...]:
-        return tuple_of(params, HillParameters, "params",
-                        "muscles.hill (a tuple of the muscles' HillParameters)")
+    def _params(params: Any) -> tuple[MuscleParameters, ...]:
+        return tuple_of(params, (HillParameters, DeGrooteParameters), "params",
+                        "muscles.hill (a tuple of the muscles' parameters)")
 
     @staticmethod
     def _per_muscle(values: Any, params: tuple, field_name: str) -> np.ndarray:

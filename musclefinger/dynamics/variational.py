@@ -50,7 +50,7 @@ from ..checks import (
     time_grid,
 )
 from ..errors import ConvergenceError, ParameterError
-from ..muscles.hill import regularization_active
+from ..muscles.cc_state import regularization_active
 from ..muscles.path import MuscleSet
 from .discrete import DiscreteMechanics
 from .scales import generalized_force_scale, momentum_scale
@@ -391,6 +391,7 @@ class VariationalIntegrator(VariationalStep):
                   "del_iterations": self.del_iterations,
                   "muscle_iterations": self.muscle_iterations,
                   "elastic": self.elastic,
+                  "muscle_model": self.muscles.muscle_model if self.muscles else None,
                   "fallback_steps": self.fallback_steps,
                   "rootfinder_steps": self.rootfinder_steps,
                   "regularized_nodes": reg,

@@ -32,7 +32,7 @@ solves in sequence, not one coupled solve:
    Jacobian) was tried: it contracts only by O(h |v|) per iteration and needs twice the
    fallbacks of fast motions (a freely swinging finger at 1 ms steps);
 2. with q(n+1) known, each muscle's force balance (13) (regularised where it is
-   degenerate, see :func:`~musclefinger.muscles.hill.force_balance_residual`) is one
+   degenerate, see :func:`~musclefinger.muscles.cc_state.force_balance_residual`) is one
    scalar equation in v_CC(n+1), decreasing in v_CC (dl_CC(n+1) follows from (22)
    exactly), solved by a safeguarded Newton iteration with the exact derivative from the
    predictor ``2 v(n) - v(n-1)`` (``muscle_iterations``): the evaluated points bracket
@@ -108,12 +108,8 @@ from ..codegen import (
     load_compiled,
 )
 from ..errors import ParameterError
-from ..muscles.hill import (
-    force_balance_residual,
-    sec_elongation,
-    sec_force,
-    trapezoidal_residual,
-)
+from ..muscles.cc_state import force_balance_residual, trapezoidal_residual
+from ..muscles.hill import sec_elongation, sec_force
 from ..muscles.path import MuscleSet
 from ..symbolic import SymbolicModel
 from .discrete import ELASTIC_FORMS, DiscreteMechanics

@@ -1,29 +1,33 @@
 """Muscles: routing over the bones (:mod:`.path`), the Hill-type [CC] model (:mod:`.hill`)
 the muscle-set file (:mod:`.io`), MuJoCo-style conditional wraps (:mod:`.wrapping`) and
-MJCF tendons (:mod:`.mjcf_tendons`); De Groote et al. (2016)'s normalised curves
-(:mod:`.degroote2016`) and excitation-activation dynamics (:mod:`.activation_dynamics`),
-reached through their modules."""
+MJCF tendons (:mod:`.mjcf_tendons`); De Groote et al. (2016)'s muscle
+(:class:`DeGrooteParameters`, its curves in :mod:`.degroote2016`) and excitation-activation
+dynamics (:mod:`.activation_dynamics`, reached through its module)."""
 
+from .cc_state import (
+    MuscleNode,
+    evaluate_node,
+    force_balance_residual,
+    isometric_cc_state,
+    trapezoidal_residual,
+)
+from .degroote2016 import MUSCLE_MODELS, DeGrooteParameters
 from .hill import (
     DEFAULT_SMOOTHING,
     HillParameters,
     HillSmoothing,
-    MuscleNode,
     activation,
-    evaluate_node,
-    force_balance_residual,
     force_length,
     force_velocity,
     force_velocity_inverse,
     force_velocity_inverse_in_domain,
-    isometric_cc_state,
     pec_elongation,
     pec_energy,
     pec_force,
     sec_elongation,
     sec_energy,
     sec_force,
-    trapezoidal_residual,
+    with_muscle_model,
 )
 from .io import (
     BUNDLED_PASSIVE_SETS,
@@ -41,6 +45,9 @@ from .wrapping import WrapSurface, wrap_state_changes
 __all__ = [
     "DEFAULT_SMOOTHING",
     "HillParameters",
+    "DeGrooteParameters",
+    "MUSCLE_MODELS",
+    "with_muscle_model",
     "HillSmoothing",
     "MuscleNode",
     "Muscle",

@@ -31,9 +31,41 @@ ones give ``f_act(1) = 0.99933``, ``f_v(0) = 1.0023`` and ``f_T(1) = -0.0118``
 ``[0.2, 1.8]``; the curves here are defined for every real argument, the bound is the
 caller's.
 
-This module holds the curves only; the muscle (its element arrangement, pennation and
-state) that uses them is built on it. Every curve evaluates on floats, numpy arrays and
-CasADi ``SX``/``MX``/``DM`` alike (CasADi when any argument is a CasADi type).
+Every curve evaluates on floats, numpy arrays and CasADi ``SX``/``MX``/``DM`` alike
+(CasADi when any argument is a CasADi type).
+
+The muscle: the curves in the [CC] arrangement
+----------------------------------------------
+:class:`DeGrooteParameters` is a muscle of these curves in SI units, with a compliant
+tendon and no pennation. Its force balance is ``F_iso f_T(l_T) = F_iso (f_PE(l_M) +
+a f_act(l_M) f_v(v_M))`` with ``l_T + l_M`` the length of the muscle-tendon unit: the
+arrangement of the paper's [CC] model (:mod:`musclefinger.muscles.hill`), the tendon in
+the place of the SEC, the passive fibre of the PEC and the active fibre of the CC. So the
+muscle shares the package's state and equations: the CC elongation
+``dl_CC = l_M - l_opt``, ``dl_SEC = l_T - l_slack``, the force balance (13), the CC state
+rules and both elastic forms (the tendon and the passive fibre are springs with the
+closed-form energies :func:`sec_energy` and :func:`pec_energy`). The element functions of
+:mod:`~musclefinger.muscles.hill` dispatch on the parameters' type, so every integrator
+and the DMOCC take either model (``[muscle] model = "degroote2016"`` in a problem file,
+:meth:`musclefinger.MuscleSet.with_muscle_model`).
+
+Two properties of OpenSim's curves that the [CC] model does not have, kept as published:
+the tendon curve is negative below slack (it tends to ``-c3 F_iso``, a tendon that
+pushes), and OpenSim's shifted passive curve pulls ``0.0186 F_iso`` at the optimal length.
+The rigid tendon is not provided.
+
+:meth:`DeGrooteParameters.from_hill` states the one mapping from a [CC] muscle (the
+bundled finger's, index7's, the MJCF muscles'): the same ``F_im``, ``v_max``, ``A0``,
+eq. (14)'s constants and PCSA; the optimal fibre length such that the active curve's full
+width at half maximum equals that of eq. (18) (``l_opt = 22.28 mm`` for Table 1); and the
+whole tendon compliant, as OpenSim's tendon slack length is: the rest of the [CC] unit's
+``l_m = l_SEC0 + l_CC0`` and the muscle's inextensible tendon
+(``l_slack = l_m - l_opt + tendon_length``; 22.52 mm for Table 1 alone, 80.5 mm for the
+finger's MFDP with its 58.0 mm tendon). For an MJCF muscle (``l_m = L0``, the tendon
+MuJoCo's rigid ``LT``) this gives ``l_opt`` within 11 % of ``L0`` on myoFinger and
+``l_opt + l_slack = L0 + LT``; a muscle with MuJoCo's negative ``LT`` (a fibre-length
+offset: myoFinger's mflx, adabR and adabL, myoHand's PQ_r and OP_r) leaves no tendon and
+has no compliant-tendon form (ParameterError naming it).
 
 Why hand-written
 ----------------
@@ -43,6 +75,7 @@ dependency, and no library provides them as CasADi expressions.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -50,10 +83,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, UnknownNameError
 
 __all__ = [
     "DeGrooteCurves",
+    "DeGrooteParameters",
+    "MUSCLE_MODELS",
     "active_force_length",
     "force_velocity",
     "force_velocity_inverse",
@@ -63,6 +98,10 @@ __all__ = [
 ]
 
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
+
+#: The muscle models a muscle set can use: the paper's [CC] model
+#: (:class:`~musclefinger.muscles.hill.HillParameters`) and this module's.
+MUSCLE_MODELS = ("maas2011", "degroote2016")
 
 #: OpenSim's tendon strain at one normalised force (``DeGrooteFregly2016Muscle``).
 OPENSIM_TENDON_STRAIN_AT_ONE_FORCE = 0.049
@@ -241,3 +280,224 @@ def tendon_force_length_inverse(f_t: Any, c: DeGrooteCurves | None = None) -> An
             out = np.where(arg > 0, np.log(np.where(arg > 0, arg, 1.0)), np.nan)
         return _finish(lib, c.tendon_c2 + out / c.tendon_kt)
     return c.tendon_c2 + ca.log(arg) / c.tendon_kt
+
+
+# ------------------------------------------------------------------ the muscle, SI units
+
+
+@dataclass(frozen=True)
+class DeGrooteParameters:
+    """A De Groote et al. (2016) muscle in SI units: compliant tendon, no pennation.
+
+    Attributes
+    ----------
+    f_im_n:
+        Maximal isometric force ``F_iso`` [N] (named as the [CC] model's ``F_im``).
+    l_opt_m:
+        Optimal fibre length [m].
+    l_slack_m:
+        Tendon slack length [m].
+    v_max_m_s:
+        Maximal shortening velocity [m/s], negative (shortening); None: OpenSim's
+        default, ``-10 l_opt`` per second.
+    a0:
+        Pre-activation, the activation at rest [-], in (0, 1).
+    stimulus, tau_s:
+        The stimulus and calcium time constant [s] of the paper's eq. (14) step
+        response, used where a simulation asks for it (as for the [CC] model).
+    pcsa_m2:
+        Physiological cross-sectional area [m^2] (a "muscle stress" objective); None:
+        ``F_iso / 0.25 MPa``, the package's stated specific tension.
+    curves:
+        The curves' constants (:class:`DeGrooteCurves`, OpenSim's by default).
+    """
+
+    f_im_n: float
+    l_opt_m: float
+    l_slack_m: float
+    v_max_m_s: float | None = None
+    a0: float = 0.01
+    stimulus: float = 1.0
+    tau_s: float = 0.065
+    pcsa_m2: float | None = None
+    curves: DeGrooteCurves = DeGrooteCurves()
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name == "curves" or (f.name in ("v_max_m_s", "pcsa_m2")
+                                      and getattr(self, f.name) is None):
+                continue
+            value = getattr(self, f.name)
+            if not (_is_real(value) and math.isfinite(value)):
+                raise ParameterError("De Groote muscle parameter must be a finite real number",
+                                     field=f.name, value=value, valid="a finite float")
+            object.__setattr__(self, f.name, float(value))
+        if not isinstance(self.curves, DeGrooteCurves):
+            raise ParameterError("curves must be DeGrooteCurves", field="curves",
+                                 value=type(self.curves).__name__,
+                                 valid="DeGrooteCurves() or DeGrooteCurves.paper()")
+        if self.v_max_m_s is None:
+            object.__setattr__(self, "v_max_m_s", -10.0 * self.l_opt_m)
+        if self.pcsa_m2 is None:
+            object.__setattr__(self, "pcsa_m2", self.f_im_n / SPECIFIC_TENSION_PA)
+        checks = (("f_im_n", self.f_im_n > 0, "> 0 N"),
+                  ("l_opt_m", self.l_opt_m > 0, "> 0 m"),
+                  ("l_slack_m", self.l_slack_m > 0, "> 0 m"),
+                  ("v_max_m_s", self.v_max_m_s < 0, "< 0 m/s (shortening is negative)"),
+                  ("a0", 0 < self.a0 < 1, "(0, 1)"),
+                  ("stimulus", self.a0 < self.stimulus <= 1, f"(a0, 1] = ({self.a0!r}, 1]"),
+                  ("tau_s", self.tau_s > 0, "> 0 s"),
+                  ("pcsa_m2", self.pcsa_m2 > 0, "> 0 m^2"))
+        for name, ok, valid in checks:
+            if not ok:
+                raise ParameterError("non-physical De Groote muscle parameter", field=name,
+                                     value=getattr(self, name), valid=valid)
+
+    model = "degroote2016"
+
+    @property
+    def l_m_m(self) -> float:
+        """``l_opt + l_slack`` [m]: the unit's length with a slack tendon and the fibre at
+        its optimal length (the [CC] model's ``l_m``, eq. 20)."""
+        return self.l_opt_m + self.l_slack_m
+
+    @property
+    def l_mslack_m(self) -> float:
+        """The [CC] model's ``l_mslack`` [m]: ``l_m``, so that ``dl_PEC = dl_CC``."""
+        return self.l_m_m
+
+    @property
+    def sec_stiffness_n_per_m(self) -> float:
+        """The tendon's stiffness at ``F_iso`` [N/m]: ``F_iso c1 k_T e^(k_T (l_t - c2))
+        / l_slack`` where ``f_T(l_t) = 1``, i.e. ``F_iso (1 + c3) k_T / l_slack``."""
+        c = self.curves
+        return self.f_im_n * (1.0 + c.tendon_c3) * c.tendon_kt / self.l_slack_m
+
+    def replace(self, **changes: Any) -> DeGrooteParameters:
+        """A copy with ``changes`` applied, validated again (UnknownNameError for a key
+        that is no field)."""
+        names = [f.name for f in fields(self)]
+        for key in changes:
+            if key not in names:
+                raise UnknownNameError("DeGrooteParameters field", key, names)
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_hill(cls, hill: Any, tendon_length_m: float = 0.0,
+                  curves: DeGrooteCurves | None = None) -> DeGrooteParameters:
+        """The De Groote muscle of a [CC] muscle by the stated mapping (module docstring).
+
+        ``hill`` is a :class:`~musclefinger.muscles.hill.HillParameters`, and
+        ``tendon_length_m`` [m] the inextensible tendon in series with it
+        (:attr:`musclefinger.Muscle.tendon_length_m`), which becomes part of the compliant
+        tendon. The force-length relation (eq. 18) must rise above one half before
+        ``dl_CC = 0`` (``fc >= 1/2``) and leave a positive tendon slack length.
+        """
+        if isinstance(hill, cls):
+            return hill
+        c = curves or DeGrooteCurves()
+        if not hill.fc >= 0.5:
+            raise ParameterError("the [CC] force-length relation has no half-maximum on "
+                                 "its first ascending segment", field="fc", value=hill.fc,
+                                 valid=">= 0.5 for the mapping onto De Groote's curves")
+        rise = hill.l1_m + 0.5 / hill.fc * (hill.l2_m - hill.l1_m)
+        fall = hill.l3_m + 0.5 * (hill.l4_m - hill.l3_m)
+        l_opt = (fall - rise) / active_half_width(c)
+        slack = hill.l_m_m + float(tendon_length_m) - l_opt
+        if not slack > 0:
+            raise ParameterError("the [CC] muscle's l_m and tendon leave no tendon beside "
+                                 "the mapped optimal fibre length", field="l_m_m",
+                                 value=hill.l_m_m, valid=f"l_m_m + tendon_length_m > l_opt = "
+                                 f"{l_opt!r} m (the active curve's width)")
+        return cls(f_im_n=hill.f_im_n, l_opt_m=l_opt, l_slack_m=slack,
+                   v_max_m_s=hill.v_max_m_s, a0=hill.a0, stimulus=hill.stimulus,
+                   tau_s=hill.tau_s, pcsa_m2=hill.pcsa_m2, curves=c)
+
+
+#: specific tension assumed for the PCSA [Pa] (as HillParameters documents)
+SPECIFIC_TENSION_PA = 0.25e6
+
+
+def active_half_width(c: DeGrooteCurves | None = None) -> float:
+    """The full width at half maximum of :func:`active_force_length` (in ``l_opt``):
+    0.6931 for OpenSim's constants (bisection to 1e-14 on either side of the peak)."""
+    c = c or DeGrooteCurves()
+    grid = np.linspace(0.2, 2.0, 3601)
+    vals = active_force_length(grid, c)
+    k = int(np.argmax(vals))
+    half = 0.5 * float(vals[k])
+
+    def cross(lo: float, hi: float) -> float:
+        up = active_force_length(lo, c) < half
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if (active_force_length(mid, c) < half) == up:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo < 1e-14:
+                break
+        return 0.5 * (lo + hi)
+
+    return cross(float(grid[k]), 2.0) - cross(0.2, float(grid[k]))
+
+
+# SI element functions of the [CC] arrangement (module docstring): dl_CC = l_M - l_opt,
+# dl_SEC = l_T - l_slack, dl_PEC = dl_CC; forces [N], velocities [m/s], energies [J]
+
+def sec_force(dl_sec_m: Any, p: DeGrooteParameters) -> Any:
+    """Tendon force ``F_iso f_T(1 + dl_SEC/l_slack)`` [N] of the tendon elongation [m]."""
+    lib, (x,) = _args(("dl_sec_m",), (dl_sec_m,))
+    return _finish(lib, p.f_im_n * tendon_force_length(1.0 + x / p.l_slack_m, p.curves))
+
+
+def pec_force(dl_pec_m: Any, p: DeGrooteParameters) -> Any:
+    """Passive fibre force ``F_iso f_PE(1 + dl/l_opt)`` [N] of the fibre elongation [m]."""
+    lib, (x,) = _args(("dl_pec_m",), (dl_pec_m,))
+    return _finish(lib, p.f_im_n * passive_force_length(1.0 + x / p.l_opt_m, p.curves))
+
+
+def force_length_si(dl_cc_m: Any, p: DeGrooteParameters) -> Any:
+    """Active force-length ``f_act(1 + dl_CC/l_opt)`` [-] of the fibre elongation [m]."""
+    lib, (x,) = _args(("dl_cc_m",), (dl_cc_m,))
+    return _finish(lib, active_force_length(1.0 + x / p.l_opt_m, p.curves))
+
+
+def force_velocity_si(v_cc_m_s: Any, p: DeGrooteParameters) -> Any:
+    """Force-velocity ``f_v(v/|v_max|)`` [-] of the fibre velocity [m/s]."""
+    lib, (x,) = _args(("v_cc_m_s",), (v_cc_m_s,))
+    return _finish(lib, force_velocity(x / -p.v_max_m_s, p.curves))
+
+
+def force_velocity_inverse_si(f_v: Any, p: DeGrooteParameters) -> Any:
+    """The fibre velocity [m/s] at which :func:`force_velocity_si` is ``f_v`` (exact for
+    every real ``f_v``)."""
+    lib, (x,) = _args(("f_v",), (f_v,))
+    return _finish(lib, -p.v_max_m_s * force_velocity_inverse(x, p.curves))
+
+
+def sec_energy(dl_sec_m: Any, p: DeGrooteParameters) -> Any:
+    """Energy of the tendon [J], the integral of :func:`sec_force` from slack:
+    ``F_iso l_slack (c1/k_T (e^(k_T (l_t - c2)) - e^(k_T (1 - c2))) - c3 (l_t - 1))``."""
+    c = p.curves
+    lib, (d,) = _args(("dl_sec_m",), (dl_sec_m,))
+    x = 1.0 + d / p.l_slack_m
+    out = p.f_im_n * p.l_slack_m * (
+        c.tendon_c1 / c.tendon_kt * (lib.exp(c.tendon_kt * (x - c.tendon_c2))
+                                     - math.exp(c.tendon_kt * (1.0 - c.tendon_c2)))
+        - c.tendon_c3 * (x - 1.0))
+    return _finish(lib, out)
+
+
+def pec_energy(dl_pec_m: Any, p: DeGrooteParameters) -> Any:
+    """Energy of the passive fibre [J], the integral of :func:`pec_force` from the
+    optimal length: ``F_iso l_opt (e0/k (e^(k (l - 1)/e0) - 1) - s (l - 1))/(e^k - s)``."""
+    c = p.curves
+    k, e0 = c.passive_kpe, c.passive_e0
+    s = 1.0 if c.passive_min_length is None else math.exp(k * (c.passive_min_length - 1.0)
+                                                          / e0)
+    lib, (d,) = _args(("dl_pec_m",), (dl_pec_m,))
+    x = d / p.l_opt_m
+    out = p.f_im_n * p.l_opt_m * (e0 / k * (lib.exp(k * x / e0) - 1.0) - s * x) / (
+        math.exp(k) - s)
+    return _finish(lib, out)

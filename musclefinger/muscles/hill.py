@@ -56,6 +56,18 @@ finite input, and CasADi derivatives (which differentiate both branches) stay
 finite.  NaN input propagates as NaN (except where a :class:`DomainError` is
 documented).
 
+Muscle models
+-------------
+A muscle's parameters say its model (:data:`MUSCLE_MODELS`): :class:`HillParameters`
+this module's [CC] model, ``"maas2011"``;
+:class:`~musclefinger.muscles.degroote2016.DeGrooteParameters` De Groote et al. (2016)'s
+curves in the same arrangement (tendon for SEC, passive fibre for PEC), ``"degroote2016"``.
+The element functions (``force_length``, ``force_velocity`` and its inverse, ``sec_force``,
+``pec_force``, ``sec_energy``, ``pec_energy``) dispatch on that type, and everything built
+on them (eq. 13's residual and node evaluation, the isometric state, both elastic forms,
+the DMOCC) serves either; De Groote's curves are smooth, so ``smooth`` leaves them as they
+are. :func:`with_muscle_model` converts one.
+
 Why hand-written
 ----------------
 No library provides this model: OpenSim-style Hill models (Millard, Thelen,
@@ -132,14 +144,19 @@ from typing import Any, TypeAlias
 import casadi as ca
 import numpy as np
 
-from musclefinger.errors import DomainError, ParameterError, SolverError, UnknownNameError
+from musclefinger.errors import DomainError, ParameterError, UnknownNameError
+
+from . import degroote2016 as dg
+from .degroote2016 import MUSCLE_MODELS, DeGrooteParameters
 
 __all__ = [
     "HillParameters",
     "HillSmoothing",
+    "MuscleParameters",
+    "MUSCLE_MODELS",
+    "with_muscle_model",
     "DEFAULT_SMOOTHING",
     "FV_INVERSE_EPS",
-    "MuscleNode",
     "force_length",
     "force_velocity",
     "force_velocity_inverse",
@@ -151,24 +168,17 @@ __all__ = [
     "activation",
     "sec_elongation",
     "pec_elongation",
-    "evaluate_node",
-    "force_balance_residual",
-    "trapezoidal_residual",
-    "isometric_cc_state",
-    "regularization_active",
-    "REG_FV_DAMPING",
-    "REG_FL_FLOOR",
 ]
 
 #: A value the curves accept and return: float, numpy array or CasADi SX/MX/DM.
 Value: TypeAlias = "float | np.ndarray | ca.SX | ca.MX | ca.DM"
 
+#: The parameters of a muscle of either model (:data:`MUSCLE_MODELS`).
+MuscleParameters: TypeAlias = "HillParameters | DeGrooteParameters"
+
 #: Default margin below the eccentric asymptote ``A`` at which the regularised
 #: inverse of eq. (19) saturates (dimensionless, fraction of ``f_v``).
 FV_INVERSE_EPS = 1e-3
-
-# Denominator ``A F_im f_l`` of eq. (13) below this fraction of F_im counts as zero.
-_DEN_TINY = 1e-12
 
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
 
@@ -254,6 +264,12 @@ def _numeric_values(x: Any) -> np.ndarray | None:
     if isinstance(x, ca.DM):
         return np.array(x, dtype=float)
     return np.asarray(x, dtype=float)
+
+
+def _dg_fv_range(p: DeGrooteParameters) -> tuple[float, float]:
+    """De Groote's ``f_v`` at ``v = -|v_max|`` and ``+|v_max|``: the range within which
+    the clipped inverse is exact (OpenSim bounds the fibre velocity to that interval)."""
+    return (float(dg.force_velocity(-1.0, p.curves)), float(dg.force_velocity(1.0, p.curves)))
 
 
 def _ramp(o: _Ops, x: Any) -> Any:
@@ -388,6 +404,8 @@ class HillParameters:
     ecc_c: float = 0.021
     l_mslack_m: float = 44.8e-3
     pcsa_m2: float = 11.2 / 0.25e6
+
+    model = "maas2011"
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -600,6 +618,8 @@ def force_length(dl_cc_m: Value, p: HillParameters, smooth: bool | HillSmoothing
     float, array or CasADi
         ``f_l`` [-], in [0, 1].
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.force_length_si(dl_cc_m, p)
     o, (x,) = _prepare(dl_cc_m)
     l1, l2, l3, l4 = p.l1_m, p.l2_m, p.l3_m, p.l4_m
     s1, s2, s4 = p.fl_slopes_per_m
@@ -676,6 +696,8 @@ def force_velocity(
     float, array or CasADi
         ``f_v`` [-], in [0, A).
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.force_velocity_si(v_cc_m_s, p)
     o, (v,) = _prepare(v_cc_m_s)
     vmax, g, a, b, c = p.v_max_m_s, p.gamma, p.ecc_a, p.ecc_b, p.ecc_c
     sm = _smoothing(smooth)
@@ -717,6 +739,10 @@ def force_velocity_inverse_in_domain(f_v: Value, p: HillParameters, eps: float =
     bool, bool array or CasADi 0/1 expression
         NaN gives False.
     """
+    if isinstance(p, DeGrooteParameters):
+        o, (f,) = _prepare(f_v)
+        lo, hi = _dg_fv_range(p)
+        return o.finish_bool(o.logical_and(f >= lo, f <= hi))
     o, (f,) = _prepare(f_v)
     a = p.ecc_a
     res = o.logical_and(o.logical_and(f >= 0.0, f < a), f <= a - eps)
@@ -792,6 +818,13 @@ def force_velocity_inverse(
         Numeric ``f_v`` outside ``[0, A)`` or NaN and not clipping (NaN also when
         clipping: it cannot be clipped).
     """
+    if isinstance(p, DeGrooteParameters):
+        if clip is None:
+            clip = _numeric_values(f_v) is None
+        if clip:
+            o, (f,) = _prepare(f_v)
+            f_v = o.finish(o.between(f, *_dg_fv_range(p)))
+        return dg.force_velocity_inverse_si(f_v, p)
     vals = _numeric_values(f_v)
     if clip is None:
         clip = vals is None
@@ -847,6 +880,8 @@ def sec_force(dl_sec_m: Value, p: HillParameters, smooth: bool | HillSmoothing =
     float, array or CasADi
         ``F_SEC`` [N], >= 0; this is the MTC force ``F_MTC`` on the skeleton.
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.sec_force(dl_sec_m, p)
     o, (x,) = _prepare(dl_sec_m)
     d1, ksh, f1, k, a = p.dl_sec1_m, p.ksh, p.f1_n, p.sec_stiffness_n_per_m, p.sec_exp_scale_n
     sm = _smoothing(smooth)
@@ -889,6 +924,8 @@ def pec_force(dl_pec_m: Value, p: HillParameters, smooth: bool | HillSmoothing =
         ``F_PEC`` [N], >= 0.  (Overflows to inf only for absurd elongations,
         ``dl > 709/k2`` = 8.5 m for Table 1.)
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.pec_force(dl_pec_m, p)
     o, (x,) = _prepare(dl_pec_m)
     sm = _smoothing(smooth)
     xs = _ramp(o, x) if sm is None else _smooth_ramp(o, x, sm.pec_width_m)
@@ -984,6 +1021,8 @@ def sec_energy(dl_sec_m: Value, p: HillParameters, smooth: bool | HillSmoothing 
         ``E_SEC`` [J], >= 0 and nondecreasing.  (Overflows to inf only for
         ``dl > 1e152`` m.)
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.sec_energy(dl_sec_m, p)
     o, (x,) = _prepare(dl_sec_m)
     d1, ksh, f1, k, a = p.dl_sec1_m, p.ksh, p.f1_n, p.sec_stiffness_n_per_m, p.sec_exp_scale_n
     scale = a * d1 / ksh
@@ -1046,6 +1085,8 @@ def pec_energy(dl_pec_m: Value, p: HillParameters, smooth: bool | HillSmoothing 
         ``E_PEC`` [J], >= 0 and nondecreasing.  (Overflows to inf where the force
         does, ``dl > 709/k2``.)
     """
+    if isinstance(p, DeGrooteParameters):
+        return dg.pec_energy(dl_pec_m, p)
     o, (x,) = _prepare(dl_pec_m)
     k1, k2 = p.k1_n, p.k2_per_m
     sm = _smoothing(smooth)
@@ -1135,418 +1176,22 @@ def pec_elongation(dl_cc_m: Value, p: HillParameters) -> Value:
     return o.finish(dl + (p.l_m_m - p.l_mslack_m))
 
 
-# ---------------------------------------------------------------------- node / solver
+def with_muscle_model(p: MuscleParameters, model: str,
+                      tendon_length_m: float = 0.0) -> MuscleParameters:
+    """The parameters ``p`` in the muscle model ``model`` (:data:`MUSCLE_MODELS`).
 
-
-@dataclass(frozen=True)
-class MuscleNode:
-    """State of one muscle at one time node (result of :func:`evaluate_node`).
-
-    Each field is a float, a numpy array or a CasADi expression, following the input.
-
-    Attributes
-    ----------
-    dl_sec_m, dl_pec_m : Value
-        SEC and PEC elongations, eq. (20)-(21) [m].
-    f_sec_n : Value
-        SEC force, eq. (15)-(16) [N]; equals ``F_MTC``, the force on the skeleton.
-    f_pec_n : Value
-        PEC force, eq. (17) [N].
-    f_l : Value
-        Force-length factor, eq. (18) [-].
-    f_v : Value
-        ``(F_SEC - F_PEC) / (A F_im f_l)`` from eq. (13) [-]; where ``A F_im f_l``
-        vanishes (CC outside ``(l1, l4)`` or ``A <= 0``) the denominator is
-        replaced by ``1e-12 F_im``, so ``f_v`` is finite but meaningless there
-        (and ``in_domain`` is False).
-    v_cc_m_s : Value
-        CC velocity from inverting eq. (19) [m/s]; the clipped (regularised)
-        inverse where ``in_domain`` is False.
-    in_domain : Value
-        True where ``A F_im f_l > 0`` and ``v_cc_m_s`` is the exact inverse
-        (``0 <= f_v <= A - eps``); bool, bool array or CasADi 0/1 expression.
+    Unchanged where ``p`` is of that model already; a [CC] muscle with an inextensible
+    tendon of ``tendon_length_m`` [m] becomes De Groote's by
+    :meth:`~musclefinger.muscles.degroote2016.DeGrooteParameters.from_hill`. A De Groote
+    muscle has no [CC] counterpart (ParameterError).
     """
-
-    dl_sec_m: Value
-    dl_pec_m: Value
-    f_sec_n: Value
-    f_pec_n: Value
-    f_l: Value
-    f_v: Value
-    v_cc_m_s: Value
-    in_domain: Value
-
-    @property
-    def f_mtc_n(self) -> Value:
-        """Force of the muscle-tendon complex on the skeleton, ``F_MTC = F_SEC`` [N]."""
-        return self.f_sec_n
-
-
-def evaluate_node(
-    l_mtc_m: Value,
-    dl_cc_m: Value,
-    act: Value,
-    p: HillParameters,
-    smooth: bool | HillSmoothing = False,
-    *,
-    strict: bool = False,
-    eps: float = FV_INVERSE_EPS,
-) -> MuscleNode:
-    """Evaluate the muscle at one node, as the paper describes after eq. (21).
-
-    From ``l_MTC``, ``A`` and the CC state ``dl_CC``: elongations (eq. 20-21), the
-    element forces (eq. 15-17), ``f_l`` (eq. 18), ``f_v`` from the force balance
-    (eq. 13) and ``v_CC`` by inverting eq. (19).
-
-    Parameters
-    ----------
-    l_mtc_m : float, array or CasADi
-        MTC length [m].
-    dl_cc_m : float, array or CasADi
-        CC elongation [m].
-    act : float, array or CasADi
-        Activation ``A`` [-] (e.g. from :func:`activation`).
-    p : HillParameters
-        Muscle parameters.
-    smooth : bool or HillSmoothing
-        Use the C2 curves (f_v is inverted with the exact eq. 19 inverse either way).
-    strict : bool
-        If True (numeric input only), raise :class:`DomainError` instead of
-        flagging: when ``A F_im f_l <= 0`` (eq. 13 singular: ``f_v`` undefined) or
-        ``f_v`` is outside ``[0, A)``; ``v_cc_m_s`` is then the exact inverse.
-    eps : float
-        Margin of the regularised inverse below ``A`` [-] (non-strict mode).
-
-    Returns
-    -------
-    MuscleNode
-        Element elongations and forces, ``f_l``, ``f_v``, ``v_CC`` and ``in_domain``.
-
-    Raises
-    ------
-    DomainError
-        NaN in numeric input; or ``strict=True`` and the node is outside the
-        domain of eq. (13)/(19).
-    ParameterError
-        ``strict=True`` with CasADi ``SX``/``MX`` input.
-    """
-    for name, val in (("l_mtc_m", l_mtc_m), ("dl_cc_m", dl_cc_m), ("act", act)):
-        vals = _numeric_values(val)
-        if vals is not None and np.isnan(vals).any():
-            raise DomainError(
-                "NaN input to the muscle node evaluation",
-                field=name,
-                value=vals.tolist(),
-                valid="finite floats",
-            )
-    dl_sec = sec_elongation(l_mtc_m, dl_cc_m, p)
-    dl_pec = pec_elongation(dl_cc_m, p)
-    f_sec = sec_force(dl_sec, p, smooth)
-    f_pec = pec_force(dl_pec, p, smooth)
-    f_l = force_length(dl_cc_m, p, smooth)
-    o, (num, den_l, a) = _prepare(f_sec - f_pec, f_l, act)
-    den = a * p.f_im_n * den_l
-    tiny = _DEN_TINY * p.f_im_n
-    ok_den = den > tiny
-    f_v_raw = num / o.where(ok_den, den, tiny)
-    f_v = o.finish(f_v_raw)
-    if strict:
-        den_vals = _numeric_values(den)
-        if den_vals is None:
-            raise ParameterError(
-                "strict=True needs numeric input",
-                field="strict",
-                value=strict,
-                valid="False for SX/MX input",
-            )
-        if not (den_vals > tiny).all():
-            raise DomainError(
-                "eq. (13) is singular: A * F_im * f_l = 0, the CC produces no force "
-                "(dl_CC outside (l1, l4) or A <= 0), so f_v and v_CC are undefined",
-                field="dl_cc_m, act",
-                value={
-                    "dl_cc_m": np.asarray(_numeric_values(dl_cc_m)).tolist(),
-                    "act": np.asarray(_numeric_values(act)).tolist(),
-                },
-                valid=f"l1 < dl_cc_m < l4 = ({p.l1_m!r}, {p.l4_m!r}) m and act > 0",
-            )
-        v_cc = force_velocity_inverse(f_v, p, clip=False)
-        in_dom = o.finish_bool(np.ones(np.shape(den_vals), dtype=bool))
-    else:
-        v_cc = force_velocity_inverse(f_v, p, clip=True, eps=eps)
-        in_fv = force_velocity_inverse_in_domain(f_v_raw, p, eps)
-        in_dom = o.finish_bool(o.logical_and(ok_den, in_fv))
-    return MuscleNode(
-        dl_sec_m=dl_sec,
-        dl_pec_m=dl_pec,
-        f_sec_n=f_sec,
-        f_pec_n=f_pec,
-        f_l=f_l,
-        f_v=f_v,
-        v_cc_m_s=v_cc,
-        in_domain=in_dom,
-    )
-
-
-def force_balance_residual(
-    l_mtc_m: Value,
-    dl_cc_m: Value,
-    v_cc_m_s: Value,
-    act: Value,
-    p: HillParameters,
-    smooth: bool | HillSmoothing = False,
-    *,
-    regularize: bool = False,
-) -> Value:
-    """Implicit force balance of eq. (13), scaled by ``F_im``.
-
-    ``(F_SEC(dl_SEC) - F_PEC(dl_PEC) - A F_im f_l(dl_CC) f_v(v_CC)) / F_im`` with
-    ``dl_SEC``, ``dl_PEC`` from eq. (20)-(21).  Zero at a consistent state; O(1)
-    because of the scaling; no division, so it is defined everywhere (this is
-    what the integrator and the optimiser solve, with ``v_CC`` as unknown).
-
-    Parameters
-    ----------
-    l_mtc_m : float, array or CasADi
-        MTC length [m].
-    dl_cc_m : float, array or CasADi
-        CC elongation [m].
-    v_cc_m_s : float, array or CasADi
-        CC velocity [m/s].
-    act : float, array or CasADi
-        Activation ``A`` [-].
-    p : HillParameters
-        Muscle parameters.
-    smooth : bool or HillSmoothing
-        Use the C2 curves.
-    regularize : bool
-        Make the implicit equations uniquely solvable everywhere. As published, eq. (13)
-        has no unique solution for ``v_CC`` where ``f_v = 0`` (``v_CC < v_max``) or
-        ``f_l = 0`` (``dl_CC`` outside ``(l1, l4)``): e.g. a slack muscle shortening faster
-        than ``v_max`` leaves ``v_CC`` undetermined and Newton's Jacobian singular, and a
-        slack SEC beside a stretched PEC asks the CC for a negative force. With
-        ``regularize=True``, a CC shortening faster than ``v_max`` is resisted by a linear
-        damping force of ``REG_FV_DAMPING F_im (v_max - v_CC) / |v_max|`` (``v_max < 0``:
-        shortening), whatever its activation: a compressive force that the CE tension
-        loses, so that a PEC pulling with f F_im against a slack SEC shortens the CC at
-        ``v_max (1 + f / REG_FV_DAMPING)`` and a slack CC shortens at exactly ``v_max``
-        (non-smooth curves); ``f_l`` is floored at ``REG_FL_FLOOR`` (0.1 % of F_im).
-        With the non-smooth curves the residual is unchanged inside the physiological
-        domain; with ``smooth`` the damping's C2 ramp already starts within
-        ``fv_vmax_width_m_s`` of ``v_max`` (about 1e-3 F_im at ``v_max``).
-        :func:`regularization_active` tells where the non-smooth branch acts, and the
-        integrators count such nodes in their output.
-
-        The damping is added, not multiplied into ``A f_l f_v``: continuing ``f_v`` itself
-        (the earlier rule, slope ``-10 / |v_max|`` times ``A f_l``) makes the branch
-        bilinear in the CC length and velocity, and a DMOCC optimum uses the branch
-        wherever a flexor's tendon goes slack. There that product made the Lagrangian
-        Hessian indefinite in the muscle variables, so IPOPT regularised it at most
-        iterations (``scripts/diagnose/diagnose_curvature.py``). At ``A = A0 = 0.01`` with
-        ``f_l = 1`` the two rules coincide. Millard et al. (2013, J Biomech Eng 135:021005)
-        damp the fibre with the same coefficient, 0.1 F_im per v_max, over its whole
-        range.
-
-    Returns
-    -------
-    float, array or CasADi
-        Residual [-] (force in units of ``F_im``).
-    """
-    f_sec = sec_force(sec_elongation(l_mtc_m, dl_cc_m, p), p, smooth)
-    f_pec = pec_force(pec_elongation(dl_cc_m, p), p, smooth)
-    f_l = force_length(dl_cc_m, p, smooth)
-    f_v = force_velocity(v_cc_m_s, p, smooth)
-    damping = 0.0
-    if regularize:
-        f_l, damping = _regularize(f_l, v_cc_m_s, p, smooth)
-    o, (fs, fp, fl, fv, a, d) = _prepare(f_sec, f_pec, f_l, f_v, act, damping)
-    return o.finish((fs - fp) / p.f_im_n - a * fl * fv + d)
-
-
-#: Regularisation of eq. (13) for implicit solvers (see :func:`force_balance_residual`):
-#: the damping of a CC shortening faster than v_max, in F_im per |v_max| of excess speed
-#: [-], and the floor of f_l [-].
-REG_FV_DAMPING = 0.1
-REG_FL_FLOOR = 1e-3
-
-
-def _regularize(f_l: Value, v: Value, p: HillParameters,
-                smooth: bool | HillSmoothing) -> tuple[Value, Value]:
-    """(floored f_l, the damping force beyond v_max in units of F_im)."""
-    o, (fl, vv) = _prepare(f_l, v)
-    sm = _smoothing(smooth)
-    x = (p.v_max_m_s - vv) / abs(p.v_max_m_s)  # > 0 where the CC would shorten past v_max
-    if sm is None:
-        damping = REG_FV_DAMPING * _ramp(o, x)
-        fl = REG_FL_FLOOR + _ramp(o, fl - REG_FL_FLOOR)
-    else:
-        damping = REG_FV_DAMPING * _smooth_ramp(o, x, sm.fv_vmax_width_m_s / abs(p.v_max_m_s))
-        fl = REG_FL_FLOOR + _smooth_ramp(o, fl - REG_FL_FLOOR, REG_FL_FLOOR / 2)
-    return o.finish(fl), o.finish(damping)
-
-
-def regularization_active(dl_cc_m: Value, v_cc_m_s: Value, p: HillParameters) -> Value:
-    """Where :func:`force_balance_residual` with ``regularize=True`` departs from eq. (13):
-    ``v_CC < v_max`` or ``f_l(dl_CC) < REG_FL_FLOOR`` (numeric input only)."""
-    v = np.asarray(v_cc_m_s, dtype=float)
-    fl = np.asarray(force_length(np.asarray(dl_cc_m, dtype=float), p), dtype=float)
-    return (v < p.v_max_m_s) | (fl < REG_FL_FLOOR)
-
-
-def trapezoidal_residual(
-    dl_cc0_m: Value,
-    dl_cc1_m: Value,
-    v0_m_s: Value,
-    v1_m_s: Value,
-    h_s: Value,
-    *,
-    scale_m_s: float = 1.0,
-) -> Value:
-    """Trapezoidal rule for the CC state, eq. (22), as a residual.
-
-    ``((dl_CC1 - dl_CC0)/h - (v0 + v1)/2) / scale_m_s``.
-
-    Parameters
-    ----------
-    dl_cc0_m, dl_cc1_m : float, array or CasADi
-        CC elongation at the start and end of the step [m].
-    v0_m_s, v1_m_s : float, array or CasADi
-        CC velocity at the start and end of the step [m/s].
-    h_s : float, array or CasADi
-        Step size [s], > 0 (may be symbolic, e.g. a free final time).
-    scale_m_s : float
-        Velocity scale [m/s] dividing the residual.  The default 1 leaves it in
-        m/s; ``abs(p.v_max_m_s)`` makes it O(1) (a fraction of the maximal
-        shortening velocity), which is the recommended scaling for solvers.
-
-    Returns
-    -------
-    float, array or CasADi
-        Residual, in units of ``scale_m_s``.
-
-    Raises
-    ------
-    ParameterError
-        Numeric ``h_s <= 0`` or ``scale_m_s <= 0`` (or non-finite).
-    """
-    hv = _numeric_values(h_s)
-    if hv is not None and not (np.isfinite(hv) & (hv > 0.0)).all():
-        raise ParameterError(
-            "time step must be positive and finite", field="h_s", value=hv.tolist(), valid="> 0 s"
-        )
-    s = float(scale_m_s)
-    if not (math.isfinite(s) and s > 0.0):
-        raise ParameterError(
-            "residual scale must be positive and finite",
-            field="scale_m_s",
-            value=scale_m_s,
-            valid="> 0 m/s",
-        )
-    o, (x0, x1, v0, v1, h) = _prepare(dl_cc0_m, dl_cc1_m, v0_m_s, v1_m_s, h_s)
-    return o.finish(((x1 - x0) / h - 0.5 * (v0 + v1)) / s)
-
-
-def isometric_cc_state(
-    l_mtc_m: float,
-    act: float,
-    p: HillParameters,
-    smooth: bool | HillSmoothing = False,
-) -> float:
-    """CC elongation in isometric equilibrium (eq. 13 with ``v_CC = 0``, ``f_v = 1``).
-
-    Solves ``F_SEC(l_MTC - dl_CC - l_m) - F_PEC(dl_CC + l_m - l_mslack) =
-    A F_im f_l(dl_CC)`` for ``dl_CC`` with Brent's method on a bracket that is
-    guaranteed to contain a root: at ``dl_hi = l_MTC - l_m`` (plus the SEC toe
-    width when smoothing) the SEC is slack and the residual is ``<= 0``; below
-    ``l1`` the CC produces no force and the residual grows (the SEC stretches)
-    until it is positive.  The residual at the root is checked.  Used to start
-    simulations from rest.
-
-    If the MTC is so short that the SEC is slack and ``f_l = 0`` and ``F_PEC = 0``
-    at ``dl_hi``, that point is returned (the state is then not unique).  On a
-    steep descending limb with a compliant SEC several equilibria may exist in
-    principle; one of them is returned (for Table 1 the residual is monotone).
-
-    Parameters
-    ----------
-    l_mtc_m : float
-        MTC length [m].
-    act : float
-        Activation ``A`` [-], in [0, 1].
-    p : HillParameters
-        Muscle parameters.
-    smooth : bool or HillSmoothing
-        Use the C2 curves.
-
-    Returns
-    -------
-    float
-        ``dl_CC`` [m].
-
-    Raises
-    ------
-    DomainError
-        ``l_mtc_m`` not finite, or ``act`` not in [0, 1].
-    SolverError
-        No bracket found or the residual at the solution is not small.
-    """
-    lm = float(l_mtc_m)
-    a = float(act)
-    if not math.isfinite(lm):
-        raise DomainError(
-            "MTC length must be finite", field="l_mtc_m", value=lm, valid="finite float [m]"
-        )
-    if not (math.isfinite(a) and 0.0 <= a <= 1.0):
-        raise DomainError("activation out of range", field="act", value=a, valid="[0, 1]")
-    sm = _smoothing(smooth)
-
-    def resid(dl: float) -> float:
-        return float(
-            sec_force(lm - dl - p.l_m_m, p, smooth)
-            - pec_force(dl + p.l_m_m - p.l_mslack_m, p, smooth)
-            - a * p.f_im_n * force_length(dl, p, smooth)
-        )
-
-    hi = lm - p.l_m_m + (sm.sec_toe_width_m if sm is not None else 0.0)
-    r_hi = resid(hi)
-    if r_hi == 0.0:
-        return hi
-    lo = min(p.l1_m - (sm.fl_width_m if sm is not None else 0.0), hi) - 1e-3
-    step = 1e-3
-    r_lo = resid(lo)
-    for _ in range(60):
-        if r_lo > 0.0:
-            break
-        step *= 2.0
-        lo -= step
-        r_lo = resid(lo)
-    if not (r_lo > 0.0 and r_hi < 0.0):
-        raise SolverError(
-            "no bracket for the isometric force balance (eq. 13, v_CC = 0)",
-            field="l_mtc_m",
-            value=lm,
-            valid=f"residual/F_im at [{lo!r}, {hi!r}] m = "
-            f"[{r_lo / p.f_im_n!r}, {r_hi / p.f_im_n!r}] (needs opposite signs)",
-        )
-    from scipy.optimize import brentq  # here: scipy.optimize takes ~0.5 s to import
-
-    root, info = brentq(
-        resid,
-        lo,
-        hi,
-        xtol=1e-15,
-        rtol=4.0 * np.finfo(float).eps,
-        maxiter=500,
-        full_output=True,
-        disp=False,
-    )
-    r = resid(root) / p.f_im_n
-    if not info.converged or not abs(r) <= 1e-9:
-        raise SolverError(
-            f"isometric force balance not solved (flag {info.flag!r}, "
-            f"{info.iterations} iterations)",
-            field="dl_cc_m",
-            value=float(root),
-            valid=f"|residual/F_im| <= 1e-9, got {r!r}",
-        )
-    return float(root)
+    if model not in MUSCLE_MODELS:
+        raise UnknownNameError("muscle model", model, MUSCLE_MODELS)
+    if p.model == model:
+        return p
+    if model == "degroote2016":
+        return DeGrooteParameters.from_hill(p, tendon_length_m)
+    raise ParameterError("a De Groote muscle has no [CC] (maas2011) counterpart",
+                         field="model", value=model,
+                         valid="'degroote2016' for a set of De Groote muscles, or load the "
+                         "[CC] set again")

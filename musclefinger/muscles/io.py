@@ -6,6 +6,10 @@ Format (``format = "musclefinger-muscles"``, ``version = 1``)::
     version = 1
     model = "finger.urdf"            # informative: the model the file was written for
 
+    muscle_model = "maas2011"        # optional: "degroote2016" maps every muscle's [CC]
+                                     # parameters onto De Groote et al. 2016's curves
+                                     # (DeGrooteParameters.from_hill); default the paper's
+
     [hill]                           # shared Hill parameters, SI, HillParameters field
     f_im_n = 2.4                     # names; omitted fields take Table 1 defaults
 
@@ -74,7 +78,8 @@ from ..model.mjcf import is_mjcf
 from ..model.myo import MYO_MODELS
 from ..passive import passive_from_tables
 from .activation_dynamics import ActivationDynamics
-from .hill import HillParameters
+from .degroote2016 import MUSCLE_MODELS
+from .hill import HillParameters, with_muscle_model
 from .mjcf_tendons import mjcf_muscles
 from .path import Muscle, MuscleSet, PathPoint, WrapCylinder
 
@@ -87,6 +92,7 @@ __all__ = ["load_muscles", "save_muscles", "read_muscle_file", "read_activation"
 FORMAT = "musclefinger-muscles"
 VERSION = 1
 _TOP = {"format", "version", "model", "hill", "muscles", "description", "passive",
+        "muscle_model",
         "activation"}
 _MUSCLE = {"name", "role", "description", "tendon_length_m", "hill", "points"}
 _POINT = {"frame", "position_m"}
@@ -181,6 +187,10 @@ def _read(path: Path) -> tuple[list[Muscle], list, ActivationDynamics | None]:
                               value=doc.get("version"), valid=str(VERSION))
     shared = _hill(HillParameters(), doc.get("hill", {}), "hill", path)
     activation = _activation(doc.get("activation"), path)
+    muscle_model = doc.get("muscle_model", "maas2011")
+    if muscle_model not in MUSCLE_MODELS:
+        raise MuscleFileError("unknown muscle model", file=path, field="muscle_model",
+                              value=muscle_model, valid=", ".join(MUSCLE_MODELS))
     muscles_doc = _require(doc, "muscles", "the file", path)
     if not isinstance(muscles_doc, list) or not muscles_doc:
         raise MuscleFileError("'muscles' must be a non-empty array of tables ([[muscles]])",
@@ -214,14 +224,25 @@ def _read(path: Path) -> tuple[list[Muscle], list, ActivationDynamics | None]:
             points.append(PathPoint(str(_require(pd, "frame", pw, path)),
                                     _require(pd, "position_m", pw, path)))
         try:
-            out.append(Muscle(
+            muscle = Muscle(
                 name=name, points=tuple(points), hill=hill,
                 tendon_length_m=md.get("tendon_length_m", 0.0),
                 role=str(md.get("role", "")), description=str(md.get("description", "")),
-            ))
+            )
         except MuscleFingerError as exc:
             raise MuscleFileError(exc.message, file=path, field=f"{where}.{exc.field}",
                                   value=exc.value, valid=exc.valid) from exc
+        if muscle_model != muscle.hill.model:
+            try:
+                muscle = dataclasses.replace(
+                    muscle, hill=with_muscle_model(hill, muscle_model, muscle.tendon_length_m),
+                    tendon_length_m=0.0)
+            except MuscleFingerError as exc:
+                raise MuscleFileError(f"the [CC] muscle has no {muscle_model} form: "
+                                      f"{exc.message}", file=path,
+                                      field=f"{where}.hill.{exc.field}", value=exc.value,
+                                      valid=exc.valid) from exc
+        out.append(muscle)
     passive = doc.get("passive", [])
     if not isinstance(passive, list):
         raise MuscleFileError("'passive' must be an array of tables ([[passive]])", file=path,
@@ -368,6 +389,13 @@ def save_muscles(
     if activation_dynamics is None and isinstance(muscles, MuscleSet):
         activation_dynamics = muscles.activation_dynamics
     ms = tuple(muscles.muscles if isinstance(muscles, MuscleSet) else muscles)
+    for m in ms:
+        if not isinstance(m.hill, HillParameters):
+            raise MuscleFileError(
+                f"muscle {m.name!r} is a {m.hill.model} muscle; the file holds [CC] "
+                "parameters and names the model the set is mapped to", file=path,
+                element=m.name, field="hill", value=m.hill.model,
+                valid="save the [CC] set and write muscle_model = \"degroote2016\" in it")
     table1 = HillParameters()
     diffs = [_hill_diff(m.hill, table1) for m in ms]
     shared = {k: v for k, v in diffs[0].items() if all(d.get(k) == v for d in diffs)} if ms else {}

@@ -48,6 +48,7 @@ quantity comes from Pinocchio (numeric) or from the CasADi mirror (symbolic).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -69,14 +70,9 @@ from ..errors import (
 from ..passive import PassiveJoints
 from ..symbolic import SymbolicModel
 from .activation_dynamics import ActivationDynamics, optional_dynamics
-from .hill import (
-    HillParameters,
-    MuscleNode,
-    evaluate_node,
-    isometric_cc_state,
-    sec_elongation,
-    sec_force,
-)
+from .cc_state import MuscleNode, evaluate_node, isometric_cc_state
+from .degroote2016 import DeGrooteParameters
+from .hill import HillParameters, MuscleParameters, sec_elongation, sec_force, with_muscle_model
 from .wrapping import NumericOps, SymbolicOps, WrapSurface, as_tuple, wrap_segment
 
 if TYPE_CHECKING:
@@ -393,9 +389,10 @@ class Muscle:
                 tuple(float(x) for x in side / np.linalg.norm(side)),
                 _finite_vector(p.centre_m, f"{where}.centre_m", self.name)))
         object.__setattr__(self, "points", tuple(fixed))
-        if not isinstance(self.hill, HillParameters):
-            raise MusclePathError("hill must be a HillParameters", element=self.name,
-                                  field="hill", value=type(self.hill).__name__)
+        if not isinstance(self.hill, (HillParameters, DeGrooteParameters)):
+            raise MusclePathError("hill must be a HillParameters or DeGrooteParameters",
+                                  element=self.name, field="hill",
+                                  value=type(self.hill).__name__)
         t = self.tendon_length_m
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
             raise MusclePathError(
@@ -581,6 +578,35 @@ class MuscleSet:
         return 1.0 if angles[0] > angles[1] else -1.0
 
     # -- basic facts --------------------------------------------------------------------
+    @property
+    def muscle_model(self) -> str:
+        """The muscles' model (:data:`~musclefinger.muscles.hill.MUSCLE_MODELS`), or
+        ``"mixed"``."""
+        models = {m.hill.model for m in self.muscles}
+        return models.pop() if len(models) == 1 else "mixed"
+
+    def with_muscle_model(self, model: str) -> MuscleSet:
+        """A copy of this set with every muscle in the muscle model ``model``
+        (:func:`~musclefinger.muscles.hill.with_muscle_model`: a [CC] muscle becomes De
+        Groote's by the stated mapping, its inextensible tendon part of the compliant
+        one); the same paths, passive properties and activation dynamics. This set itself
+        where nothing changes."""
+        if all(m.hill.model == model for m in self.muscles):
+            return self
+        changed = []
+        for m in self.muscles:
+            if m.hill.model != model:
+                try:
+                    m = dataclasses.replace(m, hill=with_muscle_model(
+                        m.hill, model, m.tendon_length_m), tendon_length_m=0.0)
+                except MuscleFingerError as exc:
+                    raise ParameterError(f"muscle {m.name!r}: {exc.message}", element=m.name,
+                                         field=exc.field, value=exc.value,
+                                         valid=exc.valid) from exc
+            changed.append(m)
+        return MuscleSet(self.model, changed, passive=self.passive, omitted=self.omitted,
+                         activation_dynamics=self.activation_dynamics)
+
     def with_passive(self, passive) -> MuscleSet:
         """A copy of this set with other passive joint properties (None: without)."""
         return MuscleSet(self.model, self.muscles, passive=passive, omitted=self.omitted,
@@ -704,8 +730,8 @@ class MuscleSet:
         raise UnknownNameError("muscle", name, self.names)
 
     @property
-    def hill(self) -> tuple[HillParameters, ...]:
-        """Hill parameters of each muscle."""
+    def hill(self) -> tuple[MuscleParameters, ...]:
+        """Hill-type parameters of each muscle (either model)."""
         return tuple(m.hill for m in self.muscles)
 
     @property
@@ -899,26 +925,6 @@ class MuscleSet:
         return np.array([sec_force(sec_elongation(float(lm), float(d), m.hill), m.hill, smooth)
                          for lm, d, m in zip(lengths, np.asarray(dl_cc_m, dtype=float),
                                              self.muscles, strict=True)])
-
-    def summary(self, q: np.ndarray) -> list[dict]:
-        """Per muscle at q: l_MTC, path and tendon lengths, moment arms by joint [m]."""
-        arms = self.moment_arms(q)
-        lengths = self.lengths(q)
-        paths = self.path_lengths(q)
-        slices = self.model.joint_tangent_slices()
-        out = []
-        for k, m in enumerate(self.muscles):
-            out.append({
-                "name": m.name,
-                "role": m.role,
-                "length_m": float(lengths[k]),
-                "path_length_m": float(paths[k]),
-                "tendon_length_m": m.tendon_length_m,
-                "optimal_length_m": m.hill.l_m_m,
-                "max_isometric_force_n": m.hill.f_im_n,
-                "moment_arms_m": {j: [float(x) for x in arms[k, s]] for j, s in slices.items()},
-            })
-        return out
 
     # -- symbolic -----------------------------------------------------------------------
     @cached_property

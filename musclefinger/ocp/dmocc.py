@@ -39,7 +39,7 @@ from .transcription import Transcription
 from .verify import verify_solution
 
 __all__ = ["DMOCC", "solve_problem", "load_problem_models", "load_checked_problem",
-           "with_problem_passive"]
+           "with_problem_muscles"]
 
 
 def _resolve_path(problem: Problem, name: str) -> str:
@@ -53,7 +53,8 @@ def _resolve_path(problem: Problem, name: str) -> str:
 
 def load_problem_models(problem: Problem):
     """The model and muscle set a problem names (paths relative to its file), the set with
-    the passive joint properties the problem names (:func:`with_problem_passive`).
+    the muscle model and passive joint properties the problem names
+    (:func:`with_problem_muscles`).
 
     With ``problem.locked`` the model has those joints locked and the muscle set keeps
     the muscles that cross a free joint (:meth:`musclefinger.MuscleSet.acting`;
@@ -70,7 +71,7 @@ def load_problem_models(problem: Problem):
     muscles = None
     if problem.muscles is not None:
         muscles = load_muscles(model, _resolve_path(problem, problem.muscles))
-        muscles = with_problem_passive(problem, model, muscles)
+        muscles = with_problem_muscles(problem, model, muscles)
         if problem.locked:
             muscles = muscles.acting()
     return model, muscles
@@ -95,12 +96,22 @@ def load_checked_problem(path_or_bundled_name: str | os.PathLike):
     return problem, model, muscles
 
 
-def with_problem_passive(problem: Problem, model, muscles):
-    """``muscles`` with the passive joint properties ``problem.passive`` names: unchanged
-    when it names none, without any for ``"none"``, else those of the file or bundled name
-    (:func:`musclefinger.load_passive`, a path relative to the problem's file)."""
+def with_problem_muscles(problem: Problem, model, muscles):
+    """``muscles`` in the problem's muscle model (``problem.muscle.model``,
+    :meth:`musclefinger.MuscleSet.with_muscle_model`) and with the passive joint properties
+    ``problem.passive`` names: unchanged when it names none, without any for ``"none"``,
+    else those of the file or bundled name (:func:`musclefinger.load_passive`, a path
+    relative to the problem's file)."""
+    if muscles is None:
+        return None
+    try:
+        muscles = muscles.with_muscle_model(problem.muscle.model)
+    except MuscleFingerError as exc:
+        raise ProblemFileError(f"the muscle set has no {problem.muscle.model} form: "
+                               f"{exc.message}", file=problem.source, field="muscle.model",
+                               value=problem.muscle.model, valid=exc.valid) from exc
     name = problem.passive
-    if name is None or muscles is None:
+    if name is None:
         return muscles
     if name == "none":
         return muscles.with_passive(None)
@@ -128,7 +139,7 @@ class DMOCC:
         self.problem = problem
         self.model = model
         self.compiled = False
-        muscles = with_problem_passive(problem, model, muscles)
+        muscles = with_problem_muscles(problem, model, muscles)
         self.tr = Transcription(problem, model, muscles, sym=sym)
         self.muscles = self.tr.muscles
         self.sym = self.tr.sym

@@ -44,6 +44,7 @@ GRASP_OVERRIDES: dict[str, str] = {
     "muscle_rule": "muscle.rule", "max_shortening": "muscle.max_shortening",
     "activation_dynamics": "muscle.activation_dynamics",
     "activation_rule": "muscle.activation_rule", "elastic": "muscle.elastic",
+    "muscle_model": "muscle.model",
     "guess": "guess.kind", "guess_activation": "guess.activation", "guess_fit": "guess.fit",
     "passive": "passive", "momenta": "transcription.momenta",
     "max_iter": "solver.max_iter", "tol": "solver.tol", "print_level": "solver.print_level",
@@ -54,7 +55,8 @@ GRASP_OVERRIDES: dict[str, str] = {
 
 _MUSCLE = {"smooth": "smooth", "activation_rate_limit": "rate_limit", "muscle_rule": "rule",
            "max_shortening": "max_shortening", "activation_dynamics": "activation_dynamics",
-           "activation_rule": "activation_rule", "elastic": "elastic"}
+           "activation_rule": "activation_rule", "elastic": "elastic",
+           "muscle_model": "model"}
 _SOLVER = {"max_iter": "max_iter", "tol": "tol", "print_level": "print_level",
            "hessian": "hessian", "objective_scaling": "objective_scaling",
            "objective_scaling_target": "objective_scaling_target", "compile": "compile"}

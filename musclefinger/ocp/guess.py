@@ -22,7 +22,7 @@ from ..dynamics import JointTorqueSchedule, tendon_frequency
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, OCPError
 from ..fileio import load_npz
-from ..muscles.hill import isometric_cc_state
+from ..muscles.cc_state import isometric_cc_state
 from .assembly import NLPFunctions, parameters
 from .excitation import start_excitation
 from .problem import FIT_LEVELS, FIT_SWEEPS, FinalConfiguration

@@ -29,6 +29,7 @@ from ..codegen import has_compiler
 from ..dynamics.discrete import ELASTIC_FORMS
 from ..errors import OCPError, closest
 from ..muscles.activation_dynamics import ACTIVATION_RULES, ActivationDynamics
+from ..muscles.degroote2016 import MUSCLE_MODELS
 from .objectives import EXCITATION_OBJECTIVES, get_objective
 
 __all__ = [
@@ -435,7 +436,7 @@ class MuscleOptions:
         ``None`` (the default) or a number ``c >= 1``: bound every CC velocity after the
         first node by ``v_CC >= c v_max``. Beyond ``v_max`` eq. (13) has ``f_v = 0`` and
         no unique solution; the NLP's force balance continues Hill's curve there (the
-        regularisation of :func:`musclefinger.muscles.hill.force_balance_residual`: a CC
+        regularisation of :func:`musclefinger.muscles.cc_state.force_balance_residual`: a CC
         whose parallel element pulls harder than its tendon shortens faster than
         ``v_max``), and an optimum may use that branch: the verification reports how far
         (``shortening_speed_ratio_max``, ``regularized_nodes``). The bundled grasp does,
@@ -471,6 +472,12 @@ class MuscleOptions:
         (``rule`` does not apply) and at the first node with ``v_CC(0) = 0``; stable at any
         step (:mod:`musclefinger.dynamics.discrete`, "Elastic elements"). The forward
         re-simulation uses the same form.
+    model:
+        The muscle model (:data:`~musclefinger.muscles.hill.MUSCLE_MODELS`):
+        ``"maas2011"`` (the default), the paper's [CC] model, the muscle set as loaded;
+        ``"degroote2016"``, De Groote et al. (2016)'s curves with a compliant tendon in the
+        same arrangement, a [CC] set mapped muscle by muscle
+        (:meth:`~musclefinger.muscles.degroote2016.DeGrooteParameters.from_hill`).
     tau_activation_s, tau_deactivation_s, activation_smoothing:
         The constants of the dynamics, ``tau_a`` and ``tau_d`` [s] and the smoothing
         ``b``, or None (the default): not set by the problem. :meth:`activation_constants`
@@ -491,12 +498,14 @@ class MuscleOptions:
     tau_deactivation_s: float | None = None
     activation_smoothing: float | None = None
     elastic: str = "forcing"
+    model: str = "maas2011"
 
     def __post_init__(self) -> None:
         for name in ("smooth", "rate_limit", "activation_dynamics"):
             object.__setattr__(self, name, _bool(getattr(self, name), name, "muscle"))
         _choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
         _choice(self.elastic, "elastic", ELASTIC_FORMS, owner="muscle")
+        _choice(self.model, "model", MUSCLE_MODELS, owner="muscle")
         _choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
         for name, unit in (("tau_activation_s", "s"), ("tau_deactivation_s", "s"),
                            ("activation_smoothing", "")):

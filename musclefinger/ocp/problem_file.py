@@ -73,6 +73,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     elastic = "potential"                # SEC and PEC as springs in the discrete
                                          # Lagrangian, stable at any step (default
                                          # "forcing": the paper's nodal tendon force)
+    model = "degroote2016"               # De Groote et al. 2016's curves, the set's
+                                         # [CC] muscles mapped (default "maas2011")
 
     [transcription]
     momenta = "auto"                     # discrete momenta as variables: true, false, or
@@ -161,7 +163,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening", "activation_dynamics",
                "activation_rule", "tau_activation_s", "tau_deactivation_s",
-               "activation_smoothing", "elastic"),
+               "activation_smoothing", "elastic", "model"),
     "transcription": ("momenta",),
     "guess": ("kind", "activation", "torque", "fit"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
@@ -664,6 +666,8 @@ def dump_problem(problem: Problem) -> str:
         mus += [d for d in dynamics if d[1] is not None]  # unset constants: no entry
     if m.elastic != _MUSCLE_DEFAULTS["elastic"]:
         mus.append(("elastic", m.elastic, "SEC and PEC: nodal forces, or springs in L_d"))
+    if m.model != _MUSCLE_DEFAULTS["model"]:
+        mus.append(("model", m.model, "the muscle model (maas2011: the paper's [CC])"))
     _section(lines, "[muscle]", "muscle discretisation", mus)
     _section(lines, "[transcription]", "the skeleton's constraints",
              [("momenta", p.transcription.momenta,

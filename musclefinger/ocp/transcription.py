@@ -73,7 +73,8 @@ from ..dynamics.scales import generalized_force_scale
 from ..dynamics.variational import VariationalIntegrator
 from ..errors import OCPError
 from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
-from ..muscles.hill import force_balance_residual, sec_force, trapezoidal_residual
+from ..muscles.cc_state import force_balance_residual, trapezoidal_residual
+from ..muscles.hill import sec_force
 from ..symbolic import SymbolicModel
 from .excitation import add_activation_dynamics
 from .objectives import Node, Scales, Window, get_objective

@@ -44,7 +44,7 @@ from ..dynamics import JointTorqueSchedule
 from ..dynamics.trajectory import ActivationSchedule, Trajectory
 from ..errors import ConvergenceError, MuscleFingerError
 from ..joints import quaternion_slice
-from ..muscles.hill import regularization_active
+from ..muscles.cc_state import regularization_active
 from ..muscles.wrapping import wrap_state_changes
 from .excitation import activation_dynamics_check, resimulated_activation
 from .problem import FinalConfiguration, FrameTarget
@@ -67,7 +67,7 @@ class Verification:
     the regularised branch of the force balance; None without muscles) and
     ``regularized_nodes`` counts the (node, muscle) pairs after the first node where that
     branch or the force-length floor acted
-    (:func:`musclefinger.muscles.hill.regularization_active`). Neither fails ``ok``: they
+    (:func:`musclefinger.muscles.cc_state.regularization_active`). Neither fails ``ok``: they
     say where the optimum left the published model's domain. ``wrap_state_changes``
     counts the node-to-node changes of conditional (MuJoCo-style) wraps engaging or
     letting go (:func:`musclefinger.muscles.wrapping.wrap_state_changes`): where one

@@ -30,6 +30,10 @@ the interval's forcing). Three sections:
   motion's own, one that grows as h grows is the discretisation's);
   ``grasp_objective_26_vs_501`` compares the grasp's optimum at 26 nodes with 501.
 
+``--muscle-model degroote2016`` runs every section with De Groote et al. (2016)'s muscles
+(the sets' [CC] muscles mapped, :meth:`musclefinger.MuscleSet.with_muscle_model`; in the
+problems ``[muscle] model``), e.g. into ``docs/bench/elastic_degroote2016.json``.
+
     python scripts/bench/bench_elastic.py --out docs/bench/elastic.json
     python scripts/bench/bench_elastic.py --sections forward --quick
 """
@@ -58,6 +62,7 @@ from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.errors import ConvergenceError
 from musclefinger.experiments import prepare_experiment
 from musclefinger.fileio import atomic_write_json
+from musclefinger.muscles import MUSCLE_MODELS
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.verify import forward_step_stability
 
@@ -74,13 +79,13 @@ OCP_STEP_S = 2e-3
 INDEX7_FLEXORS = 0.1
 
 
-def prepare(name: str):
+def prepare(name: str, muscle_model: str = "maas2011"):
     """Model, muscles and activation schedule of a forward run (``finger`` or ``index7``)."""
     if name == "finger":
-        exp = prepare_experiment("finger")
+        exp = prepare_experiment("finger", muscle_model=muscle_model)
         return exp.model, exp.muscles, exp.schedule
     model = mf.load_model(name)
-    muscles = mf.load_muscles(model, name)
+    muscles = mf.load_muscles(model, name).with_muscle_model(muscle_model)
     levels = [INDEX7_FLEXORS if m.name in ("FDP", "FDS") else m.hill.a0
               for m in muscles.muscles]
     return model, muscles, ActivationSchedule.constant(levels, muscles.hill)
@@ -113,10 +118,10 @@ def tip_distance(traj, ref, h: float) -> tuple[float, float]:
     return float(d.max()), float(d[-1])
 
 
-def forward_section(models, steps) -> list[dict]:
+def forward_section(models, steps, muscle_model: str = "maas2011") -> list[dict]:
     out = []
     for name in models:
-        model, muscles, schedule = prepare(name)
+        model, muscles, schedule = prepare(name, muscle_model)
         refs = {form: forward_run(model, muscles, schedule, REFERENCE_STEP_S, form)
                 for form in ELASTIC_FORMS}
         ref = refs["potential"][0]
@@ -142,10 +147,10 @@ def forward_section(models, steps) -> list[dict]:
     return out
 
 
-def drift_section(n_steps: int, h: float = 2e-3) -> dict:
+def drift_section(n_steps: int, h: float = 2e-3, muscle_model: str = "maas2011") -> dict:
     # with its passive joint properties (the bundled finger_passive.toml): the paper's
     # finger has no joint limits, and driven for minutes it swings into hyperextension
-    exp = prepare_experiment("finger", passive="finger")
+    exp = prepare_experiment("finger", passive="finger", muscle_model=muscle_model)
     model, muscles = exp.model, exp.muscles
     t = h * np.arange(n_steps + 1)
     drive = 0.5 + 0.45 * np.sin(2 * np.pi * 2.5 * t)
@@ -201,11 +206,12 @@ def at_step(problem, h: float):
     return problem.replace(horizon=mf.Horizon(nodes, duration / (nodes - 1)))
 
 
-def ocp_section(names, quick: bool) -> dict:
+def ocp_section(names, quick: bool, muscle_model: str = "maas2011") -> dict:
     rows = []
     for name in names:
         base = mf.load_problem(name)
-        base = base.replace(solver=replace(base.solver, print_level=0))
+        base = base.replace(solver=replace(base.solver, print_level=0),
+                            muscle=replace(base.muscle, model=muscle_model))
         grids = [("own", base)] + ([] if quick else [("2ms", at_step(base, OCP_STEP_S))])
         if quick:
             grids = [("2ms", at_step(base, OCP_STEP_S))]
@@ -221,7 +227,8 @@ def ocp_section(names, quick: bool) -> dict:
     out = {"runs": rows}
     if not quick:
         grasp = mf.load_problem("grasp")
-        grasp = grasp.replace(solver=replace(grasp.solver, print_level=0))
+        grasp = grasp.replace(solver=replace(grasp.solver, print_level=0),
+                              muscle=replace(grasp.muscle, model=muscle_model))
         fine = {}
         for form in ELASTIC_FORMS:
             p = at_step(grasp, grasp.horizon.duration_s / 500)
@@ -247,17 +254,20 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--problems", nargs="+", default=list(PROBLEMS))
     ap.add_argument("--drift-steps", type=int, default=100_000)
     ap.add_argument("--quick", action="store_true", help="three steps, 2 ms grids only")
+    ap.add_argument("--muscle-model", default="maas2011", choices=MUSCLE_MODELS)
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    out = {"benchmark": "elastic_forms", "machine": platform.machine(),
+    mm = args.muscle_model
+    out = {"benchmark": "elastic_forms", "muscle_model": mm, "machine": platform.machine(),
            "python": platform.python_version(), "versions": versions()}
     if "forward" in args.sections:
-        out["forward"] = forward_section(args.models, QUICK_STEPS_S if args.quick else STEPS_S)
+        out["forward"] = forward_section(args.models, QUICK_STEPS_S if args.quick else STEPS_S,
+                                         mm)
     if "energy_drift" in args.sections:
         out["energy_drift"] = drift_section(min(args.drift_steps, 2000) if args.quick
-                                            else args.drift_steps)
+                                            else args.drift_steps, muscle_model=mm)
     if "ocp" in args.sections:
-        out["ocp"] = ocp_section(args.problems, args.quick)
+        out["ocp"] = ocp_section(args.problems, args.quick, mm)
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:

@@ -24,7 +24,7 @@ iterate of the full solve), and at that iterate forms
   ``act``, torque ``tau``) and the nodes that carry most of it.
 
 At the solution it lists, per muscle, the nodes where the force balance (13) uses its
-regularised branch (``musclefinger.muscles.hill.regularization_active``: a CC shortening
+regularised branch (``musclefinger.muscles.cc_state.regularization_active``: a CC shortening
 faster than v_max), and the largest CC shortening speed over v_max.
 
 Dense linear algebra on purpose (this is a diagnosis, not a solver): meant for up to a
@@ -46,7 +46,7 @@ import numpy as np
 
 import musclefinger as mf
 from musclefinger.fileio import atomic_write_json
-from musclefinger.muscles.hill import regularization_active
+from musclefinger.muscles.cc_state import regularization_active
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.problem import JointBounds
 from musclefinger.ocp.solver import solve_nlp

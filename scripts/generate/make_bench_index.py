@@ -70,6 +70,11 @@ CURRENT = (
      "forward steps and accuracy, energy drift over 1e5 steps, the bundled muscle problems "
      "at their step and at 2 ms with the step map's stability",
      "python scripts/bench/bench_elastic.py --out docs/bench/elastic.json"),
+    ("elastic_degroote2016.json", "the same battery with De Groote et al. (2016)'s muscles "
+     "(the sets' [CC] muscles mapped; forward steps and the bundled muscle problems in both "
+     "forms, without the energy drift)",
+     "python scripts/bench/bench_elastic.py --sections forward ocp --muscle-model "
+     "degroote2016 --out docs/bench/elastic_degroote2016.json"),
     ("index7_flexion.json", "index7's free flexion in 150 and 400 ms: the optimum and its "
      "coordination beside measured free flexion",
      "python scripts/bench/bench_index7_flexion.py --out docs/bench/index7_flexion.json"),

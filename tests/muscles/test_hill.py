@@ -10,26 +10,28 @@ import pytest
 
 from musclefinger import muscles
 from musclefinger.errors import DomainError, ParameterError, UnknownNameError
-from musclefinger.muscles import hill
+from musclefinger.muscles import cc_state, hill
+from musclefinger.muscles.cc_state import (
+    evaluate_node,
+    force_balance_residual,
+    isometric_cc_state,
+    trapezoidal_residual,
+)
 from musclefinger.muscles.hill import (
     DEFAULT_SMOOTHING,
     HillParameters,
     HillSmoothing,
     activation,
-    evaluate_node,
-    force_balance_residual,
     force_length,
     force_velocity,
     force_velocity_inverse,
     force_velocity_inverse_in_domain,
-    isometric_cc_state,
     pec_elongation,
     pec_energy,
     pec_force,
     sec_elongation,
     sec_energy,
     sec_force,
-    trapezoidal_residual,
 )
 
 # numpy evaluation must never warn (overflow/invalid from unused branches)
@@ -266,7 +268,7 @@ def _cases(smooth: bool):
     ]
 
 
-def _node_fields(nd: hill.MuscleNode) -> list:
+def _node_fields(nd: cc_state.MuscleNode) -> list:
     return [
         nd.dl_sec_m,
         nd.dl_pec_m,
@@ -641,14 +643,14 @@ def test_regularised_branch_is_activation_independent_damping(act):
     assert float(hill.sec_force(hill.sec_elongation(l_mtc, dl_cc, P), P)) == 0.0
     f_pec = float(hill.pec_force(hill.pec_elongation(dl_cc, P), P)) / P.f_im_n
     assert f_pec > 0
-    expected = P.v_max_m_s * (1.0 + f_pec / hill.REG_FV_DAMPING)
-    res = lambda v: float(hill.force_balance_residual(l_mtc, dl_cc, v, act, P,  # noqa: E731
+    expected = P.v_max_m_s * (1.0 + f_pec / cc_state.REG_FV_DAMPING)
+    res = lambda v: float(cc_state.force_balance_residual(l_mtc, dl_cc, v, act, P,  # noqa: E731
                                                       regularize=True))
     root = brentq(res, 1.0001 * P.v_max_m_s, 100.0 * P.v_max_m_s, xtol=1e-15, rtol=1e-14)
     assert root == pytest.approx(expected, rel=1e-10)
     # and the balance is unchanged inside the physiological range (v > v_max)
     v_in = 0.5 * P.v_max_m_s
-    assert res(v_in) == float(hill.force_balance_residual(l_mtc, dl_cc, v_in, act, P))
+    assert res(v_in) == float(cc_state.force_balance_residual(l_mtc, dl_cc, v_in, act, P))
 
 
 # ------------------------------------------------------------------ elastic energies

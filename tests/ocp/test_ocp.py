@@ -1231,7 +1231,7 @@ def test_shortening_speed_reported_and_bounded(finger, muscles, paper_case):
     """
     from dataclasses import replace
 
-    from musclefinger.muscles.hill import regularization_active
+    from musclefinger.muscles.cc_state import regularization_active
 
     oc, sol = paper_case
     v_max = np.array([m.hill.v_max_m_s for m in muscles.muscles])
