@@ -612,14 +612,18 @@ class VariationalStep:
         # evaluated points bracket the root (g > 0: root to the right); a Newton step that
         # leaves the bracket, goes uphill or does not halve the previous step (Newton
         # bouncing across a kink of the published curves) is replaced by bisection once
-        # the bracket is closed; steps are at most |v_max| long (g is flat where f_l sits
-        # on its floor and f_v is concentric)
+        # the bracket is closed; steps are at most |v_max| + |v| long (g is flat where f_l
+        # sits on its floor and f_v is concentric)
         dx = ca.SX.sym("dx", nm)
         dmax = ca.DM([abs(m.hill.v_max_m_s) for m in self.muscles.muscles])
         pos = g > 0
         lo_n = ca.if_else(pos, vs, lo)
         hi_n = ca.if_else(pos, hi, vs)
-        cand = vs + ca.fmin(ca.fmax(-g / dg, -dmax), dmax)
+        # steps of at most |v_max| + |v|: bounded where g is flat, yet a CC at A0 stretched
+        # fast (its root tens of v_max out on the flat eccentric branch) is reached in a
+        # few doublings rather than in steps of v_max
+        step = dmax + ca.fabs(vs)
+        cand = vs + ca.fmin(ca.fmax(-g / dg, -step), step)
         inside = ca.logic_and(ca.logic_and(cand >= lo_n, cand <= hi_n), dg < 0)
         slow = ca.fabs(2 * g) > ca.fabs(dx * dg)
         both = ca.logic_and(lo_n > -0.5 * _BIG, hi_n < 0.5 * _BIG)
