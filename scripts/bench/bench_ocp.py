@@ -56,6 +56,7 @@ The battery (``--battery full``, the default; ``--battery quick`` for a short ru
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import platform
@@ -67,7 +68,10 @@ from pathlib import Path
 import numpy as np
 
 import musclefinger as mf
-from musclefinger.ocp.dmocc import DMOCC
+from musclefinger.fileio import atomic_write_json
+from musclefinger.model import bundled_path
+from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file, save_muscles
+from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.objectives import EXCITATION_OBJECTIVES, objective_names
 from musclefinger.ocp.problem import (
@@ -142,11 +146,6 @@ def four_muscles(model) -> list:
     MED's path that inserts on the medial phalanx, at its slack length in the start
     posture. With it the PIP and DIP can be stopped independently, so rest-to-rest is
     feasible (it is not with the bundled three muscles: see the README)."""
-    import dataclasses
-
-    from musclefinger.model import bundled_path
-    from musclefinger.muscles import MuscleSet, PathPoint, read_muscle_file
-
     base = read_muscle_file(bundled_path("finger", "_muscles.toml"))
     med = next(m for m in base if m.name == "MED")
     pts = med.points[:6] + (PathPoint("middle", (0.013, 0.0, med.points[5].position_m[2])),)
@@ -159,8 +158,6 @@ def four_muscles(model) -> list:
 
 def four_muscle_finger(folder: Path) -> Path:
     """:func:`four_muscles` as a muscle file in ``folder``."""
-    from musclefinger.muscles import save_muscles
-
     return save_muscles(four_muscles(mf.load_model("finger")), folder / "finger4_muscles.toml",
                         model_name="finger")
 
@@ -246,8 +243,6 @@ def battery(kind: str = "full", folder: Path | None = None,
 
 def prepare(problem: Problem, print_level: int = 0, compile: bool | str = "auto"):
     """Model, muscles and the problem with the benchmark's solver settings."""
-    from musclefinger.ocp.dmocc import load_problem_models
-
     solver = replace(problem.solver, print_level=print_level, compile=compile)
     problem = replace(problem, solver=solver)
     model, muscles = load_problem_models(problem)
@@ -469,8 +464,6 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
-
         atomic_write_json(args.out, out)
     return out
 

@@ -44,12 +44,18 @@ import pinocchio as pin
 import pytest
 
 import musclefinger as mf
+from musclefinger.codegen import has_compiler
+from musclefinger.dynamics import tendon_frequency
 from musclefinger.dynamics.discrete import DiscreteMechanics
 from musclefinger.dynamics.trajectory import Trajectory
 from musclefinger.errors import OCPError, ParameterError, UnknownNameError
 from musclefinger.muscles import MuscleSet
+from musclefinger.muscles.cc_state import regularization_active
+from musclefinger.ocp import assembly
 from musclefinger.ocp import objectives as obj_mod
+from musclefinger.ocp import problem as P
 from musclefinger.ocp import solver as solver_mod
+from musclefinger.ocp.compile import stage_key
 from musclefinger.ocp.dmocc import DMOCC
 from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.ocp.objectives import (
@@ -60,7 +66,17 @@ from musclefinger.ocp.objectives import (
     register_objective,
     weighted,
 )
-from musclefinger.ocp.problem import FrameTarget, JointBounds
+from musclefinger.ocp.problem import (
+    FinalConfiguration,
+    FinalRest,
+    FrameTarget,
+    Guess,
+    Horizon,
+    JointBounds,
+    Problem,
+    TorqueActuator,
+)
+from musclefinger.ocp.solver import objective_scaling_factor
 from musclefinger.symbolic import SymbolicModel
 
 REPO = Path(__file__).resolve().parents[2]
@@ -561,8 +577,6 @@ def test_hessian_terms_add_up_to_their_families(finger, muscles, rule, passive, 
 def test_compiled_functions_match_the_virtual_machine(finger, muscles, cli_grasp):
     """The compiled stage functions give bit for bit what CasADi's virtual machine gives
     (the default grasp's options: the same libraries the main job and the CLI test load)."""
-    from musclefinger.codegen import has_compiler
-
     if not has_compiler():
         pytest.skip("no C compiler")
     kw = cli_grasp
@@ -591,10 +605,6 @@ def test_warm_build_loads_the_stage_functions_without_differentiating(finger, mu
                                                                        cli_grasp, monkeypatch):
     """A second build of the same problem finds its compiled stage functions by their
     definition key: nothing is differentiated, and the functions are those of the VM."""
-    from musclefinger.codegen import has_compiler
-    from musclefinger.ocp import assembly
-    from musclefinger.ocp.compile import stage_key
-
     if not has_compiler():
         pytest.skip("no C compiler")
     kw = cli_grasp
@@ -876,15 +886,6 @@ def test_cli_solve_grasp(tmp_path, finger, cli_grasp):
 # torque-driven problems against an independent direct collocation
 # --------------------------------------------------------------------------------------
 def _swingup(which: str, nodes: int):
-    from musclefinger.ocp.problem import (
-        FinalConfiguration,
-        FinalRest,
-        Guess,
-        Horizon,
-        Problem,
-        TorqueActuator,
-    )
-
     if which == "cartpole":
         T, torques, qT = 2.0, (TorqueActuator("slider", -20.0, 20.0),), (0.0, math.pi)
     else:
@@ -997,8 +998,6 @@ def test_objective_scaling_changes_the_path_not_the_optimum(finger, muscles, tin
     objective as it is, to the solver's tolerance. The factor is 1 / |J(x0)| of the
     assembled objective at the start point, evaluated here on its own; an objective that
     vanishes at the guess (zero torques) leaves the factor at 1."""
-    from musclefinger.ocp.solver import objective_scaling_factor
-
     oc, sol = _solve(finger, muscles, nodes=6, guess_activation=GA, target_box_m=tiny_box,
                      ipopt_options={}, objective_scaling="guess", objective_scaling_target=1.0)
     x0, par = oc.start_point(*oc.initial_guess())
@@ -1038,8 +1037,6 @@ def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box, 
     """Reserve actuators at the PIP and DIP beside the muscles. Expensive (weight 10), the
     optimum hardly uses them and is no worse than without them (zero torque is feasible);
     cheap (weight 0.01), they take over part of the work and the muscle forces drop."""
-    from musclefinger.ocp.problem import TorqueActuator
-
     _, base = tiny_case
     prob = base.problem.replace(torques=(TorqueActuator("pip", -0.05, 0.05),
                                          TorqueActuator("dip", -0.05, 0.05)))
@@ -1065,7 +1062,6 @@ def test_torques_beside_muscles_as_reserve_actuators(finger, muscles, tiny_box, 
 # problems declared in Python: bad input
 # --------------------------------------------------------------------------------------
 def _bad(**kw):
-    from musclefinger.ocp.problem import Problem
 
     return Problem(**kw)
 
@@ -1107,7 +1103,6 @@ def test_bad_problem_fields(kw, culprit):
     (lambda P: P.Guess(activation=(0.5, 2.0)), "guess.activation"),
 ])
 def test_bad_terms_and_options(make, culprit):
-    from musclefinger.ocp import problem as P
 
     with pytest.raises(OCPError) as exc:
         make(P)
@@ -1125,7 +1120,6 @@ def test_bad_terms_and_options(make, culprit):
     (lambda P, p: p.replace(nodes=5), "nodes"),
 ])
 def test_problem_checked_against_its_model(finger, muscles, change, culprit):
-    from musclefinger.ocp import problem as P
 
     base = grasp_problem(nodes=6, dt_s=DT)
     with pytest.raises(OCPError) as exc:
@@ -1182,8 +1176,6 @@ def test_tendon_frequency_against_finite_differences(finger, muscles):
     import scipy.linalg
     from manifold import tangent_differences
 
-    from musclefinger.dynamics import tendon_frequency
-
     rng = np.random.default_rng(7)
     q = pin.integrate(finger.pin, finger.neutral(), 0.3 * rng.standard_normal(finger.nv))
     arms = -tangent_differences(finger, muscles.lengths, q, eps=1e-6).T
@@ -1203,8 +1195,6 @@ def test_forward_guess_runs_within_the_stability_limit(finger, muscles):
     a finger movement (every joint within a quarter turn of its range), where the run at
     the problem's own step throws the DIP past its range.
     """
-    from musclefinger.dynamics import tendon_frequency
-
     p = grasp_problem(nodes=26, dt_s=0.002, compile=False)  # the guess alone: no NLP needed
     omega = tendon_frequency(finger, muscles)
     assert 0.002 * omega / 2 > 2  # the step is beyond the undamped limit
@@ -1230,8 +1220,6 @@ def test_shortening_speed_reported_and_bounded(finger, muscles, paper_case):
     2 v_max, and the regularised branch's use is counted from the trajectory.
     """
     from dataclasses import replace
-
-    from musclefinger.muscles.cc_state import regularization_active
 
     oc, sol = paper_case
     v_max = np.array([m.hill.v_max_m_s for m in muscles.muscles])

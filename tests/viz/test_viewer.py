@@ -22,9 +22,11 @@ import pytest
 import umsgpack
 
 import musclefinger.fileio
-from musclefinger import errors, load_model
+from musclefinger import errors, load_model, simulate_classic
 from musclefinger.cli import main
-from musclefinger.dynamics.trajectory import Trajectory
+from musclefinger.dynamics.trajectory import ActivationSchedule, Trajectory
+from musclefinger.experiments import run_simulation
+from musclefinger.model import model_identity
 from musclefinger.viz import (
     BACKGROUND_COLOR,
     HIGH_COLOR,
@@ -512,9 +514,6 @@ def test_muscles_drawn_as_chords_with_a_warning_when_paths_fail(finger, finger_m
 
 
 def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_muscles):
-    from musclefinger import simulate_classic
-    from musclefinger.dynamics.trajectory import ActivationSchedule
-
     again = load_model("finger")  # the same URDF loaded twice: the muscles fit
     assert finger_muscles.fits(finger) and finger_muscles.fits(again)
     assert not arm_muscles.fits(finger) and not finger_muscles.fits(arm)
@@ -529,8 +528,6 @@ def test_one_rule_for_muscles_of_another_model(finger, finger_muscles, arm, arm_
 
 def test_result_folder_is_shown_with_the_model_file_it_was_made_from(finger, tmp_path):
     """A custom URDF whose robot is called ``finger`` is not shown as the bundled finger."""
-    from musclefinger.model import model_identity
-
     urdf = tmp_path / "custom.urdf"
     urdf.write_text(textwrap.dedent(BARE_URDF).replace('robot name="bare"', 'robot name="finger"'))
     custom = load_model(urdf)
@@ -558,7 +555,6 @@ def test_result_folder_is_shown_with_the_model_file_it_was_made_from(finger, tmp
 
 
 def test_simulation_summary_records_the_model_file(tmp_path):
-    from musclefinger.experiments import run_simulation
 
     summary = run_simulation("finger", "variational", dt_s=1e-4, t_end_s=0.002, out=tmp_path,
                              compile=False, html=False, plots=False, progress=False)
