@@ -76,6 +76,7 @@ dependency, and no library provides them as CasADi expressions.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -418,9 +419,11 @@ class DeGrooteParameters:
 SPECIFIC_TENSION_PA = 0.25e6
 
 
+@functools.lru_cache(maxsize=8)
 def active_half_width(c: DeGrooteCurves | None = None) -> float:
     """The full width at half maximum of :func:`active_force_length` (in ``l_opt``):
-    0.6931 for OpenSim's constants (bisection to 1e-14 on either side of the peak)."""
+    0.6931 for OpenSim's constants (bisection to 1e-14 on either side of the peak; cached
+    per set of constants, which are frozen)."""
     c = c or DeGrooteCurves()
     grid = np.linspace(0.2, 2.0, 3601)
     vals = active_force_length(grid, c)
