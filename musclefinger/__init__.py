@@ -10,7 +10,8 @@ import statement of the package against it):
 1. checks, lie, joints, codegen: shared validation, Lie groups, joint kinds, compiled functions
 2. model: sources (bundled, URDF, MJCF, MyoSuite), ball-joint fusion, locking
 3. symbolic, passive: the CasADi mirror of a model, passive joint elements
-4. muscles: paths and wraps, the Hill-type model, muscle-set files
+4. muscles, contact: paths and wraps, the Hill-type model, muscle-set files; contact geometry
+   and the smooth contact law
 5. dynamics: discrete mechanics, variational and classic integrators, balances
 6. ocp: problems, transcription, solving, verification, solutions
 7. coordination: analysis of joint coordination

@@ -35,6 +35,24 @@ Everything here is a CasADi function built once from the CasADi mirror of the
   (p_j: the joint's three momentum components), the moment of the muscle forces is
   ``R Q_j`` and the moment of gravity ``-R dV/du_j``.
 
+Contact
+-------
+Contact forces (:class:`~musclefinger.contact.ContactSet`: a smooth Hunt-Crossley law
+with regularised friction) depend on the configuration and the velocity. They are the
+discrete forcing of each step, evaluated at its midpoint ``q_m`` with the step's velocity
+``u/h``: ``f-_n . dq_n + f+_n . dq_n+1 = h Q_c(q_m, u/h) . dq_m`` (the virtual work of the
+midpoint force over the step; ``f- = f+ = h Q_c/2`` on a vector space, and through the
+same Lie-group blocks as ``a = dL/dq`` otherwise, :meth:`DiscreteMechanics.increment_sx`),
+carried inside ``d1``/``d2`` like the damping forces, so the integrator, the DMOCC rows
+and the momenta get them without change. The step is implicit in the contact force (the
+midpoint rule for the contact's stiffness and damping: no explicit step limit from the
+contact stiffness). A contact's two forces are equal, opposite and act at one point, so
+their virtual work under a rigid motion of the whole system vanishes at ``q_m``, and the
+midpoint of a rigidly moved step is the moved midpoint: the discrete momentum maps of
+the whole system (hand plus objects) keep their balance to round-off. The work of the
+contacts over a step is ``Q_c . u`` and the impulse of their moment about the balance
+point ``h`` times the moment of ``Q_c`` at ``q_m``.
+
 The constraint forces of the joints never appear: the minimal coordinates of the
 Lie group carry them (the discrete null-space method of eq. 9-10, with the null-space
 basis given by ``integrate``).
@@ -115,6 +133,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..contact.geometry import ContactSet
 from ..errors import ParameterError
 from ..lie import (
     BETA,
@@ -304,15 +323,30 @@ class DiscreteMechanics:
         The muscle set (may be None or empty: then no muscle forces).
     smooth:
         Use the C2-smooth Hill curves (for the optimiser) instead of the published ones.
+    passive:
+        Passive joint properties (:class:`musclefinger.passive.PassiveJoints`); default
+        the muscle set's.
+    contacts:
+        A :class:`~musclefinger.contact.ContactSet` of the same model, or None (module
+        docstring, "Contact").
 
     All attributes named after equations are ``casadi.Function`` objects (SX), built once.
     """
 
     def __init__(self, sym, muscles: MuscleSet | None = None, *, smooth: bool = False,
-                 passive=None) -> None:
+                 passive=None, contacts: ContactSet | None = None) -> None:
         self.sym = sym
         self.muscles = muscles
         self.smooth = smooth
+        if contacts is not None and not isinstance(contacts, ContactSet):
+            raise ParameterError("contacts must be a ContactSet or None", field="contacts",
+                                 value=type(contacts).__name__,
+                                 valid="ContactSet(model, [ContactPair(...), ...])")
+        #: the contact pairs (:class:`~musclefinger.contact.ContactSet`), or None
+        self.contacts = contacts if contacts is not None and len(contacts) else None
+        #: ``(q, v) -> Q`` [N m or N]: the contacts' generalised force, or None
+        self.contact_force = (self.contacts.functions(sym)[0] if self.contacts is not None
+                              else None)
         nq, nv = sym.nq, sym.nv
         #: passive joint properties (:class:`musclefinger.passive.PassiveJoints`): given,
         #: else the muscle set's, else none
@@ -349,6 +383,11 @@ class DiscreteMechanics:
         fd = damping_force(sym.difference(q0, q1))
         d1 = ca.substitute(ca.gradient(lagrangian_d(sym.integrate(q0, e), q1), e), e, zero) + fd
         d2 = ca.substitute(ca.gradient(lagrangian_d(q0, sym.integrate(q1, e)), e), e, zero) + fd
+        if self.contact_force is not None:  # the contacts' discrete forcing (module docstring)
+            qm_c = sym.interpolate(q0, q1, 0.5)
+            fc1, fc2 = self._midpoint_forcing(
+                q0, q1, self.contact_force(qm_c, sym.difference(q0, q1) / h), h)
+            d1, d2 = d1 + fc1, d2 + fc2
         self.discrete_lagrangian = ca.Function("Ld", [q0, q1, h], [ld], ["q0", "q1", "h"], ["Ld"])
         self.d1 = ca.Function("D1Ld", [q0, q1, h], [d1], ["q0", "q1", "h"], ["D1"])
         self.d2 = ca.Function("D2Ld", [q0, q1, h], [d2], ["q0", "q1", "h"], ["D2"])
@@ -472,6 +511,9 @@ class DiscreteMechanics:
         inc = (h * gravity_moment(qm)
                + 0.5 * h * (muscle_moment(q0, dla) + muscle_moment(q1, dlb))
                + ca.mtimes(rot_of(q0), fd[sl]) + ca.mtimes(rot_of(q1), fd[sl]))
+        if self.contact_force is not None:  # the contacts' moment on the subtree, midpoint
+            inc = inc + h * ca.mtimes(rot_of(qm), self.contact_force(
+                qm, sym.difference(q0, q1) / h)[sl])
         self.moment_increment = ca.Function(
             "angular_impulse_increment", [q0, q1, dla, dlb, h], [inc],
             ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["dI"])
@@ -497,25 +539,17 @@ class DiscreteMechanics:
         if not self.increment_form:
             q1 = sym.integrate_sx(q0, u)
             qm = sym.interpolate_sx(q0, q1, 0.5)
-            d1, d2 = self.d1(q0, q1, h), self.d2(q0, q1, h)
+            d1, d2 = self.d1(q0, q1, h), self.d2(q0, q1, h)  # with the contacts' forcing
             if midpoint_force is not None:
-                # the tangent gradients of the potential's midpoint in each node, with the
-                # force held fixed: -d/de (f . qm(integrate(q0, e), q1)) has no closed form
-                # here, so through the virtual work of f on the chart at qm
-                f = midpoint_force(qm)
-                e = ca.SX.sym("e_mid", self.sizes.nv)
-                zero = ca.DM.zeros(self.sizes.nv)
-                work_a = ca.dot(f, sym.difference_sx(
-                    qm, sym.interpolate_sx(sym.integrate_sx(q0, e), q1, 0.5)))
-                work_b = ca.dot(f, sym.difference_sx(
-                    qm, sym.interpolate_sx(q0, sym.integrate_sx(q1, e), 0.5)))
-                d1 = d1 + h * ca.substitute(ca.gradient(work_a, e), e, zero)
-                d2 = d2 + h * ca.substitute(ca.gradient(work_b, e), e, zero)
+                f1, f2 = self._midpoint_forcing(q0, q1, midpoint_force(qm), h)
+                d1, d2 = d1 + f1, d2 + f2
             return d1, d2, qm, sym.mass_matrix_sx(qm)
         qm, blocks = self._midpoint_blocks(q0, u)
         a, b, mass = self.lagrangian_gradient(qm, u / h)
         if midpoint_force is not None:
             a = a + midpoint_force(qm)
+        if self.contact_force is not None:
+            a = a + self.contact_force(qm, u / h)
         d1, d2 = [], []
         for j in sym.joints:
             sv = slice(j.idx_v, j.idx_v + j.nv)
@@ -529,6 +563,33 @@ class DiscreteMechanics:
                 d2.append(0.5 * h * aj + bj)
         fd = self.damping_force_sx(u)
         return ca.vertcat(*d1) + fd, ca.vertcat(*d2) + fd, qm, mass
+
+    def _midpoint_forcing(self, q0, q1, f, h):
+        """``(f-, f+)``: the discrete forces of a generalised force ``f`` (nv) acting at the
+        midpoint of the step ``q0 -> q1`` for its duration ``h``.
+
+        The virtual work ``h f . dqm``, ``qm = interpolate(q0, q1, 1/2)``, under a
+        perturbation of each node with ``f`` held fixed (so it serves forces that are no
+        potential's gradient as well): ``f- = h d/de (f . difference(qm, qm(q0 + e, q1)))``
+        at ``e = 0``, and ``f+`` likewise. For a vector space ``f- = f+ = h f / 2``.
+        """
+        sym = self.sym
+        qm = sym.interpolate_sx(q0, q1, 0.5)
+        e = ca.SX.sym("e_mid", self.sizes.nv)
+        zero = ca.DM.zeros(self.sizes.nv)
+        work_a = ca.dot(f, sym.difference_sx(
+            qm, sym.interpolate_sx(sym.integrate_sx(q0, e), q1, 0.5)))
+        work_b = ca.dot(f, sym.difference_sx(
+            qm, sym.interpolate_sx(q0, sym.integrate_sx(q1, e), 0.5)))
+        return (h * ca.substitute(ca.gradient(work_a, e), e, zero),
+                h * ca.substitute(ca.gradient(work_b, e), e, zero))
+
+    def contact_force_sx(self, q0, u, h):
+        """The contacts' generalised force [N m or N] at the midpoint of the step ``(q0, u)``
+        with the step's velocity ``u/h`` (zero without contacts)."""
+        if self.contact_force is None:
+            return ca.SX.zeros(self.sizes.nv)
+        return self.contact_force(self.midpoint_sx(q0, u), u / h)
 
     def midpoint_sx(self, q0, u):
         """The midpoint ``qm = integrate(q0, u/2)`` of a step, as :meth:`increment_sx` has it."""

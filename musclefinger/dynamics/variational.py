@@ -80,7 +80,8 @@ class VariationalIntegrator(VariationalStep):
     model, muscles, dt_s, gravity, smooth, compile, compile_threshold, sym, mechanics:
         As for :class:`~musclefinger.dynamics.variational_step.VariationalStep`, which
         builds the step from them; so are ``max_iter``, ``del_iterations``,
-        ``muscle_iterations``, ``wrench_frames``, ``muscle_rule`` and ``elastic``.
+        ``muscle_iterations``, ``wrench_frames``, ``muscle_rule``, ``elastic`` and
+        ``contacts``.
     tol:
         Acceptance threshold on the largest scaled residual of a step: the DEL residual
         (eq. 8) is divided by the run's momentum scale
@@ -98,7 +99,8 @@ class VariationalIntegrator(VariationalStep):
                  chunk: int = 2000, compile_threshold: int = 50000, sym=None,
                  mechanics: DiscreteMechanics | None = None,
                  wrench_frames: Sequence[str] = (),
-                 muscle_rule: str = "trapezoid", elastic: str = "forcing") -> None:
+                 muscle_rule: str = "trapezoid", elastic: str = "forcing",
+                 contacts=None) -> None:
         positive_number(tol, "tol")
         self.tol = float(tol)
         self.chunk = positive_int(chunk, "chunk")
@@ -107,7 +109,7 @@ class VariationalIntegrator(VariationalStep):
                          muscle_iterations=muscle_iterations, compile=compile,
                          compile_threshold=compile_threshold, sym=sym, mechanics=mechanics,
                          wrench_frames=wrench_frames, muscle_rule=muscle_rule,
-                         elastic=elastic)
+                         elastic=elastic, contacts=contacts)
         # scales: generalised force scale (gravity at neutral plus the muscles' reach); the
         # momentum scale of a run adds its joint torques and initial momentum (run())
         self.tau_scale_nm = generalized_force_scale(self.model, self.muscles)

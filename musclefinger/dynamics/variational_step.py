@@ -107,6 +107,7 @@ from ..codegen import (
     has_compiler,
     load_compiled,
 )
+from ..contact.geometry import ContactSet
 from ..errors import ParameterError
 from ..muscles.cc_state import force_balance_residual, trapezoidal_residual
 from ..muscles.hill import sec_elongation, sec_force
@@ -276,6 +277,9 @@ class VariationalStep:
         The CC state between nodes: ``"trapezoid"`` (eq. 22, the paper's) or
         ``"backward_euler"`` (:data:`MUSCLE_RULES`); the ``"forcing"`` form's only (the
         ``"potential"`` form has its own, the midpoint rule).
+    contacts:
+        A :class:`~musclefinger.contact.ContactSet` of the model: contact forces as the
+        discrete forcing of each step at its midpoint (:mod:`.discrete`, "Contact").
     elastic:
         How the SEC and PEC enter the step (:data:`~musclefinger.dynamics.discrete.
         ELASTIC_FORMS`): ``"forcing"`` (the default, the paper's: the MTC force at the
@@ -290,7 +294,8 @@ class VariationalStep:
                  compile: bool | str = "auto", compile_threshold: int = 50000, sym=None,
                  mechanics: DiscreteMechanics | None = None,
                  wrench_frames: Sequence[str] = (),
-                 muscle_rule: str = "trapezoid", elastic: str = "forcing") -> None:
+                 muscle_rule: str = "trapezoid", elastic: str = "forcing",
+                 contacts: ContactSet | None = None) -> None:
         positive_number(dt_s, "dt_s", unit="s")
         if elastic not in ELASTIC_FORMS:
             raise ParameterError("unknown form of the muscles' elastic elements",
@@ -330,7 +335,19 @@ class VariationalStep:
         self.del_iterations = positive_int(del_iterations, "del_iterations")
         self.muscle_iterations = positive_int(muscle_iterations, "muscle_iterations")
         self.max_iter = positive_int(max_iter, "max_iter")
-        self.dm = mechanics or DiscreteMechanics(self.sym, muscles, smooth=smooth)
+        if mechanics is not None and contacts is not None:
+            raise ParameterError("contacts cannot be combined with a given mechanics (it "
+                                 "carries its own)", field="contacts", value=len(contacts),
+                                 valid="contacts=None, or DiscreteMechanics(..., contacts=)")
+        if contacts is not None and (not isinstance(contacts, ContactSet)
+                                     or contacts.model.nq != model.nq):
+            raise ParameterError("contacts must be a ContactSet of this model",
+                                 field="contacts", value=type(contacts).__name__,
+                                 valid=f"ContactSet(model, pairs) for model {model.name!r}")
+        self.dm = mechanics or DiscreteMechanics(self.sym, muscles, smooth=smooth,
+                                                 contacts=contacts)
+        #: the contact pairs of the step (:class:`~musclefinger.contact.ContactSet`) or None
+        self.contacts = self.dm.contacts
         self.smooth = self.dm.smooth  # a given DiscreteMechanics brings its own curves
         nq, nv, nm = self.dm.sizes.nq, self.dm.sizes.nv, self.dm.sizes.nm
         self.nq, self.nv, self.nm = nq, nv, nm
@@ -742,6 +759,10 @@ class VariationalStep:
         # in the potential form the muscles' is the CC's
         f_damp = dm.damping_force_sx(u)
         d_work = 0.5 * ca.dot(q_f0 + q_f1, u) + 2 * ca.dot(f_damp, u) / h
+        q_c = None
+        if dm.contact_force is not None:  # the contacts' work and impulse at the midpoint
+            q_c = dm.contact_force_sx(q0, u, h)
+            d_work = d_work + ca.dot(q_c, u)
         if pot:
             d_work = d_work + dm.cc_work_sx(qm, dl0, dl1)
         parts = [rmax, rsum, node, d_work]
@@ -749,6 +770,8 @@ class VariationalStep:
             d_imp = (h * dm.gravity_moment(qm)
                      + 0.5 * h * (dm.angular_momentum(q0, q_f0) + dm.angular_momentum(q1, q_f1))
                      + dm.angular_momentum(q0, f_damp) + dm.angular_momentum(q1, f_damp))
+            if q_c is not None:
+                d_imp = d_imp + h * dm.angular_momentum(qm, q_c)
             if pot:
                 d_imp = d_imp + h * dm.muscle_moment(qm, 0.5 * (dl0 + dl1))
             parts.append(d_imp)

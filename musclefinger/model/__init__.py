@@ -10,6 +10,8 @@ One module per job, lowest first (each imports only those before it):
   :mod:`~musclefinger.model.mjcf`: reading one;
   :mod:`~musclefinger.model.mjcf_pinocchio`: building it with Pinocchio's parser;
 * :mod:`~musclefinger.model.reduction`: Pinocchio's model reduction (welded joints);
+* :mod:`~musclefinger.model.scene`: free objects (:class:`SceneObject`) added to a model
+  on free-flyer joints (:func:`add_objects`);
 * :mod:`~musclefinger.model.core`: :class:`Model`, :class:`FusedBallJoint` and
   :func:`model_identity` (which file a model came from);
 * :mod:`~musclefinger.model.fusion`: three revolute joints at one point -> a ball joint;
@@ -21,6 +23,7 @@ One module per job, lowest first (each imports only those before it):
 from .core import FusedBallJoint, Model, model_identity
 from .load import load_model
 from .locking import lock_joints
+from .scene import OBJECT_SHAPES, SceneObject, add_objects
 from .sources import (
     BUNDLED,
     bundled_dir,
@@ -35,6 +38,9 @@ __all__ = [
     "FusedBallJoint",
     "load_model",
     "lock_joints",
+    "SceneObject",
+    "OBJECT_SHAPES",
+    "add_objects",
     "model_identity",
     "BUNDLED",
     "bundled_models",

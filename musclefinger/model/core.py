@@ -24,6 +24,7 @@ from ..errors import ModelError, UnknownNameError
 from .mjcf_document import MJCFDocument
 from .mjcf_pinocchio import mjcf_geometry
 from .reduction import build_reduced
+from .scene import SceneObject, object_geometry
 from .sources import package_dirs
 
 __all__ = ["Model", "FusedBallJoint"]
@@ -91,6 +92,9 @@ class Model:
     locked_joints:
         Joint name -> its values in the full model's configuration [rad or m], for the
         joints :func:`~musclefinger.model.locking.lock_joints` welded (empty otherwise).
+    objects:
+        Free objects added by :func:`~musclefinger.model.scene.add_objects`, each on a
+        free-flyer joint of its name (empty otherwise).
     """
 
     pin: pin.Model
@@ -105,6 +109,7 @@ class Model:
     _mjcf_xml: str = field(default="", repr=False)
     full: Model | None = field(default=None, repr=False)
     locked_joints: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    objects: tuple[SceneObject, ...] = ()
 
     # -- names ---------------------------------------------------------------------------
     @property
@@ -160,8 +165,13 @@ class Model:
         return self.pin.createData()
 
     def neutral(self) -> np.ndarray:
-        """The neutral configuration (the straight finger / horizontal arm)."""
-        return pin.neutral(self.pin)
+        """The neutral configuration (the straight finger / horizontal arm), with every
+        object (:attr:`objects`) at its initial pose."""
+        q = pin.neutral(self.pin)
+        for o in self.objects:
+            j = self.pin.joints[self.pin.getJointId(o.name)]
+            q[j.idx_q:j.idx_q + 7] = o.configuration
+        return q
 
     def joint_tangent_slices(self) -> dict[str, slice]:
         """Joint name -> slice of the tangent (velocity) vector."""
@@ -219,7 +229,21 @@ class Model:
     # -- geometry ------------------------------------------------------------------------
     @functools.cached_property
     def visual(self) -> pin.GeometryModel | None:
-        """Visual geometry from the URDF or MJCF (None if the file has no visuals)."""
+        """Visual geometry from the URDF or MJCF (None if the file has no visuals), and the
+        objects' primitives."""
+        geom = self._file_visual()
+        if not self.objects:
+            return geom
+        geom = pin.GeometryModel() if geom is None else geom.copy()
+        for o in self.objects:
+            jid = self.pin.getJointId(o.name)
+            go = pin.GeometryObject(f"object_{o.name}", jid, self.pin.getFrameId(o.name),
+                                    pin.SE3.Identity(), object_geometry(o))
+            go.meshColor = np.array(o.color_rgba)
+            geom.addGeometryObject(go)
+        return geom
+
+    def _file_visual(self) -> pin.GeometryModel | None:
         if self.full is not None:
             geom = self.full.visual
             if geom is None:
@@ -289,6 +313,7 @@ class Model:
             "fingertip_frame": self.fingertip_frame,
             "free_flyer": self.free_flyer,
             "locked_joints": {k: list(v) for k, v in self.locked_joints.items()},
+            "objects": [o.summary() for o in self.objects],
         }
 
 
