@@ -31,6 +31,13 @@ from ._version import __version__
 # clear MissingDependencyError here, not an AttributeError deep inside (E402 below)
 for _note in _checks.check_dependency_versions():
     _warnings.warn(_note, RuntimeWarning, stacklevel=2)
+from .contact import (  # noqa: E402
+    ContactPair,
+    ContactParameters,
+    ContactPlane,
+    ContactSet,
+    ContactSphere,
+)
 from .dynamics import (  # noqa: E402
     ActivationSchedule,
     ExternalWrenchSchedule,
@@ -41,7 +48,7 @@ from .dynamics import (  # noqa: E402
     simulate_classic,
     simulate_variational,
 )
-from .model import Model, load_model, lock_joints  # noqa: E402
+from .model import Model, SceneObject, add_objects, load_model, lock_joints  # noqa: E402
 from .muscles import (  # noqa: E402
     DeGrooteParameters,
     HillParameters,
@@ -84,10 +91,12 @@ from .symbolic import SymbolicModel  # noqa: E402
 __all__ = [
     "__version__", "errors",
     # model
-    "load_model", "Model", "lock_joints",
+    "load_model", "Model", "lock_joints", "SceneObject", "add_objects",
     # muscles
     "load_muscles", "MuscleSet", "Muscle", "PathPoint", "WrapCylinder", "WrapSurface",
     "Pulley", "HillParameters", "DeGrooteParameters", "load_passive", "PassiveJoints",
+    # contact
+    "ContactSet", "ContactPair", "ContactSphere", "ContactPlane", "ContactParameters",
     # the CasADi mirror
     "SymbolicModel",
     # forward dynamics

@@ -44,7 +44,8 @@ __all__ = ["ContactSphere", "ContactPlane", "ContactPair", "ContactSet", "REPORT
 #: Per-pair quantities :meth:`ContactSet.report` returns, with their sizes.
 REPORT_FIELDS = (("indentation_m", 1), ("indentation_rate_m_s", 1), ("normal_force_n", 1),
                  ("friction_force_n", 3), ("slip_speed_m_s", 1), ("point_m", 3),
-                 ("normal", 3))
+                 ("normal", 3), ("force_n", 3))
+_REPORT_ROWS = sum(size for _, size in REPORT_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -170,7 +171,8 @@ class ContactSet:
     # -- symbolic -------------------------------------------------------------------------
     def generalized_force_sx(self, sym, q, v):
         """``(Q, report)``: the contacts' generalised force (nv) [N m or N] and the per-pair
-        quantities of :data:`REPORT_FIELDS` (13 x n_pairs), SX of ``q`` (nq), ``v`` (nv)."""
+        quantities of :data:`REPORT_FIELDS` (16 x n_pairs; ``force_n`` the whole force on the
+        sphere, ``F_n n + F_f``), SX of ``q`` (nq), ``v`` (nv)."""
         nv = sym.nv
         e = ca.SX.sym("e_contact", nv)
         kin = sym.kinematics_sx(q)
@@ -207,9 +209,10 @@ class ContactSet:
             vn = ca.dot(n, v_rel)
             f_n = normal_force(delta, -vn, radius, pair.parameters)
             f_t, slip = friction_force(f_n, v_rel - vn * n, pair.parameters)
-            total = total + ca.mtimes(jac.T, f_n * n + f_t)
-            cols.append(ca.vertcat(delta, -vn, f_n, f_t, slip, x, n))
-        report = ca.horzcat(*cols) if cols else ca.SX.zeros(13, 0)
+            force = f_n * n + f_t
+            total = total + ca.mtimes(jac.T, force)
+            cols.append(ca.vertcat(delta, -vn, f_n, f_t, slip, x, n, force))
+        report = ca.horzcat(*cols) if cols else ca.SX.zeros(_REPORT_ROWS, 0)
         return total, report
 
     def functions(self, sym) -> tuple[ca.Function, ca.Function]:
@@ -231,7 +234,7 @@ class ContactSet:
         v = np.atleast_2d(np.asarray(v, dtype=float))
         n, k = q.shape[0], len(self.pairs)
         fn = self.functions(sym)[1].map(n)
-        raw = np.transpose(np.asarray(fn(q.T, v.T)).reshape(13, n, k), (1, 0, 2))
+        raw = np.transpose(np.asarray(fn(q.T, v.T)).reshape(_REPORT_ROWS, n, k), (1, 0, 2))
         out, row = {}, 0
         for name, size in REPORT_FIELDS:
             block = raw[:, row:row + size, :]

@@ -113,6 +113,7 @@ from ..checks import (
     positive_number,
     time_grid,
 )
+from ..contact.geometry import ContactSet
 from ..errors import (
     ConvergenceError,
     MuscleFingerError,
@@ -125,6 +126,7 @@ from ..joints import ONE_DOF_KINDS, JointKind, joint_kind
 from ..muscles.cc_state import evaluate_node
 from ..muscles.hill import HillSmoothing, activation
 from ..muscles.path import MuscleSet
+from ..symbolic import SymbolicModel
 from .balance import balance_joint
 from .momentum import angular_momentum_about
 from .schedules import JointTorqueSchedule, activation_on_grid, torques_on_grid
@@ -170,7 +172,9 @@ class ConfigurationRate:
     local angular velocity ``w``): ``q_dot = 1/2 q (x) (w, 0)``, i.e.
     ``d[x, y, z]/dt = 1/2 (w_q w + [x, y, z] x w)`` and ``dw_q/dt = -1/2 [x, y, z] . w``.
     The formula is linear in ``q`` and preserves ``|q|`` exactly in continuous time; it is
-    applied to the given (possibly unnormalised) ``q``.
+    applied to the given (possibly unnormalised) ``q``. Free flyers (``[p, quaternion]``,
+    tangent ``[linear; angular]`` in the body frame): the quaternion as a spherical
+    joint's, ``p_dot = R v_linear`` with ``R`` the normalised quaternion's rotation.
 
     Parameters
     ----------
@@ -180,11 +184,11 @@ class ConfigurationRate:
     Raises
     ------
     UnsupportedJointError
-        For any other joint type (free flyer, planar, unbounded revolute, ...).
+        For any other joint type (planar, unbounded revolute, ...).
     """
 
     def __init__(self, model: pin.Model) -> None:
-        iq, iv, quats = [], [], []
+        iq, iv, quats, flyers = [], [], [], []
         for i in range(1, model.njoints):
             j = model.joints[i]
             kind = joint_kind(j)
@@ -193,19 +197,25 @@ class ConfigurationRate:
                 iv.append(j.idx_v)
             elif kind is JointKind.SPHERICAL:
                 quats.append((int(j.idx_q), int(j.idx_v)))
+            elif kind is JointKind.FREE_FLYER:
+                quats.append((int(j.idx_q) + 3, int(j.idx_v) + 3))
+                flyers.append((int(j.idx_q), int(j.idx_v)))
             else:
                 raise UnsupportedJointError(
-                    "the classic integrators support revolute, prismatic and spherical "
-                    "joints only", element=model.names[i], value=j.shortname(),
+                    "the classic integrators support revolute, prismatic, spherical and "
+                    "free-flyer joints only", element=model.names[i], value=j.shortname(),
                     valid="JointModelRX/RY/RZ/RevoluteUnaligned, JointModelPX/PY/PZ/"
-                    "PrismaticUnaligned, JointModelSpherical",
+                    "PrismaticUnaligned, JointModelSpherical, JointModelFreeFlyer",
                 )
         self.nq = int(model.nq)
         self.nv = int(model.nv)
         self._iq = np.array(iq, dtype=np.intp)
         self._iv = np.array(iv, dtype=np.intp)
-        #: (idx_q, idx_v) of every spherical joint.
+        #: (idx_q, idx_v) of every quaternion and its angular velocity (spherical joints,
+        #: free flyers' rotations).
         self.quaternions: tuple[tuple[int, int], ...] = tuple(quats)
+        #: (idx_q, idx_v) of every free flyer (its position, its linear velocity).
+        self.flyers: tuple[tuple[int, int], ...] = tuple(flyers)
 
     def __call__(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``q_dot`` (nq) for configuration ``q`` (nq) and velocity ``v`` (nv) [1/s, m/s]."""
@@ -220,6 +230,10 @@ class ConfigurationRate:
             out[iq + 1] = 0.5 * (w * wy + z * wx - x * wz)
             out[iq + 2] = 0.5 * (w * wz + x * wy - y * wx)
             out[iq + 3] = -0.5 * (x * wx + y * wy + z * wz)
+        for iq, iv in self.flyers:
+            quat = q[iq + 3:iq + 7]
+            rot = pin.Quaternion(quat / math.sqrt(float(quat @ quat))).matrix()
+            out[iq:iq + 3] = rot @ v[iv:iv + 3]
         return out
 
     def normalise(self, q: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -231,7 +245,7 @@ class ConfigurationRate:
         return out
 
     def norm_errors(self, q: np.ndarray) -> np.ndarray:
-        """``| |quat| - 1 |`` per spherical joint (last axis) of configurations ``q`` (..., nq)."""
+        """``| |quat| - 1 |`` per quaternion (last axis) of configurations ``q`` (..., nq)."""
         q = np.asarray(q, dtype=float)
         cols = [np.abs(np.linalg.norm(q[..., iq:iq + 4], axis=-1) - 1.0)
                 for iq, _ in self.quaternions]
@@ -410,6 +424,8 @@ class ClassicODE:
         A :class:`MuscleSet` bound to ``model`` (may be empty).
     schedule:
         Activation of each muscle.
+    contacts:
+        A :class:`~musclefinger.contact.ContactSet` of the model, or None.
     smooth:
         Use the C2 Hill curves (``True`` or a :class:`HillSmoothing`).
     muscle_eval:
@@ -437,6 +453,7 @@ class ClassicODE:
         muscle_eval: str = "compiled",
         joint_torques: JointTorqueSchedule | None = None,
         wrenches: Any = None,
+        contacts: ContactSet | None = None,
     ) -> None:
         if muscle_eval not in _MUSCLE_EVAL:
             raise UnknownNameError("muscle evaluation", str(muscle_eval), _MUSCLE_EVAL)
@@ -466,6 +483,11 @@ class ClassicODE:
         self.torque = joint_torques
         self.wrenches = [(w, self.mdl.getFrameId(w.frame)) for w in check_wrenches(model, wrenches)]
         self._passive = _passive_functions(muscles.passive)
+        self.contacts = _check_contacts(model, contacts)
+        #: ``(q, v) -> Q``: the contacts' generalised force (a CasADi function), or None
+        self.contact_sym = None if self.contacts is None else SymbolicModel(self.mdl)
+        self._contact = (None if self.contacts is None
+                         else self.contacts.functions(self.contact_sym)[0])
         self.n_calls = 0
         self.rhs_time_s = 0.0
         self.out_of_domain_calls = 0
@@ -500,6 +522,8 @@ class ClassicODE:
             jac = pin.computeFrameJacobian(self.mdl, self.data, qn, fid,
                                            pin.LOCAL_WORLD_ALIGNED)
             tau = tau + jac.T @ w(t)
+        if self._contact is not None:  # contact forces work, like the muscles'
+            tau = tau + np.asarray(self._contact(qn, v)).reshape(-1)
         dy = np.empty(lay.size)
         self.rate(q, v, dy[:nq])
         tau_all = tau
@@ -552,6 +576,16 @@ def _check_q0(model: Model, q0: Any) -> np.ndarray:
         return model.neutral()
     q = finite_array(q0, "q0", (model.nq,), what=f"nq = {model.nq} (model {model.name!r})")
     return check_unit_quaternions(model.pin, q, "q0", _Q0_NORM_TOL)
+
+
+def _check_contacts(model: Model, contacts: Any) -> ContactSet | None:
+    if contacts is None:
+        return None
+    if not isinstance(contacts, ContactSet) or contacts.model.nq != model.nq:
+        raise ParameterError("contacts must be a ContactSet of this model", field="contacts",
+                             value=type(contacts).__name__,
+                             valid=f"ContactSet(model, pairs) for model {model.name!r}")
+    return contacts if len(contacts) else None
 
 
 def _check_dl_cc0(dl_cc0_m: Any, n: int) -> np.ndarray:
@@ -743,13 +777,14 @@ def simulate_classic(
     smooth: bool | HillSmoothing = False,
     progress: Callable[[float, float], Any] | None = None,
     muscle_eval: str = "compiled",
+    contacts: ContactSet | None = None,
 ) -> Trajectory:
     """Simulate the muscle-driven model with a classic Runge-Kutta integrator.
 
     Parameters
     ----------
     model:
-        A :class:`musclefinger.Model` (revolute, prismatic and spherical joints only);
+        A :class:`musclefinger.Model` (revolute, prismatic, spherical and free-flyer joints);
         never modified.
     muscles:
         Its :class:`MuscleSet`; None (or empty) for a multibody system without muscles.
@@ -791,6 +826,9 @@ def simulate_classic(
     muscle_eval:
         ``"compiled"`` (default, fast) or ``"reference"`` (the public MuscleSet API); both
         give the same numbers to round-off.
+    contacts:
+        A :class:`~musclefinger.contact.ContactSet` of the model: the contacts'
+        generalised force ``Q_c(q, v)`` joins the applied forces (and their work).
 
     Returns
     -------
@@ -820,7 +858,7 @@ def simulate_classic(
     UnknownNameError
         Unknown ``method`` or ``muscle_eval`` (with a suggestion).
     UnsupportedJointError
-        A joint type other than revolute, prismatic or spherical.
+        A joint type other than revolute, prismatic, spherical or free flyer.
     """
     wall0 = time.perf_counter()
     integrator = _method(method)
@@ -838,7 +876,7 @@ def simulate_classic(
     if schedule is None:
         schedule = ActivationSchedule.constant([], ())
     ode = ClassicODE(model, muscles, schedule, smooth=smooth, muscle_eval=muscle_eval,
-                     joint_torques=joint_torques, wrenches=wrenches)
+                     joint_torques=joint_torques, wrenches=wrenches, contacts=contacts)
     q_init = _check_q0(model, q0)
     mass = pin.crba(model.pin, model.pin.createData(), q_init)
     check_mass_matrix(model.pin, q_init, np.triu(mass) + np.triu(mass, 1).T)
@@ -930,6 +968,7 @@ def simulate_classic(
         wall_time_s=time.perf_counter() - wall0,
         info=info,
     )
+    traj.add_contact_report(ode.contacts, ode.contact_sym)
     if run.failure is not None:
         step = int(run.done)
         raise ConvergenceError(f"{integrator} did not reach the end time: {run.failure}",

@@ -187,7 +187,8 @@ class ActivationSchedule:
 NODE_FIELDS: tuple[str, ...] = (
     "t_s", "q", "v", "activation", "dl_cc_m", "v_cc_m_s", "l_mtc_m", "f_mtc_n", "kinetic_j",
     "potential_j", "work_j", "fingertip_m", "p", "angular_momentum", "angular_impulse",
-    "excitation")
+    "excitation", "contact_indentation_m", "contact_normal_force_n", "contact_friction_force_n",
+    "contact_slip_speed_m_s", "contact_point_m", "contact_force_n")
 #: Every array field of a :class:`Trajectory` (what ``trajectory.npz`` stores).
 TRAJECTORY_FIELDS: tuple[str, ...] = (*NODE_FIELDS, "balance_point_m", "residual")
 
@@ -225,6 +226,13 @@ class Trajectory:
     excitation:
         The excitations (N + 1, n_muscles) the activations follow, where they are known
         (an optimal control solution with activation dynamics); None otherwise.
+    contact_indentation_m, contact_normal_force_n, contact_slip_speed_m_s:
+        Per contact pair (:attr:`contact_names`), at the nodes' configurations and
+        velocities (N + 1, n_pairs): indentation [m] (negative: apart), Hunt-Crossley
+        normal force [N], slip speed [m/s]; None without contacts.
+    contact_friction_force_n, contact_force_n, contact_point_m:
+        (N + 1, n_pairs, 3): the friction force and the whole contact force (normal plus
+        friction) on the pair's sphere [N] and the contact point [m], world frame.
     converged:
         False if the run stopped early (see ``message``).
     """
@@ -250,6 +258,13 @@ class Trajectory:
     balance_point_m: np.ndarray | None = None
     residual: np.ndarray | None = None
     excitation: np.ndarray | None = None
+    contact_names: tuple[str, ...] = ()
+    contact_indentation_m: np.ndarray | None = None
+    contact_normal_force_n: np.ndarray | None = None
+    contact_friction_force_n: np.ndarray | None = None
+    contact_slip_speed_m_s: np.ndarray | None = None
+    contact_point_m: np.ndarray | None = None
+    contact_force_n: np.ndarray | None = None
     converged: bool = True
     message: str = ""
     dt_s: float = float("nan")
@@ -274,6 +289,21 @@ class Trajectory:
         return {"linear_kg_m_s": lin,
                 "angular_about_point_nms": ang - np.cross(point, lin),
                 "angular_about_com_nms": ang - np.cross(com, lin), "com_m": com}
+
+    def add_contact_report(self, contacts, sym) -> None:
+        """Fill the ``contact_*`` fields from a :class:`~musclefinger.contact.ContactSet`
+        (its :meth:`~musclefinger.contact.ContactSet.report` at every node; ``sym`` the
+        model's :class:`~musclefinger.SymbolicModel`). Nothing without contacts."""
+        if contacts is None or not len(contacts):
+            return
+        rep = contacts.report(sym, self.q, self.v)
+        self.contact_names = contacts.names
+        self.contact_indentation_m = rep["indentation_m"]
+        self.contact_normal_force_n = rep["normal_force_n"]
+        self.contact_friction_force_n = rep["friction_force_n"]
+        self.contact_slip_speed_m_s = rep["slip_speed_m_s"]
+        self.contact_point_m = rep["point_m"]
+        self.contact_force_n = rep["force_n"]
 
     @property
     def steps(self) -> int:
@@ -311,6 +341,8 @@ class Trajectory:
                if getattr(self, k) is not None}
         out["energy_j"] = self.energy_j
         out["muscle_names"] = np.array(self.muscle_names, dtype=str)
+        if self.contact_names:
+            out["contact_names"] = np.array(self.contact_names, dtype=str)
         return out
 
     def save(self, path: Path) -> Path:
@@ -364,5 +396,6 @@ class Trajectory:
         cls._check_loaded(kw, path)
         return cls(model=meta[0], integrator=meta[1], message=meta[2],
                    muscle_names=tuple(str(x) for x in z.get("muscle_names", [])),
+                   contact_names=tuple(str(x) for x in z.get("contact_names", [])),
                    dt_s=float(z.get("dt_s", np.nan)),
                    converged=bool(z.get("converged", True)), **kw)

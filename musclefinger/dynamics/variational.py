@@ -286,6 +286,7 @@ class VariationalIntegrator(VariationalStep):
                 next_report = done + max(1, n_steps // 100)
         run_wall = time.perf_counter() - wall_run
         traj = self._trajectory(out, t, acts, time.perf_counter() - wall)
+        traj.add_contact_report(self.contacts, self.sym)
         traj.info.update({"compiled": bool(compiled), "compile_time_s": compile_time,
                           "step_wall_time_s": run_wall,
                           "p_scale_nms": float(X0[lay.x_slices()["s"]][0])})
@@ -326,6 +327,7 @@ class VariationalIntegrator(VariationalStep):
     def _failure(self, out, t, acts, step, residual, wall) -> ConvergenceError:
         part = {k: v[:step + 1].copy() for k, v in out.items()}
         traj = self._trajectory(part, t[:step + 1], acts[:step + 1].copy(), wall)
+        traj.add_contact_report(self.contacts, self.sym)
         traj.converged = False
         traj.message = (f"Newton did not converge at step {step + 1} "
                         f"(t = {t[step + 1]:.6g} s), scaled residual {residual:.3e}")
@@ -406,10 +408,12 @@ def simulate_variational(model, muscles: MuscleSet | None = None,
                          t_end_s: float, dt_s: float = 1e-4, q0=None, v0=None, dl_cc0_m=None,
                          gravity=None, joint_torques: JointTorqueSchedule | None = None,
                          wrenches=None, smooth: bool = False, compile: bool | str = "auto",
-                         progress=None, tol: float = 1e-9) -> Trajectory:
-    """Simulate with the variational integrator (see :class:`VariationalIntegrator`)."""
+                         progress=None, tol: float = 1e-9, contacts=None) -> Trajectory:
+    """Simulate with the variational integrator (see :class:`VariationalIntegrator`;
+    ``contacts`` a :class:`~musclefinger.contact.ContactSet` of the model)."""
     frames = tuple(dict.fromkeys(w.frame for w in check_wrenches(model, wrenches)))
     vi = VariationalIntegrator(model, muscles, dt_s, gravity=gravity, smooth=smooth,
-                               compile=compile, tol=tol, wrench_frames=frames)
+                               compile=compile, tol=tol, wrench_frames=frames,
+                               contacts=contacts)
     return vi.run(schedule, t_end_s, q0=q0, v0=v0, dl_cc0_m=dl_cc0_m,
                   joint_torques=joint_torques, wrenches=wrenches, progress=progress)

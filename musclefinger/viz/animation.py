@@ -191,6 +191,16 @@ def _fingertip(scene: MuscleScene, traj: Trajectory, q: np.ndarray) -> np.ndarra
     return out
 
 
+def _contact_arrows(scene: MuscleScene, traj: Trajectory):
+    """``(nodes, m per N)`` of the contact-force arrows (the largest force as long as a
+    third of the scene), or None for a trajectory without contacts."""
+    if not traj.contact_names or traj.contact_force_n is None:
+        scene.draw_contacts(())
+        return None
+    peak = float(np.max(np.linalg.norm(traj.contact_force_n, axis=2)))
+    return scene.draw_contacts(traj.contact_names), (scene.size_m / 3.0) / max(peak, 1e-9)
+
+
 def animate_scene(
     scene: MuscleScene,
     traj: Trajectory,
@@ -241,6 +251,7 @@ def animate_scene(
     if tip is not None:
         pts.append(tip)
     scene.draw_box(box)
+    arrows = _contact_arrows(scene, traj)
     if box is not None:
         pts.append(np.array([[box[0], 0.0, box[2]], [box[1], 0.0, box[3]]]))
     scene.show(q[0], None if levels is None else levels[0])
@@ -254,6 +265,16 @@ def animate_scene(
         if tip is not None:
             frame["musclefinger/fingertip/marker"].set_property(
                 "position", "vector3", [float(x) for x in tip[i]])
+        if arrows is not None:
+            nodes, per_newton = arrows
+            for k, node in enumerate(nodes):
+                a = traj.contact_point_m[i, k]
+                # the push of the pair's sphere on the other body, from the contact point
+                mid, quat, length = segment_pose(a, a - per_newton * traj.contact_force_n[i, k])
+                arrow = frame[node]
+                arrow.set_property("position", "vector3", mid.tolist())
+                arrow.set_property("quaternion", "quaternion", quat.tolist())
+                arrow.set_property("scale", "vector3", [1.0, length, 1.0])
         for k, (nodes, (xyz, poly)) in enumerate(
                 zip(scene.muscle_nodes, scene.muscle_geometry(q[i]), strict=True)):
             for node, p in zip(nodes.spheres, xyz, strict=True):

@@ -6,7 +6,9 @@
   spirals and the target box of an optimal control problem (Fig. 6 left, Fig. 8);
 * :func:`plot_balance`: energy and angular momentum, absolute and their per-step balance
   errors, for one or several integrators side by side (Fig. 4, Fig. 6 right);
-* :func:`plot_joints`: joint coordinates and actuator torques over time.
+* :func:`plot_joints`: joint coordinates and actuator torques over time;
+* :func:`plot_contacts`: each contact pair's normal and friction forces, indentation and
+  slip speed over time.
 
 Every function writes a PNG atomically and returns its path; nothing is shown on screen.
 Figures are made with :class:`matplotlib.figure.Figure` and rendered by the Agg canvas
@@ -27,9 +29,10 @@ from matplotlib.patches import Rectangle
 
 from ..dynamics.balance import balance
 from ..dynamics.trajectory import Trajectory
+from ..errors import ResultError
 from ..fileio import atomic_write_bytes
 
-__all__ = ["plot_muscles", "plot_fingertip", "plot_balance", "plot_joints"]
+__all__ = ["plot_muscles", "plot_fingertip", "plot_balance", "plot_joints", "plot_contacts"]
 
 _COLORS = ("tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
 
@@ -176,4 +179,31 @@ def plot_joints(traj: Trajectory | Mapping[str, Trajectory], path: Path, *,
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axes[0, 0].set_title(title or "joints")
+    return _save(fig, path)
+
+
+def plot_contacts(traj: Trajectory, path: Path, title: str = "") -> Path:
+    """Normal force and friction force magnitude [N], indentation [mm] and slip speed
+    [mm/s] of every contact pair over time (a trajectory with contacts)."""
+    if not traj.contact_names or traj.contact_normal_force_n is None:
+        raise ResultError("the trajectory has no contacts to plot",
+                          field="contact_names", value=(),
+                          valid="a trajectory simulated or solved with contact pairs")
+    fig, axes = _subplots(2, 2, figsize=(10, 7), sharex=True)
+    friction = np.linalg.norm(traj.contact_friction_force_n, axis=2)
+    for k, name in enumerate(traj.contact_names):
+        kw = dict(color=_COLORS[k % len(_COLORS)], lw=1.4, label=name)
+        axes[0, 0].plot(traj.t_s, traj.contact_normal_force_n[:, k], **kw)
+        axes[0, 1].plot(traj.t_s, friction[:, k], **kw)
+        axes[1, 0].plot(traj.t_s, 1e3 * traj.contact_indentation_m[:, k], **kw)
+        axes[1, 1].plot(traj.t_s, 1e3 * traj.contact_slip_speed_m_s[:, k], **kw)
+    for ax, lab in zip(axes.flat, ("normal force [N]", "friction force [N]",
+                                   "indentation [mm]", "slip speed [mm/s]"), strict=True):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[1, 0].axhline(0.0, color="0.5", lw=0.8)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title or "contact forces")
     return _save(fig, path)

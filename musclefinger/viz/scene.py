@@ -1,4 +1,5 @@
-"""The scene: a model (Pinocchio's visualiser), its muscle paths, a fingertip trace, a target.
+"""The scene: a model (Pinocchio's visualiser), its muscle paths, a fingertip trace, a target,
+contact-force arrows.
 
 What comes from where
 ---------------------
@@ -76,6 +77,8 @@ HIGH_COLOR = (1.00, 0.10, 0.05)
 NO_DATA_COLOR = (0.45, 0.45, 0.50)
 TRACE_COLOR = (0.05, 0.55, 0.20)
 BOX_COLOR = (0.15, 0.75, 0.30)
+#: colour of the contact-force arrows
+CONTACT_COLOR = (0.95, 0.75, 0.05)
 BOX_OPACITY = 0.25
 #: Uniform background of the scene (both ends of meshcat's gradient).
 BACKGROUND_COLOR = (0.92, 0.92, 0.92)
@@ -451,6 +454,19 @@ class MuscleScene:
         self.vis["musclefinger/fingertip/marker"].set_object(
             mg.Sphere(0.012 * self.size_m), mg.MeshLambertMaterial(color=color))
         self.vis["musclefinger/fingertip/marker"].set_transform(translation_matrix(tip[0]))
+
+    def draw_contacts(self, names: Sequence[str]) -> tuple[str, ...]:
+        """One arrow (a unit tube along +y, placed and stretched per frame) per contact
+        pair, for the force its sphere exerts on the other body (drawn from the contact
+        point); no names remove them. Returns the node paths."""
+        self.vis["musclefinger/contacts"].delete()
+        nodes = []
+        for name in names:
+            node = f"musclefinger/contacts/{_node_name(name)}"
+            self.vis[node].set_object(mg.Cylinder(1.0, 0.008 * self.size_m),
+                                      mg.MeshLambertMaterial(color=_hex(CONTACT_COLOR)))
+            nodes.append(node)
+        return tuple(nodes)
 
     def draw_box(self, box: tuple[float, float, float, float] | None) -> None:
         """Draw the target box ``(xmin, xmax, zmin, zmax)`` [m]; None removes it."""

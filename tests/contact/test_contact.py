@@ -25,7 +25,7 @@ from musclefinger.contact import (
     friction_coefficient,
     normal_force,
 )
-from musclefinger.dynamics import VariationalIntegrator, balance
+from musclefinger.dynamics import Trajectory, VariationalIntegrator, balance, simulate_classic
 from musclefinger.dynamics.momentum import angular_momentum_about, linear_momentum
 from musclefinger.errors import ModelError, ParameterError, UnknownNameError
 from musclefinger.model import Model, SceneObject, add_objects
@@ -137,6 +137,22 @@ def test_contact_set_checks_its_frames(finger):
 
 
 # -- mechanics ----------------------------------------------------------------------------
+def _drop():
+    """A 10 g ball of radius 1 cm just above the ground, the sharp law between them."""
+    model = world([SceneObject("ball", "sphere", (0.01,), 0.01, (0.0, 0.0, 0.0105))])
+    p = sharp()
+    return model, p, ContactSet(model, [ContactPair(ContactSphere("ball", 0.01), ContactPlane(),
+                                                    p)])
+
+
+def _rebound(v_in, c):
+    """The speed after a normal impact at ``v_in`` (negative: away), from
+    ``int_{v_in}^{v_out} v/(1 + a v) dv = 0``, ``a = 3c/2``."""
+    a = 1.5 * c
+    return brentq(lambda v: (v - v_in) / a - np.log((1 + a * v) / (1 + a * v_in)) / a**2,
+                  max(-1 / a + 1e-12, -2 * v_in), -1e-12 * v_in)
+
+
 def test_normal_impact_rebounds_as_hunt_crossley_says():
     """Rebound speed against the phase-plane integral (no gravity, a frictionless plane).
 
@@ -144,13 +160,9 @@ def test_normal_impact_rebounds_as_hunt_crossley_says():
     over a whole impact ``int v/(1 + a v) dv = 0`` between the speeds in and out; the
     midpoint forcing is second order, so the error falls fourfold when h halves.
     """
-    ball = SceneObject("ball", "sphere", (0.01,), 0.01, (0.0, 0.0, 0.0105))
-    model = world([ball])
-    p = sharp()
-    contacts = ContactSet(model, [ContactPair(ContactSphere("ball", 0.01), ContactPlane(), p)])
-    v_in, a = 0.5, 1.5 * p.dissipation_s_per_m
-    v_out = brentq(lambda v: (v - v_in) / a - np.log((1 + a * v) / (1 + a * v_in)) / a**2,
-                   -1 / a + 1e-12, -1e-9)
+    model, p, contacts = _drop()
+    v_in = 0.5
+    v_out = _rebound(v_in, p.dissipation_s_per_m)
     v0 = np.array([0, 0, -v_in, 0, 0, 0])
     errors = []
     for h in (4e-5, 2e-5):
@@ -165,9 +177,33 @@ def test_normal_impact_rebounds_as_hunt_crossley_says():
     assert 3.0 < errors[0] / errors[1] < 5.0
     # the restitution of a slow impact is about 1 - c v (ContactParameters' docstring)
     slow = 0.01
-    v_slow = brentq(lambda v: (v - slow) / a - np.log((1 + a * v) / (1 + a * slow)) / a**2,
-                    -slow * 2, -1e-12)
+    v_slow = _rebound(slow, p.dissipation_s_per_m)
     assert -v_slow / slow == pytest.approx(1 - p.dissipation_s_per_m * slow, abs=2 * slow**2)
+
+
+def test_classic_integrator_with_contact_meets_the_same_closed_form():
+    """RK45 (tight tolerances) on the same impact: the same rebound speed; the variational
+    integrator's and its own agree with the phase-plane integral."""
+    model, p, contacts = _drop()
+    v_in = 0.5
+    v_out = _rebound(v_in, p.dissipation_s_per_m)
+    traj = simulate_classic(model, None, method="rk45", t_end_s=0.01, dt_s=1e-4,
+                            v0=np.array([0, 0, -v_in, 0, 0, 0]), contacts=contacts,
+                            rtol=1e-10, atol=1e-12)
+    assert traj.v[-1, 2] == pytest.approx(-v_out, rel=1e-5)
+    assert traj.contact_names == ("ball/ground",)
+    assert traj.contact_normal_force_n.shape == (traj.t_s.size, 1)
+
+
+def test_contact_fields_are_saved_and_read_back(tmp_path):
+    model, _, contacts = _drop()
+    traj = VariationalIntegrator(model, None, 1e-4, contacts=contacts, compile=False).run(
+        None, 0.005, v0=np.array([0, 0, -0.5, 0, 0, 0]))
+    back = Trajectory.load(traj.save(tmp_path / "trajectory.npz"))
+    assert back.contact_names == traj.contact_names
+    for name in ("contact_indentation_m", "contact_normal_force_n", "contact_friction_force_n",
+                 "contact_slip_speed_m_s", "contact_point_m", "contact_force_n"):
+        assert np.array_equal(getattr(back, name), getattr(traj, name)), name
 
 
 def _box_on_incline(angle, t_end):

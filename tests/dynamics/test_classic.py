@@ -82,8 +82,21 @@ def test_configuration_rate_handles_prismatic_and_unaligned_joints():
     np.testing.assert_array_equal(ConfigurationRate(m)(q, v), v)
 
 
-@pytest.mark.parametrize("joint", [pin.JointModelFreeFlyer(), pin.JointModelPlanar(),
-                                   pin.JointModelRUBX()])
+def test_free_flyer_rate_is_pinocchios_integrate():
+    """``q_dot`` of a free flyer against the central difference of ``pin.integrate``."""
+    m = pin.Model()
+    m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "free")
+    rng = np.random.default_rng(11)
+    rate = ConfigurationRate(m)
+    for _ in range(5):
+        q = pin.randomConfiguration(m, -np.ones(7), np.ones(7))
+        v = rng.normal(size=6)
+        eps = 1e-6
+        fd = (pin.integrate(m, q, eps * v) - pin.integrate(m, q, -eps * v)) / (2 * eps)
+        np.testing.assert_allclose(rate(q, v), fd, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("joint", [pin.JointModelPlanar(), pin.JointModelRUBX()])
 def test_unsupported_joint_raises(joint):
     m = pin.Model()
     m.addJoint(0, joint, pin.SE3.Identity(), "odd")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from musclefinger.dynamics.trajectory import Trajectory
+from musclefinger.errors import ResultError
 from musclefinger.viz import plots
 
 NAMES = ("MFDP", "MFDS", "MED")
@@ -82,3 +83,18 @@ def test_muscle_figure_of_several_trajectories(figures, tmp_path):
     labels = list(lines(figures[0].axes[3]))
     assert "MFDP (optimal) excitation" in labels and "MFDP (guess)" in labels
     assert not any(lab.startswith("MFDP (guess) exc") for lab in labels)
+
+
+def test_contact_figure_needs_contacts_and_draws_each_pair(tmp_path):
+    traj = trajectory(False)
+    with pytest.raises(ResultError):
+        plots.plot_contacts(traj, tmp_path / "c.png")
+    n = traj.t_s.size
+    names = ("tip/ball", "ball/ground")
+    rng = np.random.default_rng(5)
+    with_contacts = dataclasses.replace(
+        traj, contact_names=names, contact_normal_force_n=rng.random((n, 2)),
+        contact_friction_force_n=rng.random((n, 2, 3)), contact_indentation_m=rng.random((n, 2)),
+        contact_slip_speed_m_s=rng.random((n, 2)))
+    out = plots.plot_contacts(with_contacts, tmp_path / "contacts.png")
+    assert out.is_file() and out.stat().st_size > 1000

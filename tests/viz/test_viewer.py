@@ -24,9 +24,11 @@ import umsgpack
 import musclefinger.fileio
 from musclefinger import errors, load_model, simulate_classic
 from musclefinger.cli import main
+from musclefinger.contact import ContactPair, ContactParameters, ContactSet, ContactSphere
+from musclefinger.dynamics import VariationalIntegrator
 from musclefinger.dynamics.trajectory import ActivationSchedule, Trajectory
 from musclefinger.experiments import run_simulation
-from musclefinger.model import model_identity
+from musclefinger.model import SceneObject, add_objects, model_identity
 from musclefinger.viz import (
     BACKGROUND_COLOR,
     HIGH_COLOR,
@@ -600,3 +602,35 @@ def test_colour_by_excitation(finger, finger_muscles, tmp_path):
         np.testing.assert_allclose(rgb, level_color(0.01), atol=1e-6)
     with pytest.raises(errors.ViewerError, match="'excitation'"):
         MuscleViewer(finger, finger_muscles, color_by="excitations")
+
+
+def test_objects_and_contact_forces_are_drawn_and_animated(finger):
+    """A finger striking a free ball: the ball's primitive joins the skeleton's geometry and
+    follows its free flyer; each contact pair has an arrow whose animation track carries
+    position, orientation and length (the force's magnitude over the force scale)."""
+    tip = finger.fingertip_frame
+    data = finger.create_data()
+    pin.framesForwardKinematics(finger.pin, data, finger.neutral())
+    x_tip = data.oMf[finger.frame_id(tip)].translation
+    ball = SceneObject("ball", "sphere", (0.01,), 0.03, tuple(x_tip + [0.0, 0.0, -0.0165]))
+    scene = add_objects(finger, [ball]).with_gravity([0, 0, 0])
+    contacts = ContactSet(scene, [ContactPair(ContactSphere(tip, 0.006),
+                                              ContactSphere("ball", 0.01),
+                                              ContactParameters.finger_pulp())])
+    v0 = np.zeros(scene.nv)
+    v0[finger.joint_tangent_slices()["pip"]] = 20.0
+    traj = VariationalIntegrator(scene, None, 2e-4, contacts=contacts, compile=False).run(
+        None, 0.02, v0=v0)
+    assert traj.contact_normal_force_n.max() > 0.05
+    with MuscleViewer(scene) as viewer:
+        viewer.animate(traj)
+        cmds = page_commands(viewer.static_html())
+    objects = [c["path"] for c in cmds if c["type"] == "set_object"]
+    assert any("object_ball" in p for p in objects)
+    arrow = [p for p in objects if "musclefinger/contacts/" in p]
+    assert len(arrow) == 1
+    anims = cmds[-1]["animations"]
+    tracks = {t["name"] for a in anims if a["path"] == arrow[0]
+              for t in a["clip"]["tracks"]}
+    assert {".position", ".quaternion", ".scale"} <= tracks
+    assert any(a["path"].endswith("object_ball") for a in anims)  # the ball moves
