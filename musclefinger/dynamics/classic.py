@@ -297,7 +297,10 @@ class _CompiledMuscles:
             dom.append(node.in_domain)
         fv = ca.vertcat(*f)
         tau = -ca.mtimes(jac.T, fv)
-        out = ca.cse(ca.vertcat(fv, tau, ca.vertcat(*vcc), ca.vertcat(*dom), lengths))
+        # dense: a degree of freedom no muscle crosses (an object's, a joint outside every
+        # path) is a structural zero of tau, and the buffer holds the nonzeros only
+        out = ca.cse(ca.densify(ca.vertcat(fv, tau, ca.vertcat(*vcc), ca.vertcat(*dom),
+                                           lengths)))
         self._fun = ca.Function("classic_muscles", [x], [out])
         self._buf, self._eval = self._fun.buffer()
         self._buf.set_arg(0, memoryview(self._in))

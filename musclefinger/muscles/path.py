@@ -664,6 +664,26 @@ class MuscleSet:
         return MuscleSet(model, self.muscles, passive=passive,
                          activation_dynamics=self.activation_dynamics)
 
+    def in_scene(self, scene: Model) -> MuscleSet:
+        """These muscles acting on ``scene``, their model with free objects added
+        (:func:`~musclefinger.model.add_objects`): the same muscles, passive properties
+        and activation dynamics, bound to the scene's larger configuration.
+
+        Raises
+        ------
+        ModelError
+            ``scene`` is not this set's model plus objects.
+        """
+        own = self.model
+        names = list(own.frame_names)
+        if not (scene.objects and list(scene.frame_names)[:len(names)] == names
+                and scene.nq == own.nq + 7 * len(scene.objects) - 7 * len(own.objects)):
+            raise ModelError("the scene is not the muscle set's model with objects added",
+                             field="muscles", value=own.name,
+                             valid=f"add_objects(model, ...) of model {own.name!r}")
+        return MuscleSet(scene, self.muscles, passive=self.passive, omitted=self.omitted,
+                         activation_dynamics=self.activation_dynamics)
+
     def acting(self) -> MuscleSet:
         """The muscles of this set whose path crosses at least one joint of its model.
 

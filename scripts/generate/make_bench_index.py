@@ -49,6 +49,10 @@ CURRENT = (
      "python scripts/bench/bench_stages.py --out docs/bench/stages.json"),
     ("integrators.json", "forward integrators: cost per step, memory, largest stable step",
      "python scripts/bench/bench_integrators.py > docs/bench/integrators.json"),
+    ("contact.json", "contact in the forward integrators: a muscle-driven finger pressing a "
+     "ball on a table (cost per step, fallbacks, forces, balances) and a frictional "
+     "collision of two spheres (momentum drift, against rk45)",
+     "python scripts/bench/bench_contact.py --out docs/bench/contact.json"),
     ("index7.json", "the seven-muscle index finger's problems",
      "python scripts/bench/bench_index7.py --out docs/bench/index7.json"),
     ("fatrop.json", "FATROP against IPOPT on the lifted DEL swing-ups",

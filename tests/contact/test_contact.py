@@ -25,7 +25,13 @@ from musclefinger.contact import (
     friction_coefficient,
     normal_force,
 )
-from musclefinger.dynamics import Trajectory, VariationalIntegrator, balance, simulate_classic
+from musclefinger.dynamics import (
+    ActivationSchedule,
+    Trajectory,
+    VariationalIntegrator,
+    balance,
+    simulate_classic,
+)
 from musclefinger.dynamics.momentum import angular_momentum_about, linear_momentum
 from musclefinger.errors import ModelError, ParameterError, UnknownNameError
 from musclefinger.model import Model, SceneObject, add_objects
@@ -319,3 +325,23 @@ def test_finger_hitting_a_ball_keeps_the_angular_momentum_about_its_ball_joint(f
     assert np.linalg.norm(traj.v[-1, -6:-3]) > 1e-3  # the ball was pushed
     bal = balance(traj)
     assert bal.momentum_max_rel <= 1e-11
+
+
+def test_muscles_act_on_a_scene_as_on_their_model(finger, finger_muscles):
+    """A muscle-driven finger beside a free ball (no contact): both integrators move the
+    finger exactly as without the ball, and the ball falls freely (g t^2 / 2)."""
+    ball = SceneObject("ball", "sphere", (0.01,), 0.03, (0.1, 0.0, -0.02))
+    scene = add_objects(finger, [ball])
+    muscles = finger_muscles.in_scene(scene)
+    act = [1.0, 1.0, finger_muscles.hill[2].a0]
+    alone = ActivationSchedule.constant(act, finger_muscles.hill)
+    beside = ActivationSchedule.constant(act, muscles.hill)
+    g = float(np.linalg.norm(finger.gravity))
+    for run in (lambda m, mu, s: VariationalIntegrator(m, mu, 1e-4, compile=False).run(s, 0.01),
+                lambda m, mu, s: simulate_classic(m, mu, s, method="rk45", t_end_s=0.01,
+                                                  dt_s=1e-4, rtol=1e-9, atol=1e-12)):
+        a, b = run(finger, finger_muscles, alone), run(scene, muscles, beside)
+        assert np.abs(a.fingertip_m - b.fingertip_m).max() < 1e-7
+        assert b.q[-1, -5] == pytest.approx(-0.02 - 0.5 * g * 0.01**2, abs=1e-9)
+    with pytest.raises(ModelError):
+        finger_muscles.in_scene(finger)
