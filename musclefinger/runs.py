@@ -106,6 +106,10 @@ def write_solution(sol: Solution, model, muscles, out: Path, *, html: bool = Tru
                            dof_names=sol.actuated_dofs,
                            title=f"DMOCC {sol.problem.name} ({sol.status})")
             files.append("joints.png")
+        if traj.contact_names:
+            pl.plot_contacts(traj, out / "contacts.png",
+                             title=f"DMOCC {sol.problem.name}: contact forces ({sol.status})")
+            files.append("contacts.png")
     if html:
         try:
             write_animation_html(model, muscles, traj, out / "animation.html", target_box=box)

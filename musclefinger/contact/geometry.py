@@ -58,8 +58,8 @@ class ContactSphere:
     name: str = ""
 
     def __post_init__(self) -> None:
-        positive_number(self.radius_m, f"sphere[{self.frame!r}].radius_m", unit="m")
-        c = finite_array(self.center_m, f"sphere[{self.frame!r}].center_m", (3,), unit="m")
+        positive_number(self.radius_m, "sphere.radius_m", unit="m", element=self.frame)
+        c = finite_array(self.center_m, "sphere.center_m", (3,), unit="m")
         object.__setattr__(self, "center_m", tuple(float(x) for x in c))
         object.__setattr__(self, "name", self.name or self.frame)
 
@@ -75,7 +75,7 @@ class ContactPlane:
     name: str = ""
 
     def __post_init__(self) -> None:
-        where = f"plane[{self.name or self.frame or 'world'!r}]"
+        where = "plane"
         p = finite_array(self.point_m, f"{where}.point_m", (3,), unit="m")
         n = finite_array(self.normal, f"{where}.normal", (3,))
         norm = float(np.linalg.norm(n))

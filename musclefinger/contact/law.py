@@ -97,16 +97,16 @@ class ContactParameters:
                            ("indentation_sharpness_per_m", "1/m"),
                            ("velocity_sharpness_s_per_m", "s/m"),
                            ("slip_smoothing_m2_per_s2", "m^2/s^2")):
-            positive_number(getattr(self, name), f"contact.{name}", unit=unit)
+            positive_number(getattr(self, name), f"law.{name}", unit=unit)
         for name in ("static_friction", "dynamic_friction", "viscous_friction_s_per_m",
                      "kink_smoothing"):
-            if finite_number(getattr(self, name), f"contact.{name}") < 0:
+            if finite_number(getattr(self, name), f"law.{name}") < 0:
                 raise ParameterError(f"contact.{name} must not be negative",
-                                     field=f"contact.{name}", value=getattr(self, name),
+                                     field=f"law.{name}", value=getattr(self, name),
                                      valid="a finite number >= 0")
         if self.dynamic_friction > self.static_friction:
             raise ParameterError("the dynamic friction coefficient exceeds the static one",
-                                 field="contact.dynamic_friction",
+                                 field="law.dynamic_friction",
                                  value=self.dynamic_friction,
                                  valid=f"at most static_friction = {self.static_friction}")
 

@@ -723,6 +723,9 @@ class DiscreteMechanics:
             rot1 = sym.frame_placement(sym.model.names[self.balance_joint])(q1)[0]
             inc = (h * self.gravity_moment(qm) + h * self.muscle_moment(qm, 0.5 * (dl0 + dl1))
                    + ca.mtimes(rot0, fd[sl]) + ca.mtimes(rot1, fd[sl]))
+            if self.contact_force is not None:
+                rot_m = sym.frame_placement(sym.model.names[self.balance_joint])(qm)[0]
+                inc = inc + h * ca.mtimes(rot_m, self.contact_force(qm, u / h)[sl])
             out["impulse"] = ca.Function("angular_impulse_elastic", [q0, q1, dl0, dl1, h],
                                          [inc], ["q0", "q1", "dl_cc0", "dl_cc1", "h"], ["dI"])
         return out

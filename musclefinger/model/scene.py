@@ -69,7 +69,7 @@ class SceneObject:
     color_rgba: tuple[float, float, float, float] = (0.85, 0.55, 0.2, 1.0)
 
     def __post_init__(self) -> None:
-        field = f"object[{self.name!r}]"
+        field = "object"
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError("an object needs a name", field="object.name",
                                  value=self.name, valid="a non-empty string")

@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from ..dynamics.trajectory import Trajectory
 from ..errors import MuscleFingerError, OCPError, ProblemFileError
-from ..model import load_model, lock_joints
+from ..model import add_objects, load_model, lock_joints
 from ..muscles import load_muscles, load_passive
 from .assembly import NLPFunctions, assemble
 from .compile import compiled_stages
@@ -58,7 +58,9 @@ def load_problem_models(problem: Problem):
 
     With ``problem.locked`` the model has those joints locked and the muscle set keeps
     the muscles that cross a free joint (:meth:`musclefinger.MuscleSet.acting`;
-    the others are named in its ``omitted``)."""
+    the others are named in its ``omitted``); with ``problem.objects`` the model has them
+    added (:func:`musclefinger.model.add_objects`) and the muscles act on it
+    (:meth:`musclefinger.MuscleSet.in_scene`)."""
     model = load_model(_resolve_path(problem, problem.model))
     if problem.locked:
         try:
@@ -74,6 +76,11 @@ def load_problem_models(problem: Problem):
         muscles = with_problem_muscles(problem, model, muscles)
         if problem.locked:
             muscles = muscles.acting()
+    if problem.gravity_m_s2 is not None:
+        model = model.with_gravity(problem.gravity_m_s2)  # the muscle set fits the copy
+    if problem.objects:
+        model = add_objects(model, problem.objects)
+        muscles = None if muscles is None else muscles.in_scene(model)
     return model, muscles
 
 
@@ -284,6 +291,9 @@ class DMOCC:
                                                            L[:, 1:])).ravel()
         if dm.damping is not None:  # work of the discrete damping forces, -u^T C u / h
             dw = dw - np.sum(u * (np.asarray(dm.damping) @ u), axis=0) / h
+        if dm.contact_force is not None:  # the contacts' at the midpoints, Q_c . u
+            qm = np.asarray(self.sym.interpolate.map(N)(Q[:, :-1], Q[:, 1:], 0.5))
+            dw = dw + np.sum(np.asarray(dm.contact_force.map(N)(qm, u / h)) * u, axis=0)
         work[1:] = np.cumsum(dw)
         ang = imp = None
         if dm.angular_momentum is not None and not tr.nu:
@@ -300,6 +310,7 @@ class DMOCC:
             muscle_names=self.muscles.names if nm else (), fingertip_m=tip, p=pm,
             angular_momentum=ang, angular_impulse=imp, dt_s=h,
             excitation=np.asarray(W)[tr.layout["exc"]].T.copy() if tr.ne else None)
+        traj.add_contact_report(tr.contacts, self.sym)
         return traj, tau
 
 

@@ -26,8 +26,10 @@ from typing import Any
 import numpy as np
 
 from ..codegen import has_compiler
+from ..contact.geometry import ContactPair
 from ..dynamics.discrete import ELASTIC_FORMS
 from ..errors import OCPError, closest
+from ..model.scene import SceneObject
 from ..muscles.activation_dynamics import ACTIVATION_RULES, ActivationDynamics
 from ..muscles.degroote2016 import MUSCLE_MODELS
 from .objectives import EXCITATION_OBJECTIVES, get_objective
@@ -879,6 +881,18 @@ class Problem:
         The problem is posed on the model with these joints locked
         (:mod:`musclefinger.model.locking`): its configurations (start, final) are the free
         joints' only, and muscles that cross no free joint are left out of its set.
+    objects:
+        Free objects (:class:`~musclefinger.model.SceneObject`) added to the model
+        (:func:`~musclefinger.model.add_objects`), each on a free-flyer joint and with a
+        body frame of its name; the start's configuration and velocity then include
+        theirs (the neutral configuration puts them at their initial poses).
+    contacts:
+        Contact pairs (:class:`~musclefinger.contact.ContactPair`) between frames of the
+        model and its objects: their forces are the discrete forcing of every interval of
+        the DEL constraints (:mod:`musclefinger.dynamics.discrete`, "Contact").
+    gravity_m_s2:
+        The gravity vector (world frame) [m/s^2], e.g. ``(0, 0, 0)`` for a movement
+        without gravity; None: the model's.
     """
 
     model: str = "finger"
@@ -896,6 +910,9 @@ class Problem:
     name: str = "problem"
     source: str | None = None
     locked: Mapping[str, float | tuple[float, ...]] = field(default_factory=dict)
+    objects: tuple[SceneObject, ...] = ()
+    contacts: tuple[ContactPair, ...] = ()
+    gravity_m_s2: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.model, Path):
@@ -967,6 +984,21 @@ class Problem:
         object.__setattr__(self, "objective", obj)
         _name(self.name, "name")
         object.__setattr__(self, "locked", _locked(self.locked))
+        for name, typ in (("objects", SceneObject), ("contacts", ContactPair)):
+            items = tuple(getattr(self, name))
+            for item in items:
+                if not isinstance(item, typ):
+                    raise OCPError(f"must be {typ.__name__} objects", field=name,
+                                   value=type(item).__name__, valid=f"{typ.__name__}(...)")
+            object.__setattr__(self, name, items)
+        if self.gravity_m_s2 is not None:
+            object.__setattr__(self, "gravity_m_s2",
+                               _vector(self.gravity_m_s2, "gravity_m_s2", size=3,
+                                       owner="model"))
+        names = [o.name for o in self.objects]
+        if len(set(names)) != len(names):
+            raise OCPError("two objects have the same name", field="objects", value=names,
+                           valid="distinct names")
 
     # -- conveniences ------------------------------------------------------------------
     def terms_of(self, typ: type) -> tuple:
@@ -1029,8 +1061,28 @@ def check_against_model(problem: Problem, model, muscles) -> None:
                        valid="the model loaded with the problem's locked joints: "
                        + (", ".join(sorted(held)) or "none"),
                        hint="load it with load_problem_models(problem)")
+    if problem.gravity_m_s2 is not None and not np.array_equal(
+            np.asarray(problem.gravity_m_s2), np.asarray(model.gravity)):
+        raise OCPError("the model's gravity is not the problem's", file=src,
+                       field="model.gravity_m_s2", value=list(model.gravity),
+                       valid=f"the model with gravity {list(problem.gravity_m_s2)} m/s^2",
+                       hint="load it with load_problem_models(problem)")
+    missing = [o.name for o in problem.objects
+               if o.name not in {x.name for x in getattr(model, "objects", ())}]
+    if missing:
+        raise OCPError("the model lacks the problem's objects", file=src, field="objects",
+                       value=missing, valid="the model with the problem's objects added",
+                       hint="load it with load_problem_models(problem)")
     joints = set(model.joint_names)
     frames = set(model.frame_names)
+    for i, p in enumerate(problem.contacts):
+        for part, frame in (("sphere", p.sphere.frame), ("other", p.other.frame)):
+            if frame is not None and frame not in frames:
+                hint = closest(frame, frames)
+                raise OCPError("the model has no such frame", file=src,
+                               field=f"contact[{i}].{part}.frame", value=frame,
+                               valid="a frame of the model or of an object",
+                               hint=f"did you mean {hint!r}?" if hint else None)
     for i, t in enumerate(problem.torques):
         if t.joint not in joints:
             hint = closest(t.joint, joints)

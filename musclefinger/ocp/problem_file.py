@@ -20,6 +20,7 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     locked = { pip = 0.5 }               # joints welded at values [rad or m] (optional;
                                          # see musclefinger.model.locking): q, v and the muscle
                                          # set are then the free joints' and muscles'
+    gravity_m_s2 = [0.0, 0.0, 0.0]       # world gravity (default: the model's)
     [horizon]
     nodes = 101                          # time nodes (>= 3)
     dt_s = 5e-4                          # time step h [s]; T = (nodes - 1) h
@@ -54,6 +55,9 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     components = "z"
     lower_m = [-0.05]                    # -inf / inf for one-sided bounds
     upper_m = [inf]
+
+    [[object]]                           # free objects and contact pairs: the schema
+    [[contact]]                          # of musclefinger.ocp.scene_file
 
     [objective]                          # weights of registered objective terms
     forces = 1.0
@@ -145,6 +149,14 @@ from .problem import (
     TorqueActuator,
     TranscriptionOptions,
 )
+from .scene_file import (
+    CONTACT_KEYS,
+    OBJECT_KEYS,
+    read_contact,
+    read_law,
+    read_object,
+    scene_sections,
+)
 
 __all__ = ["load_problem", "loads_problem", "dump_problem", "save_problem", "bundled_problems",
            "bundled_problem_path",
@@ -152,7 +164,7 @@ __all__ = ["load_problem", "loads_problem", "dump_problem", "save_problem", "bun
 
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "problem": ("name",),
-    "model": ("name", "muscles", "passive", "locked"),
+    "model": ("name", "muscles", "passive", "locked", "gravity_m_s2"),
     "horizon": ("nodes", "dt_s"),
     "start": ("configuration", "velocity"),
     "torque": ("joint", "lower", "upper"),
@@ -168,11 +180,13 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "guess": ("kind", "activation", "torque", "fit"),
     "solver": ("max_iter", "tol", "print_level", "hessian", "hybrid_tol", "objective_scaling",
                "objective_scaling_target", "compile", "solver", "ipopt"),
+    "object": OBJECT_KEYS,  # [[object]] and [[contact]]: :mod:`.scene_file`
+    "contact": CONTACT_KEYS,
 }
 #: The activation-dynamics entries of ``[muscle]`` at their defaults (written only when
 #: one differs, so that a problem without activation dynamics is written as before).
 _MUSCLE_DEFAULTS = {k: getattr(MuscleOptions(), k) for k in _SCHEMA["muscle"][4:]}
-_ARRAYS = ("torque", "target", "path")  # arrays of tables: [[torque]], [[target]], [[path]]
+_ARRAYS = ("torque", "target", "path", "object", "contact")  # arrays of tables: [[torque]], ...
 _REQUIRED = {"model": ("name",), "horizon": ("nodes", "dt_s")}
 _AXES = "xyz"
 
@@ -422,15 +436,29 @@ class _Reader:
         if passive is not None:
             self.string(passive, "model.passive",
                         "a bundled name, a passive-file or muscle-file path, or 'none'")
+        objects = []
+        for i, t in enumerate(tables.get("object", [])):
+            with self.at(f"object[{i}]", "object"):
+                objects.append(read_object(t, f"object[{i}]", self.require))
+        contacts = []
+        for i, t in enumerate(tables.get("contact", [])):
+            where = f"contact[{i}]"
+            with self.at(f"{where}.law", "law"):
+                law = read_law(self.require(t, "law", where), f"{where}.law", self.error)
+            with self.at(where, "sphere", "plane", "pair"):
+                contacts.append(read_contact(t, where, self.require, self.error, law))
         rename = {"model": "model.name", "muscles": "model.muscles", "name": "problem.name",
-                  "torques": "torque", "passive": "model.passive"}
+                  "torques": "torque", "passive": "model.passive",
+                  "model.gravity_m_s2": "model.gravity_m_s2"}
         try:
             return Problem(
                 model=model["name"], muscles=muscles, passive=passive,
                 torques=tuple(torques), horizon=horizon,
                 start=start, terms=tuple(terms), objective=objective, muscle=muscle,
                 transcription=transcription, guess=guess, solver=solver, name=name,
-                source=None if self.path is None else str(self.path), locked=locked)
+                source=None if self.path is None else str(self.path), locked=locked,
+                objects=tuple(objects), contacts=tuple(contacts),
+                gravity_m_s2=model.get("gravity_m_s2"))
         except MuscleFingerError as exc:
             raise self.error(exc.message, rename.get(exc.field, exc.field), exc.value,
                              exc.valid, exc.hint) from exc
@@ -612,6 +640,8 @@ def dump_problem(problem: Problem) -> str:
     if p.locked:
         model.append(("locked", {k: list(v) if isinstance(v, tuple) else v
                                  for k, v in p.locked.items()}, "joints held [rad or m]"))
+    if p.gravity_m_s2 is not None:
+        model.append(("gravity_m_s2", list(p.gravity_m_s2), "world frame [m/s^2]"))
     _section(lines, "[model]", "the skeleton and its muscle set", model)
     _section(lines, "[horizon]", f"time grid: T = (nodes - 1) dt_s = {p.horizon.duration_s:g} s",
              [("nodes", p.horizon.nodes, "time nodes"), ("dt_s", p.horizon.dt_s, "step [s]")])
@@ -650,6 +680,8 @@ def dump_problem(problem: Problem) -> str:
         _section(lines, "[[path]]", f"{t.frame} in a box at every node after the first",
                  [("frame", t.frame, ""), ("components", t.components, ""),
                   ("lower_m", list(t.lower_m), "[m]"), ("upper_m", list(t.upper_m), "[m]")])
+    for header, comment, entries in scene_sections(p.objects, p.contacts):
+        _section(lines, header, comment, entries)
     _section(lines, "[objective]", "weights of the registered objective terms (dimensionless)",
              [(k, w, "") for k, w in p.objective.items()])
     m = p.muscle

@@ -148,11 +148,36 @@ class Solution:
                 out["target_box"] = [t.lower_m[0], t.upper_m[0], t.lower_m[1], t.upper_m[1]]
         if self.trajectory.fingertip_m is not None:
             out["fingertip_final"] = [float(x) for x in self.trajectory.fingertip_m[-1]]
+        out.update(contact_summary(self.trajectory, p.objects))
         if self.guess_fit:
             out["guess_fit"] = dict(self.guess_fit)
         out.update(self.verification.summary())
         out.update(self.spiral)
         return out
+
+
+def contact_summary(traj: Trajectory, objects=()) -> dict:
+    """``summary.json``'s contact entries of a trajectory with contacts (empty without):
+    per pair the peak normal and friction forces [N], the largest indentation [m] and
+    slip speed [m/s]; per object its displacement from the start to the end [m]."""
+    out: dict = {}
+    if traj.contact_names and traj.contact_normal_force_n is not None:
+        friction = np.linalg.norm(traj.contact_friction_force_n, axis=2)
+        out["contacts"] = {name: {
+            "peak_normal_force_n": float(traj.contact_normal_force_n[:, k].max()),
+            "peak_friction_force_n": float(friction[:, k].max()),
+            "max_indentation_m": float(traj.contact_indentation_m[:, k].max()),
+            "max_slip_speed_m_s": float(traj.contact_slip_speed_m_s[:, k].max()),
+        } for k, name in enumerate(traj.contact_names)}
+    nq = traj.q.shape[1]
+    displaced = {}
+    for i, o in enumerate(objects):  # objects' free flyers close the configuration, in order
+        start = nq - 7 * (len(objects) - i)
+        displaced[o.name] = [float(x) for x in traj.q[-1, start:start + 3]
+                             - traj.q[0, start:start + 3]]
+    if displaced:
+        out["object_displacement_m"] = displaced
+    return out
 
 
 def dof_name(model, idx_v: int) -> str:

@@ -68,6 +68,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from ..contact.geometry import ContactSet
 from ..dynamics.discrete import DiscreteMechanics
 from ..dynamics.scales import generalized_force_scale
 from ..dynamics.variational import VariationalIntegrator
@@ -187,7 +188,10 @@ class Transcription:
         self.problem, self.model = problem, model
         self.muscles = muscles if nm else None
         self.sym = sym or SymbolicModel(model.pin)
-        self.dm = DiscreteMechanics(self.sym, self.muscles, smooth=problem.muscle.smooth)
+        #: the problem's contact pairs on the model (None without)
+        self.contacts = ContactSet(model, problem.contacts) if problem.contacts else None
+        self.dm = DiscreteMechanics(self.sym, self.muscles, smooth=problem.muscle.smooth,
+                                    contacts=self.contacts)
         self.nq, self.nv, self.nm = model.nq, model.nv, nm
         self.N = problem.horizon.nodes - 1
         self.h = problem.horizon.dt_s
@@ -561,7 +565,8 @@ class Transcription:
             # integrators with its curves, one more is built for the other curves
             if smooth not in self._mechanics:
                 self._mechanics[smooth] = DiscreteMechanics(self.sym, self.muscles,
-                                                            smooth=smooth)
+                                                            smooth=smooth,
+                                                            contacts=self.contacts)
             self._integrators[key] = VariationalIntegrator(
                 self.model, self.muscles, self.h / k, smooth=smooth,
                 compile=self.problem.solver.compiles(), sym=self.sym,

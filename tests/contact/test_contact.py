@@ -93,7 +93,7 @@ def test_bad_constants_are_refused(changes):
     values.update(changes)
     with pytest.raises(ParameterError) as err:
         ContactParameters(**values)
-    assert err.value.field.startswith("contact.")
+    assert err.value.field.startswith("law.")
 
 
 # -- objects ------------------------------------------------------------------------------

@@ -1,0 +1,84 @@
+"""Contact in the DMOCC: objects and contact pairs in problems and problem files, and a
+muscle-driven push of a free ball solved and verified (the re-simulation with the same
+contact law meets the optimum; the balance of the finger's angular momentum, the contact
+moment included, holds)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from musclefinger.contact import ContactParameters, ContactPlane
+from musclefinger.dynamics import balance
+from musclefinger.errors import OCPError, ProblemFileError
+from musclefinger.ocp import DMOCC, FrameTarget, Horizon
+from musclefinger.ocp.dmocc import load_checked_problem, load_problem_models
+from musclefinger.ocp.problem_file import dump_problem, load_problem, loads_problem
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "push_ball.toml"
+
+
+def test_objects_and_contacts_round_trip_through_a_problem_file():
+    problem = load_problem(EXAMPLE)
+    assert [o.name for o in problem.objects] == ["ball"]
+    (pair,) = problem.contacts
+    assert pair.name == "pad/ball" and pair.parameters == ContactParameters.finger_pulp()
+    assert problem.gravity_m_s2 == (0.0, 0.0, 0.0)
+    plane = pair.__class__(pair.sphere, ContactPlane(None, (0, 0, -0.03), (0, 0.6, 0.8), "table"),
+                           ContactParameters.finger_pulp(stiffness_pa=1e6))
+    richer = problem.replace(contacts=(pair, plane), source=None)
+    back = loads_problem(dump_problem(richer))
+    assert back == richer
+
+
+@pytest.mark.parametrize("table, field", [
+    ("law = 'rubber'", "contact[0].law.preset"),
+    ("law = { stiffness = 1.0 }", "contact[0].law.stiffness"),
+    ("law = { stiffness_pa = 1e5, dissipation_s_per_m = 0.0 }",
+     "contact[0].law.dissipation_s_per_m"),
+    ("law = 'finger_pulp'\nplane_normal = [0, 0, 1]", "contact[0]"),
+    ("law = 'finger_pulp'\nother_center_m = [0, 0]", "contact[0].other_center_m"),
+    ("law = 'finger_pulp'\nsphere_radius_m = -1.0", "contact[0].sphere_radius_m"),
+])
+def test_bad_contact_tables_name_their_field(table, field):
+    text = EXAMPLE.read_text().replace('law = "finger_pulp"', table)
+    if "sphere_radius_m = -1.0" in table:
+        text = text.replace("sphere_radius_m = 0.006\n", "")
+    with pytest.raises(ProblemFileError) as err:
+        loads_problem(text, EXAMPLE)
+    assert err.value.field == field
+    assert str(EXAMPLE) in str(err.value)
+
+
+def test_bad_object_table_and_a_model_without_the_objects():
+    text = EXAMPLE.read_text().replace('shape = "sphere"', 'shape = "cube"')
+    with pytest.raises(ProblemFileError) as err:
+        loads_problem(text, EXAMPLE)
+    assert err.value.field == "object[0].shape"
+    problem = load_problem(EXAMPLE)
+    model, muscles = load_problem_models(problem.replace(objects=(), contacts=()))
+    with pytest.raises(OCPError):
+        DMOCC(model, muscles, problem)
+
+
+def test_a_push_of_a_free_ball_solves_and_verifies():
+    """The example on a short horizon (10 steps of 2 ms, the ball 0.5 mm down and 0.25 mm
+    back): IPOPT's optimum is re-simulated by the forward integrator with the same contact
+    law to round-off, and the ball ends in its target."""
+    problem, model, muscles = load_checked_problem(EXAMPLE)
+    c = np.array(problem.objects[0].position_m)
+    target = FrameTarget.point("ball", (c[0] - 0.00025, c[2] - 0.0005), 0.0002, "xz")
+    problem = problem.replace(horizon=Horizon(nodes=11, dt_s=0.002), terms=(target,))
+    sol = DMOCC(model, muscles, problem).solve()
+    s = sol.summary()
+    assert sol.success, s["status"]
+    assert s["verification_ok"] and s["resim_gap_m"] < 1e-9
+    traj = sol.trajectory
+    ball = traj.q[-1, -7:-4]
+    assert abs(ball[0] - (c[0] - 0.00025)) <= 0.0002 + 1e-9
+    assert abs(ball[2] - (c[2] - 0.0005)) <= 0.0002 + 1e-9
+    assert s["contacts"]["pad/ball"]["peak_normal_force_n"] > 0.01
+    assert s["object_displacement_m"]["ball"][2] == pytest.approx(ball[2] - c[2])
+    assert balance(traj).momentum_max_rel < 1e-8
