@@ -120,15 +120,19 @@ class ContactParameters:
           J. Biomech. Eng. 121:605); the pulp stiffens with load as Hertz's law does.
         * ``c = 2 s/m``: the pad is lossy (a restitution of about 0.8 at 0.1 m/s; Pawluk
           and Howe report large hysteresis); chosen, not fitted.
-        * ``mu_s = 0.8``, ``mu_d = 0.6``: inside the 0.4-1.5 of skin on dry smooth
-          surfaces reviewed by Derler and Gerhardt (2012, Tribol. Lett. 45:1).
+        * ``mu_s = mu_d = 0.7``: inside the 0.4-1.5 of skin on dry smooth surfaces
+          reviewed by Derler and Gerhardt (2012, Tribol. Lett. 45:1). Taken equal on
+          purpose: the regularised law's drop from ``mu_s`` to ``mu_d`` above ``v_tr`` is a
+          negative damping, and the implicit step then has several solutions or none
+          unless h resolves it (a muscle-driven fingertip sticking on a free ball at
+          h = 0.1 ms: with 0.8 and 0.6 no fallback converges, with 0.7 and 0.7 all do).
         * smoothing for millimetre indentations: ``c_f = 1e-12 m^2``, ``b_d = 2e5 1/m``,
           ``v_tr = 5 mm/s``, ``c_v = 1e-8 m^2/s^2`` (a 0.1 mm/s slip floor).
 
         Keyword arguments replace any of them.
         """
-        values = dict(stiffness_pa=3.0e5, dissipation_s_per_m=2.0, static_friction=0.8,
-                      dynamic_friction=0.6, transition_velocity_m_s=5e-3,
+        values = dict(stiffness_pa=3.0e5, dissipation_s_per_m=2.0, static_friction=0.7,
+                      dynamic_friction=0.7, transition_velocity_m_s=5e-3,
                       indentation_smoothing_m2=1e-12, indentation_sharpness_per_m=2e5,
                       slip_smoothing_m2_per_s2=1e-8)
         values.update(changes)

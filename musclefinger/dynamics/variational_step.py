@@ -70,8 +70,11 @@ Every step returns the largest scaled residual of all its equations at the retur
 trapezoid by |v_max|), which the run checks (:mod:`.variational`, "Acceptance"). The
 fallbacks are a deeper iteration (:attr:`VariationalStep.step_deep`: exact Newton
 Jacobian, more iterations; an MX function calling the fast step's pieces, so cheap to
-build) and CasADi's iterating Newton rootfinder on the coupled system
-(:attr:`VariationalStep.step_robust`).
+build; with contacts a damped Newton, each iteration taking the fraction 1, 1/2, ...,
+1/32 of the Newton step with the smallest residual, four times as many iterations:
+friction saturating above its transition speed has a flat linearisation there, and plain
+Newton bounces between slip directions where a fingertip comes to stick) and CasADi's
+iterating Newton rootfinder on the coupled system (:attr:`VariationalStep.step_robust`).
 
 Speed
 -----
@@ -123,6 +126,10 @@ _BIG = 1e6
 #: Scaled force-balance residual at which a muscle's iteration stops moving (far below
 #: any tolerance; above the round-off of the residual, ~1e-16).
 _SETTLED = 1e-13
+#: With contacts, the deep fallback's damped Newton: its step fractions after the whole
+#: step, and its iterations as a multiple of the plain deep step's.
+_DAMPING = (0.5, 0.25, 0.125, 0.0625, 0.03125)
+_CONTACT_DEEP_FACTOR = 4
 
 #: Rules for the CC state between nodes: the paper's trapezoidal rule (22), and backward
 #: Euler ``(dl_CC(n+1) - dl_CC(n)) / h = v_CC(n+1)`` (L-stable; the DMOCC default, see
@@ -663,7 +670,11 @@ class VariationalStep:
             return self._solve_potential(X, A, exact=exact, n_del=n_del, n_mus=n_mus)
         jac, res, lengths, newton = self._iteration_functions
         u = 2 * X[xs["u"]] - X[xs["u_prev"]]
-        if exact:  # Newton with a fresh Jacobian every iteration
+        if exact and self.contacts is not None:  # damped Newton (module docstring)
+            for _ in range(_CONTACT_DEEP_FACTOR * n_del):
+                r, j = jac(u, X)
+                u = self._damped(u, ca.solve(j, r), lambda w: res(w, X))
+        elif exact:  # Newton with a fresh Jacobian every iteration
             for _ in range(n_del):
                 r, j = jac(u, X)
                 u = u - ca.solve(j, r)
@@ -682,6 +693,21 @@ class VariationalStep:
         for _ in range(n_mus):
             v1, lo_k, hi_k, dx_k = newton(v1, lo_k, hi_k, dx_k, l1, X, A)
         return u, v1
+
+    @staticmethod
+    def _damped(u, du, residual):
+        """The Newton step ``u - a du`` of the fractions ``a`` = 1, 1/2, ..., 1/32 with the
+        smallest residual norm (a step that raises it everywhere is still taken whole, so
+        a point at round-off stays)."""
+        best = u - du
+        best_norm = ca.norm_2(residual(best))
+        for a in _DAMPING:
+            cand = u - a * du
+            norm = ca.norm_2(residual(cand))
+            better = norm < best_norm
+            best = ca.if_else(better, cand, best)
+            best_norm = ca.if_else(better, norm, best_norm)
+        return best
 
     def _solve_potential(self, X, A, *, exact: bool, n_del: int, n_mus: int):
         """Unrolled iterations of one step of the potential form; returns (u, v_CC).
