@@ -29,6 +29,7 @@ CasADi.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -58,6 +59,9 @@ class ContactSphere:
     name: str = ""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.frame, str) or not self.frame:
+            raise ParameterError("a contact sphere sits on a frame, by name", field="sphere.frame",
+                                 value=self.frame, valid="a frame name of the model")
         positive_number(self.radius_m, "sphere.radius_m", unit="m", element=self.frame)
         c = finite_array(self.center_m, "sphere.center_m", (3,), unit="m")
         object.__setattr__(self, "center_m", tuple(float(x) for x in c))
@@ -76,6 +80,10 @@ class ContactPlane:
 
     def __post_init__(self) -> None:
         where = "plane"
+        if self.frame is not None and (not isinstance(self.frame, str) or not self.frame):
+            raise ParameterError("a plane sits on a frame, by name, or on the world (None)",
+                                 field="plane.frame", value=self.frame,
+                                 valid="a frame name of the model, or None")
         p = finite_array(self.point_m, f"{where}.point_m", (3,), unit="m")
         n = finite_array(self.normal, f"{where}.normal", (3,))
         norm = float(np.linalg.norm(n))
@@ -142,7 +150,7 @@ class ContactSet:
                                      value=type(p).__name__, valid="ContactPair(...)")
         self.model = model
         self.pairs = pairs
-        self._functions: dict[int, tuple[ca.Function, ca.Function]] = {}
+        self._functions: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         mdl = model.pin
         for p in pairs:
             frames = [p.sphere.frame] + ([p.other.frame] if p.other.frame is not None else [])
@@ -162,6 +170,13 @@ class ContactSet:
 
     def __len__(self) -> int:
         return len(self.pairs)
+
+    def fits(self, model) -> bool:
+        """Whether these pairs act on ``model``: the one they were made for, or one with the
+        same configuration size and frames (e.g. its copy with another gravity)."""
+        own = self.model
+        return model is own or (model.nq == own.nq
+                                and tuple(model.frame_names) == tuple(own.frame_names))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -217,7 +232,7 @@ class ContactSet:
 
     def functions(self, sym) -> tuple[ca.Function, ca.Function]:
         """``(force, report)``: ``(q, v) -> Q`` and ``(q, v) -> report`` for a mirror."""
-        key = id(sym)
+        key = sym
         if key not in self._functions:
             q, v = ca.SX.sym("q", sym.nq), ca.SX.sym("v", sym.nv)
             total, report = self.generalized_force_sx(sym, q, v)

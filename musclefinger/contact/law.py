@@ -101,7 +101,7 @@ class ContactParameters:
         for name in ("static_friction", "dynamic_friction", "viscous_friction_s_per_m",
                      "kink_smoothing"):
             if finite_number(getattr(self, name), f"law.{name}") < 0:
-                raise ParameterError(f"contact.{name} must not be negative",
+                raise ParameterError(f"law.{name} must not be negative",
                                      field=f"law.{name}", value=getattr(self, name),
                                      valid="a finite number >= 0")
         if self.dynamic_friction > self.static_friction:
@@ -159,9 +159,12 @@ def hertz_force(delta_m, radius_m, p: ContactParameters):
 
 
 def normal_force(delta_m, rate_m_s, radius_m, p: ContactParameters):
-    """Hunt-Crossley normal force ``F_n`` [N] (module docstring), >= 0.
+    """Hunt-Crossley normal force ``F_n`` [N] (module docstring).
 
     ``rate_m_s``: ``v_n = d delta/dt`` [m/s], positive while the indentation grows.
+    Non-negative except where the bodies part faster than ``2/(3c)``: there the damping
+    factor is negative and the cutoff only shrinks it, a slight pull (as in OpenSim's law;
+    finger pulp at 1 mm parting at 0.34 m/s: -3 mN against a Hertz force of 0.4 N).
     """
     c = p.dissipation_s_per_m
     damping = 1.0 + 1.5 * c * rate_m_s

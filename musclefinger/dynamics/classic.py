@@ -584,7 +584,7 @@ def _check_q0(model: Model, q0: Any) -> np.ndarray:
 def _check_contacts(model: Model, contacts: Any) -> ContactSet | None:
     if contacts is None:
         return None
-    if not isinstance(contacts, ContactSet) or contacts.model.nq != model.nq:
+    if not isinstance(contacts, ContactSet) or not contacts.fits(model):
         raise ParameterError("contacts must be a ContactSet of this model", field="contacts",
                              value=type(contacts).__name__,
                              valid=f"ContactSet(model, pairs) for model {model.name!r}")

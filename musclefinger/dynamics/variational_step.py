@@ -347,7 +347,7 @@ class VariationalStep:
                                  "carries its own)", field="contacts", value=len(contacts),
                                  valid="contacts=None, or DiscreteMechanics(..., contacts=)")
         if contacts is not None and (not isinstance(contacts, ContactSet)
-                                     or contacts.model.nq != model.nq):
+                                     or not contacts.fits(model)):
             raise ParameterError("contacts must be a ContactSet of this model",
                                  field="contacts", value=type(contacts).__name__,
                                  valid=f"ContactSet(model, pairs) for model {model.name!r}")
@@ -700,7 +700,8 @@ class VariationalStep:
         smallest residual norm (a step that raises it everywhere is still taken whole, so
         a point at round-off stays)."""
         best = u - du
-        best_norm = ca.norm_2(residual(best))
+        first = ca.norm_2(residual(best))
+        best_norm = ca.if_else(ca.logic_not(first == first), ca.inf, first)  # NaN: any
         for a in _DAMPING:
             cand = u - a * du
             norm = ca.norm_2(residual(cand))
@@ -735,12 +736,17 @@ class VariationalStep:
             return v1
 
         solve = None
-        for _ in range(n_del):
+        for _ in range(_CONTACT_DEEP_FACTOR * n_del if exact and self.contacts is not None
+                       else n_del):
             v1 = balance(u, v1)
             dl1 = dl0 + h * v1
             if exact:  # the exact Jacobian (the fast step's is Gauss-Newton in the springs)
                 r, j = self._exact_newton(u, dl1, X, A)
-                u = u - ca.solve(j, r)
+                if self.contacts is not None:  # damped, as in the forcing form
+                    u = self._damped(u, ca.solve(j, r),
+                                     lambda w, dl1=dl1: res(w, dl1, X, A))
+                else:
+                    u = u - ca.solve(j, r)
             elif solve is None:
                 r, j = jac(u, dl1, X, A)
                 solve = _lu_solver(j)

@@ -90,14 +90,11 @@ def _finite_vector(values: Sequence[float], what: str, muscle: str, n: int = 3) 
     try:
         arr = np.asarray(values, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise MusclePathError(
-            f"{what} must be {n} numbers", element=muscle, field=what, value=values
-        ) from exc
+        raise MusclePathError(f"{what} must be {n} numbers", element=muscle, field=what,
+                              value=values) from exc
     if arr.size != n or not np.all(np.isfinite(arr)):
-        raise MusclePathError(
-            f"{what} must be {n} finite numbers", element=muscle, field=what, value=values,
-            valid=f"{n} finite numbers in metres",
-        )
+        raise MusclePathError(f"{what} must be {n} finite numbers", element=muscle,
+                              field=what, value=values, valid=f"{n} finite numbers in metres")
     return tuple(float(x) for x in arr)
 
 
@@ -395,16 +392,12 @@ class Muscle:
                                   value=type(self.hill).__name__)
         t = self.tendon_length_m
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
-            raise MusclePathError(
-                "tendon_length_m must be a number", element=self.name,
-                field="tendon_length_m", value=self.tendon_length_m, valid=">= 0 m",
-            )
+            raise MusclePathError("tendon_length_m must be a number", element=self.name,
+                                  field="tendon_length_m", value=t, valid=">= 0 m")
         t = float(t)
         if not math.isfinite(t) or t < 0:
-            raise MusclePathError(
-                "tendon_length_m must be finite and >= 0", element=self.name,
-                field="tendon_length_m", value=self.tendon_length_m, valid=">= 0 m",
-            )
+            raise MusclePathError("tendon_length_m must be finite and >= 0", element=self.name,
+                                  field="tendon_length_m", value=t, valid=">= 0 m")
         object.__setattr__(self, "tendon_length_m", t)
 
 
@@ -674,13 +667,11 @@ class MuscleSet:
         ModelError
             ``scene`` is not this set's model plus objects.
         """
-        own = self.model
-        names = list(own.frame_names)
-        if not (scene.objects and list(scene.frame_names)[:len(names)] == names
-                and scene.nq == own.nq + 7 * len(scene.objects) - 7 * len(own.objects)):
+        own, n = self.model, len(self.model.frame_names)
+        if not scene.objects or scene.frame_names[:n] != own.frame_names or (
+                scene.nq - own.nq != 7 * (len(scene.objects) - len(own.objects))):
             raise ModelError("the scene is not the muscle set's model with objects added",
-                             field="muscles", value=own.name,
-                             valid=f"add_objects(model, ...) of model {own.name!r}")
+                             field="muscles", value=own.name, valid="add_objects(its model)")
         return MuscleSet(scene, self.muscles, passive=self.passive, omitted=self.omitted,
                          activation_dynamics=self.activation_dynamics)
 

@@ -985,7 +985,11 @@ class Problem:
         _name(self.name, "name")
         object.__setattr__(self, "locked", _locked(self.locked))
         for name, typ in (("objects", SceneObject), ("contacts", ContactPair)):
-            items = tuple(getattr(self, name))
+            items = getattr(self, name)
+            if not isinstance(items, (list, tuple)):
+                raise OCPError(f"must be a sequence of {typ.__name__} objects", field=name,
+                               value=type(items).__name__, valid=f"({typ.__name__}(...), ...)")
+            items = tuple(items)
             for item in items:
                 if not isinstance(item, typ):
                     raise OCPError(f"must be {typ.__name__} objects", field=name,
@@ -1067,11 +1071,12 @@ def check_against_model(problem: Problem, model, muscles) -> None:
                        field="model.gravity_m_s2", value=list(model.gravity),
                        valid=f"the model with gravity {list(problem.gravity_m_s2)} m/s^2",
                        hint="load it with load_problem_models(problem)")
-    missing = [o.name for o in problem.objects
-               if o.name not in {x.name for x in getattr(model, "objects", ())}]
-    if missing:
-        raise OCPError("the model lacks the problem's objects", file=src, field="objects",
-                       value=missing, valid="the model with the problem's objects added",
+    have_objects = tuple(getattr(model, "objects", ()))
+    if have_objects != problem.objects:  # equal objects, in order, the model's last joints
+        raise OCPError("the model's objects are not the problem's", file=src, field="objects",
+                       value=[o.name for o in have_objects],
+                       valid="the model with the problem's objects added: "
+                       + (", ".join(o.name for o in problem.objects) or "none"),
                        hint="load it with load_problem_models(problem)")
     joints = set(model.joint_names)
     frames = set(model.frame_names)

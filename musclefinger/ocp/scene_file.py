@@ -73,6 +73,10 @@ def read_contact(t: dict, where: str, require: Callable[[dict, str, str], Any],
         raise error("a contact's other body is a sphere or a plane, not both", where,
                     sorted(plane + ball), "other_radius_m (a sphere on other_frame), or "
                     "plane_point_m and plane_normal")
+    if not ball and not plane and "other_frame" in t:
+        raise error("a contact on other_frame names its sphere or its plane", where,
+                    t["other_frame"], "other_radius_m (a sphere), or plane_normal (and "
+                    "plane_point_m) for a plane on that frame")
     if ball:
         frame = require(t, "other_frame", where)
         other = _built(lambda: ContactSphere(

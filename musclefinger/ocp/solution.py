@@ -156,18 +156,30 @@ class Solution:
         return out
 
 
+#: Normal force [N] above which a node counts as in contact (the smooth law is never 0).
+IN_CONTACT_N = 1e-6
+
+
 def contact_summary(traj: Trajectory, objects=()) -> dict:
     """``summary.json``'s contact entries of a trajectory with contacts (empty without):
-    per pair the peak normal and friction forces [N], the largest indentation [m] and
-    slip speed [m/s]; per object its displacement from the start to the end [m]."""
+    per pair the peak normal and friction forces [N], the largest indentation [m], the
+    largest slip speed at the nodes in contact (normal force above
+    :data:`IN_CONTACT_N`) [m/s] and those nodes' count; per object its displacement from
+    the start to the end [m]. The forces are the nodes' (at ``(q_n, v_n)``), not the
+    midpoint forces of the steps. ``objects``: the problem's, the model's last joints in
+    order (:func:`~.problem.check_against_model` holds the model to that)."""
     out: dict = {}
     if traj.contact_names and traj.contact_normal_force_n is not None:
         friction = np.linalg.norm(traj.contact_friction_force_n, axis=2)
+        touching = traj.contact_normal_force_n > IN_CONTACT_N
         out["contacts"] = {name: {
             "peak_normal_force_n": float(traj.contact_normal_force_n[:, k].max()),
             "peak_friction_force_n": float(friction[:, k].max()),
             "max_indentation_m": float(traj.contact_indentation_m[:, k].max()),
-            "max_slip_speed_m_s": float(traj.contact_slip_speed_m_s[:, k].max()),
+            "nodes_in_contact": int(touching[:, k].sum()),
+            "max_slip_speed_in_contact_m_s": float(
+                traj.contact_slip_speed_m_s[touching[:, k], k].max()) if touching[:, k].any()
+            else None,
         } for k, name in enumerate(traj.contact_names)}
     nq = traj.q.shape[1]
     displaced = {}

@@ -195,7 +195,8 @@ def _contact_arrows(scene: MuscleScene, traj: Trajectory):
     """``(nodes, m per N)`` of the contact-force arrows (the largest force as long as a
     third of the scene), or None for a trajectory without contacts."""
     if not traj.contact_names or traj.contact_force_n is None:
-        scene.draw_contacts(())
+        if scene.contact_nodes:  # arrows of an earlier trajectory
+            scene.draw_contacts(())
         return None
     peak = float(np.max(np.linalg.norm(traj.contact_force_n, axis=2)))
     return scene.draw_contacts(traj.contact_names), (scene.size_m / 3.0) / max(peak, 1e-9)

@@ -262,6 +262,8 @@ class MuscleScene:
         q0 = model.neutral()
         pts = self.scene_points(q0)
         self.size_m = max(_MIN_SIZE_M, float(np.max(pts.max(axis=0) - pts.min(axis=0))))
+        #: the contact-force arrows drawn (:meth:`draw_contacts`)
+        self.contact_nodes: tuple[str, ...] = ()
         if not has_visual:
             where = f" ({model.source})" if model.source else ""
             warnings.warn(
@@ -461,12 +463,14 @@ class MuscleScene:
         point); no names remove them. Returns the node paths."""
         self.vis["musclefinger/contacts"].delete()
         nodes = []
+        self.contact_nodes = ()
         for name in names:
             node = f"musclefinger/contacts/{_node_name(name)}"
             self.vis[node].set_object(mg.Cylinder(1.0, 0.008 * self.size_m),
                                       mg.MeshLambertMaterial(color=_hex(CONTACT_COLOR)))
             nodes.append(node)
-        return tuple(nodes)
+        self.contact_nodes = tuple(nodes)
+        return self.contact_nodes
 
     def draw_box(self, box: tuple[float, float, float, float] | None) -> None:
         """Draw the target box ``(xmin, xmax, zmin, zmax)`` [m]; None removes it."""

@@ -188,7 +188,7 @@ def collision(quick: bool) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="a short press (20 ms), one repeat")
+    ap.add_argument("--quick", action="store_true", help="a short press (20 ms), two repeats")
     ap.add_argument("--out", type=Path, help="write the JSON here (else print it)")
     args = ap.parse_args(argv)
     result = {

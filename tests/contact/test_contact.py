@@ -32,9 +32,11 @@ from musclefinger.dynamics import (
     balance,
     simulate_classic,
 )
+from musclefinger.dynamics.discrete import DiscreteMechanics
 from musclefinger.dynamics.momentum import angular_momentum_about, linear_momentum
 from musclefinger.errors import ModelError, ParameterError, UnknownNameError
 from musclefinger.model import Model, SceneObject, add_objects
+from musclefinger.symbolic import SymbolicModel
 
 G = 9.81
 
@@ -345,3 +347,56 @@ def test_muscles_act_on_a_scene_as_on_their_model(finger, finger_muscles):
         assert b.q[-1, -5] == pytest.approx(-0.02 - 0.5 * g * 0.01**2, abs=1e-9)
     with pytest.raises(ModelError):
         finger_muscles.in_scene(finger)
+
+
+def test_head_on_impact_of_two_free_spheres_meets_the_closed_forms():
+    """Two free spheres, head on, no gravity: the relative speed rebounds as the
+    phase-plane integral says (independent of the masses), and the largest indentation is
+    ``delta^(5/2) = 5/2 (mu/K) (v/a - ln(1 + a v)/a^2)`` with the reduced mass ``mu`` and
+    ``K = 4/3 sqrt(R) k^(3/2)``, ``R = R1 R2/(R1 + R2)``."""
+    r1, r2, m1, m2 = 0.01, 0.02, 0.01, 0.04
+    model = world([SceneObject("a", "sphere", (r1,), m1, (0.0, 0.0, 0.0)),
+                   SceneObject("b", "sphere", (r2,), m2, (r1 + r2 + 1e-4, 0.0, 0.0))])
+    p = sharp()
+    contacts = ContactSet(model, [ContactPair(ContactSphere("a", r1), ContactSphere("b", r2), p)])
+    v_in = 0.4
+    v0 = np.zeros(12)
+    v0[0] = v_in
+    traj = VariationalIntegrator(model, None, 2e-5, contacts=contacts, compile=False).run(
+        None, 0.02, v0=v0)
+    assert traj.contact_normal_force_n[-1, 0] < 1e-12  # apart again
+    rel = traj.v[-1, 6] - traj.v[-1, 0]  # b's minus a's speed along x (no rotation)
+    assert rel == pytest.approx(-_rebound(v_in, p.dissipation_s_per_m), rel=1e-4)
+    a, k = 1.5 * p.dissipation_s_per_m, 0.5 * p.stiffness_pa ** (2 / 3)
+    mu, radius = m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2)
+    stiff = 4 / 3 * np.sqrt(radius) * k**1.5
+    deepest = (2.5 * mu / stiff * (v_in / a - np.log(1 + a * v_in) / a**2)) ** 0.4
+    assert traj.contact_indentation_m.max() == pytest.approx(deepest, rel=1e-3)
+
+
+def test_increment_form_and_literal_slot_derivatives_agree_with_contacts():
+    """With contact forcing on free flyers, the closed-form increment slot derivatives
+    equal the literal ones (``d1``, ``d2`` at ``integrate(q0, u)``) to round-off."""
+    a = SceneObject("a", "sphere", (0.01,), 0.02, (0.0, 0.0, 0.0))
+    b = SceneObject("b", "sphere", (0.015,), 0.05, (0.024, 0.003, 0.001), (0.1, 0.2, 0.3, 0.9))
+    model = world([a, b], gravity=(0.0, 0.0, -G))
+    contacts = ContactSet(model, [
+        ContactPair(ContactSphere("a", 0.01), ContactSphere("b", 0.015),
+                    ContactParameters.finger_pulp()),
+        ContactPair(ContactSphere("b", 0.015), ContactPlane.inclined(0.2), sharp())])
+    sym = SymbolicModel(model.pin)
+    dm = DiscreteMechanics(sym, None, contacts=contacts)
+    rng = np.random.default_rng(4)
+    q0 = model.neutral()
+    h = 1e-3
+    for _ in range(5):
+        u = rng.normal(scale=1e-3, size=model.nv)
+        q1 = np.asarray(sym.integrate(q0, u)).ravel()
+        d1u, d2u = (np.asarray(x).ravel() for x in dm.d12_increment(q0, u, h))
+        d1, d2 = (np.asarray(f(q0, q1, h)).ravel() for f in (dm.d1, dm.d2))
+        scale = np.abs(d1).max()
+        assert np.abs(d1u - d1).max() <= 1e-10 * scale
+        assert np.abs(d2u - d2).max() <= 1e-10 * scale
+        # and the contact part is there: without contacts the derivatives differ
+        bare = np.asarray(DiscreteMechanics(sym, None).d12_increment(q0, u, h)[0]).ravel()
+        assert np.abs(bare - d1u).max() > 1e-6 * scale

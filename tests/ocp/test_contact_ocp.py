@@ -5,6 +5,7 @@ moment included, holds)."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -40,12 +41,15 @@ def test_objects_and_contacts_round_trip_through_a_problem_file():
      "contact[0].law.dissipation_s_per_m"),
     ("law = 'finger_pulp'\nplane_normal = [0, 0, 1]", "contact[0]"),
     ("law = 'finger_pulp'\nother_center_m = [0, 0]", "contact[0].other_center_m"),
+    ("law = 'finger_pulp'", "contact[0]"),  # other_frame with neither radius nor plane
     ("law = 'finger_pulp'\nsphere_radius_m = -1.0", "contact[0].sphere_radius_m"),
 ])
 def test_bad_contact_tables_name_their_field(table, field):
     text = EXAMPLE.read_text().replace('law = "finger_pulp"', table)
     if "sphere_radius_m = -1.0" in table:
         text = text.replace("sphere_radius_m = 0.006\n", "")
+    if table == "law = 'finger_pulp'":
+        text = text.replace("other_radius_m = 0.01\n", "")
     with pytest.raises(ProblemFileError) as err:
         loads_problem(text, EXAMPLE)
     assert err.value.field == field
@@ -61,6 +65,13 @@ def test_bad_object_table_and_a_model_without_the_objects():
     model, muscles = load_problem_models(problem.replace(objects=(), contacts=()))
     with pytest.raises(OCPError):
         DMOCC(model, muscles, problem)
+    heavier = problem.replace(objects=(dataclasses.replace(problem.objects[0], mass_kg=0.1),))
+    model, muscles = load_problem_models(heavier)
+    with pytest.raises(OCPError) as err:  # a model with other objects than the problem's
+        DMOCC(model, muscles, problem)
+    assert err.value.field == "objects"
+    with pytest.raises(OCPError):
+        problem.replace(objects=problem.objects[0])  # one object, not a sequence
 
 
 def test_a_push_of_a_free_ball_solves_and_verifies():
