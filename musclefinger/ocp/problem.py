@@ -384,16 +384,21 @@ class JointBounds:
 
 @dataclass(frozen=True)
 class FramePathBounds:
-    """A frame's world position inside a box at every node after the first [m]."""
+    """A frame's world position inside a box at every node after the first [m], or from
+    ``from_s`` [s] on (a hold phase: an object's frame kept within a box while it is held).
+    """
 
     frame: str
     lower_m: tuple[float, ...]
     upper_m: tuple[float, ...]
     components: str = "xyz"
+    from_s: float = 0.0
 
     def __post_init__(self) -> None:
         owner = "path"
         _name(self.frame, "frame", owner)
+        object.__setattr__(self, "from_s", _float(self.from_s, "from_s", nonneg=True,
+                                                  owner=owner, unit="s"))
         comps = _components(self.components, owner)
         object.__setattr__(self, "components", comps)
         lo = _vector(self.lower_m, "lower_m", size=len(comps), owner=owner, allow_inf=True)
@@ -1122,6 +1127,11 @@ def check_against_model(problem: Problem, model, muscles) -> None:
                     raise OCPError("the model has no such joint", file=src,
                                    field="final.joints", value=j,
                                    valid=", ".join(sorted(joints)))
+    for i, t in enumerate(problem.terms_of(FramePathBounds)):
+        if t.from_s > problem.horizon.duration_s * (1 + 1e-12):
+            raise OCPError("the path bounds start after the horizon", file=src,
+                           field=f"path[{i}].from_s", value=t.from_s,
+                           valid=f"at most T = {problem.horizon.duration_s:g} s")
     st = problem.start
     if st.configuration is not None and len(st.configuration) != model.nq:
         raise OCPError(f"the model has nq = {model.nq}", file=src, field="start.configuration",

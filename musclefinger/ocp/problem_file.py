@@ -55,6 +55,8 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     components = "z"
     lower_m = [-0.05]                    # -inf / inf for one-sided bounds
     upper_m = [inf]
+    from_s = 0.02                        # from this time on (default: every node after
+                                         # the first)
 
     [[object]]                           # free objects and contact pairs: the schema
     [[contact]]                          # of musclefinger.ocp.scene_file
@@ -171,7 +173,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "target": ("frame", "box_m", "point_m", "tolerance_m", "components"),
     "final": ("rest", "configuration", "tolerance", "joints"),
     "joint_bounds": ("source", "ranges"),
-    "path": ("frame", "components", "lower_m", "upper_m"),
+    "path": ("frame", "components", "lower_m", "upper_m", "from_s"),
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening", "activation_dynamics",
                "activation_rule", "tau_activation_s", "tau_deactivation_s",
@@ -414,7 +416,8 @@ class _Reader:
             with self.at(where, "path"):
                 terms.append(FramePathBounds(
                     self.require(t, "frame", where), self.require(t, "lower_m", where),
-                    self.require(t, "upper_m", where), t.get("components", "xyz")))
+                    self.require(t, "upper_m", where), t.get("components", "xyz"),
+                    t.get("from_s", 0.0)))
         objective = tables["objective"]
         for k in objective:
             if k not in objective_names():
@@ -679,7 +682,8 @@ def dump_problem(problem: Problem) -> str:
     for t in p.terms_of(FramePathBounds):
         _section(lines, "[[path]]", f"{t.frame} in a box at every node after the first",
                  [("frame", t.frame, ""), ("components", t.components, ""),
-                  ("lower_m", list(t.lower_m), "[m]"), ("upper_m", list(t.upper_m), "[m]")])
+                  ("lower_m", list(t.lower_m), "[m]"), ("upper_m", list(t.upper_m), "[m]")]
+                 + ([("from_s", t.from_s, "from this time on [s]")] if t.from_s else []))
     for header, comment, entries in scene_sections(p.objects, p.contacts):
         _section(lines, header, comment, entries)
     _section(lines, "[objective]", "weights of the registered objective terms (dimensionless)",

@@ -450,8 +450,10 @@ class Transcription:
             scale = self.length_scale(t.frame)
             pos = self.sym.frame_position(t.frame)(a["q"])
             expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
-            add(f"path_{k}_{t.frame}", 1, expr, N, 1, np.array(t.lower_m) / scale,
-                np.array(t.upper_m) / scale, over_horizon=True, term=True)
+            first = max(1, math.ceil(t.from_s / self.h - 1e-9))  # nodes at or after from_s
+            add(f"path_{k}_{t.frame}", 1, expr, N + 1 - first, first,
+                np.array(t.lower_m) / scale, np.array(t.upper_m) / scale, over_horizon=True,
+                term=True)
         for t in p.terms_of(FinalConfiguration):
             expr, idx = self._final_configuration(t, a["q"])
             tol = t.tolerance

@@ -14,7 +14,7 @@ import pytest
 from musclefinger.contact import ContactParameters, ContactPlane
 from musclefinger.dynamics import balance
 from musclefinger.errors import OCPError, ProblemFileError
-from musclefinger.ocp import DMOCC, FrameTarget, Horizon
+from musclefinger.ocp import DMOCC, FramePathBounds, FrameTarget, Horizon
 from musclefinger.ocp.dmocc import load_checked_problem, load_problem_models
 from musclefinger.ocp.problem_file import dump_problem, load_problem, loads_problem
 
@@ -93,3 +93,24 @@ def test_a_push_of_a_free_ball_solves_and_verifies():
     assert s["contacts"]["pad/ball"]["peak_normal_force_n"] > 0.01
     assert s["object_displacement_m"]["ball"][2] == pytest.approx(ball[2] - c[2])
     assert balance(traj).momentum_max_rel < 1e-8
+
+
+def test_path_bounds_from_a_time_on_hold_the_nodes_after_it(tmp_path):
+    """``[[path]] from_s``: the box binds the nodes at or after ``from_s`` only (a hold
+    phase), read from a problem file and written back; past the horizon it is refused."""
+    problem = load_problem(EXAMPLE)
+    c = problem.objects[0].position_m
+    text = EXAMPLE.read_text() + (
+        "\n[[path]]\nframe = \"ball\"\ncomponents = \"z\"\n"
+        f"lower_m = [{c[2] - 0.003}]\nupper_m = [{c[2] + 0.001}]\nfrom_s = 0.0123\n")
+    held = loads_problem(text, EXAMPLE)
+    (path,) = [t for t in held.terms if isinstance(t, FramePathBounds)]
+    assert path.from_s == 0.0123
+    assert loads_problem(dump_problem(held.replace(source=None))) == held.replace(source=None)
+    model, muscles = load_problem_models(held)
+    tr = DMOCC(model, muscles, held.replace(horizon=Horizon(nodes=11, dt_s=0.002))).tr
+    (block,) = [b for b in tr.blocks if b.name.startswith("path_")]
+    assert (block.first, block.count) == (7, 4)  # nodes 7..10: t >= 0.0123 s at h = 2 ms
+    with pytest.raises(OCPError) as err:
+        DMOCC(model, muscles, held.replace(horizon=Horizon(nodes=6, dt_s=0.002)))
+    assert err.value.field == "path[0].from_s"
