@@ -16,6 +16,8 @@ What it measures
   drift of the total linear and angular momentum (Pinocchio's, from the nodes'
   velocities) over the run, the variational integrator against rk45 at MATLAB's default
   and at tight tolerances.
+* ``ocp``: ``examples/push_ball.toml`` at 26 and 51 nodes: IPOPT's status and
+  iterations, build and solve times, the re-simulation gaps, the peak contact force.
 
 Usage: ``python scripts/bench/bench_contact.py [--quick] [--out FILE]``.
 """
@@ -49,10 +51,13 @@ from musclefinger.experiments import STIMULATED
 from musclefinger.fileio import atomic_write_text
 from musclefinger.model import Model, SceneObject, add_objects
 from musclefinger.muscles import load_muscles
+from musclefinger.ocp import DMOCC, Horizon
+from musclefinger.ocp.dmocc import load_checked_problem
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
 BALL_RADIUS_M, BALL_MASS_KG, PAD_RADIUS_M = 0.01, 0.03, 0.006
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "push_ball.toml"
 TABLE = ContactParameters(stiffness_pa=1e7, dissipation_s_per_m=5.0, static_friction=0.5,
                           dynamic_friction=0.4, indentation_smoothing_m2=1e-14,
                           indentation_sharpness_per_m=1e6, slip_smoothing_m2_per_s2=1e-8,
@@ -186,6 +191,28 @@ def collision(quick: bool) -> dict:
     return out
 
 
+def ocp(quick: bool) -> dict:
+    """``examples/push_ball.toml`` (the finger pushes a free ball) at 26 and 51 nodes over
+    the same 0.05 s, in the virtual machine: status, iterations, times, the re-simulation
+    gaps (at the same step and at h/10) and the peak contact force."""
+    problem, model, muscles = load_checked_problem(EXAMPLE)
+    out = {}
+    for nodes in ((26,) if quick else (26, 51)):
+        p = problem.replace(horizon=Horizon(nodes=nodes, dt_s=0.05 / (nodes - 1)))
+        t = time.perf_counter()
+        solver = DMOCC(model, muscles, p)
+        build = time.perf_counter() - t
+        s = solver.solve().summary()
+        out[f"push_ball_N{nodes}"] = {
+            "status": s["status"], "iterations": s["iterations"],
+            "restoration_iterations": s["restoration_iterations"], "build_s": build,
+            "solve_s": s["wall_time_s"], "objective": s["objective"],
+            "resim_gap_m": s["resim_gap_m"], "resim_fine_gap_m": s["resim_fine_gap_m"],
+            "peak_normal_force_n": s["contacts"]["pad/ball"]["peak_normal_force_n"],
+            "object_displacement_m": s["object_displacement_m"]["ball"]}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a short press (20 ms), two repeats")
@@ -199,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         "quick": bool(args.quick),
         "press": press(args.quick),
         "collision": collision(args.quick),
+        "ocp": ocp(args.quick),
     }
     text = json.dumps(result, indent=2)
     if args.out:
