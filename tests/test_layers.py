@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import tomllib
 
 PACKAGE = Path(__file__).resolve().parents[1] / "musclefinger"
 
@@ -312,3 +313,13 @@ def test_checker_finds_an_upward_edge_and_a_cycle(tmp_path):
     assert [(e.source, e.target, e.in_function) for e in ups] == [
         ("musclefinger.low", "musclefinger.high.a", True)]
     assert cycles(edges) == [["musclefinger.high.a", "musclefinger.low"]]
+
+
+def test_every_subpackage_is_packaged():
+    """pyproject.toml lists its packages explicitly: a new subpackage missing from the list
+    imports in an editable install and is absent from a wheel."""
+    root = PACKAGE.parent
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
+                 ["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(root).parts) for p in PACKAGE.rglob("__init__.py")}
+    assert found <= listed, f"not in pyproject.toml's packages: {sorted(found - listed)}"
