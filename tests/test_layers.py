@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-import tomllib
+
+from musclefinger import fileio
 
 PACKAGE = Path(__file__).resolve().parents[1] / "musclefinger"
 
@@ -319,7 +320,7 @@ def test_every_subpackage_is_packaged():
     """pyproject.toml lists its packages explicitly: a new subpackage missing from the list
     imports in an editable install and is absent from a wheel."""
     root = PACKAGE.parent
-    listed = set(tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
+    listed = set(fileio.tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
                  ["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(root).parts) for p in PACKAGE.rglob("__init__.py")}
     assert found <= listed, f"not in pyproject.toml's packages: {sorted(found - listed)}"
