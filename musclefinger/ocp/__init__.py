@@ -21,6 +21,7 @@ from .objectives import (
 )
 from .problem import (
     AUTO_MOMENTA_NODES,
+    ContactHold,
     FinalConfiguration,
     FinalRest,
     FramePathBounds,
@@ -45,7 +46,8 @@ __all__ = [
     "DMOCC", "grasp_problem", "Solution",
     "load_problem_models", "solve_grasp", "solve_problem", "Node", "Objective", "Scales",
     "get_objective", "objective_names", "register_objective", "weighted",
-    "FinalConfiguration", "FinalRest", "FramePathBounds", "FrameTarget", "Guess", "Horizon",
+    "FinalConfiguration", "FinalRest", "FramePathBounds", "ContactHold", "FrameTarget",
+    "Guess", "Horizon",
     "JointBounds", "MuscleOptions", "Problem", "SolverOptions", "Start", "TorqueActuator",
     "TranscriptionOptions", "AUTO_MOMENTA_NODES",
     "bundled_problems", "dump_problem", "load_problem", "loads_problem", "SolveReport",

@@ -36,7 +36,8 @@ from .objectives import EXCITATION_OBJECTIVES, get_objective
 
 __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
-    "JointBounds", "FramePathBounds", "MuscleOptions", "TranscriptionOptions", "Guess",
+    "JointBounds", "FramePathBounds", "ContactHold", "MuscleOptions", "TranscriptionOptions",
+    "Guess",
     "SolverOptions", "Problem",
     "Term", "check_against_model", "IPOPT_OPTION_TYPES", "AUTO_MOMENTA_NODES", "FIT_LEVELS",
     "FIT_SWEEPS",
@@ -413,7 +414,39 @@ class FramePathBounds:
         return tuple(_AXES.index(c) for c in self.components)
 
 
-Term = FrameTarget | FinalConfiguration | FinalRest | JointBounds | FramePathBounds
+@dataclass(frozen=True)
+class ContactHold:
+    """A contact pair held from ``from_s`` [s] on: at every step of the horizon from then,
+    the pair's force at the step's midpoint (the discrete forcing that acts) has a normal
+    force of at least ``min_normal_force_n`` [N] and a friction force inside the cone
+    shrunk by ``friction_margin`` [-]: ``|F_f| <= (1 - friction_margin) mu_s F_n``.
+
+    With the smooth law the friction is ``mu(v_s) F_n`` with ``mu`` rising to ``mu_s`` at
+    the transition speed, so the margin keeps the contact on the stuck side of it (a slip
+    below the speed where ``mu`` reaches ``(1 - margin) mu_s``).
+    """
+
+    pair: str
+    from_s: float = 0.0
+    min_normal_force_n: float = 0.0
+    friction_margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        owner = "hold"
+        _name(self.pair, "pair", owner)
+        object.__setattr__(self, "from_s", _float(self.from_s, "from_s", nonneg=True,
+                                                  owner=owner, unit="s"))
+        object.__setattr__(self, "min_normal_force_n", _float(
+            self.min_normal_force_n, "min_normal_force_n", nonneg=True, owner=owner, unit="N"))
+        margin = _float(self.friction_margin, "friction_margin", nonneg=True, owner=owner)
+        if margin >= 1.0:
+            raise OCPError("the friction margin leaves no cone", field="hold.friction_margin",
+                           value=margin, valid="0 <= margin < 1")
+        object.__setattr__(self, "friction_margin", margin)
+
+
+Term = (FrameTarget | FinalConfiguration | FinalRest | JointBounds | FramePathBounds
+        | ContactHold)
 
 
 @dataclass(frozen=True)
@@ -954,7 +987,7 @@ class Problem:
         object.__setattr__(self, "torques", torques)
         terms = tuple(self.terms)
         term_types = (FrameTarget, FinalConfiguration, FinalRest, JointBounds,
-                      FramePathBounds)
+                      FramePathBounds, ContactHold)
         for t in terms:
             if not isinstance(t, term_types):
                 raise OCPError("is not a problem term", field="terms", value=type(t).__name__,
@@ -1127,10 +1160,20 @@ def check_against_model(problem: Problem, model, muscles) -> None:
                     raise OCPError("the model has no such joint", file=src,
                                    field="final.joints", value=j,
                                    valid=", ".join(sorted(joints)))
-    for i, t in enumerate(problem.terms_of(FramePathBounds)):
+    pairs = [c.name for c in problem.contacts]
+    for i, t in enumerate(problem.terms_of(ContactHold)):
+        if t.pair not in pairs:
+            hint = closest(t.pair, pairs)
+            raise OCPError("the problem has no such contact pair", file=src,
+                           field=f"hold[{i}].pair", value=t.pair,
+                           valid=", ".join(pairs) or "a [[contact]] table first",
+                           hint=f"did you mean {hint!r}?" if hint else None)
+    for kind, t in ([("path", t) for t in problem.terms_of(FramePathBounds)]
+                    + [("hold", t) for t in problem.terms_of(ContactHold)]):
         if t.from_s > problem.horizon.duration_s * (1 + 1e-12):
-            raise OCPError("the path bounds start after the horizon", file=src,
-                           field=f"path[{i}].from_s", value=t.from_s,
+            i = problem.terms_of(type(t)).index(t)
+            raise OCPError(f"the {kind} term starts after the horizon", file=src,
+                           field=f"{kind}[{i}].from_s", value=t.from_s,
                            valid=f"at most T = {problem.horizon.duration_s:g} s")
     st = problem.start
     if st.configuration is not None and len(st.configuration) != model.nq:

@@ -58,6 +58,12 @@ The schema (units in the key names, SI; every table but ``[model]``, ``[horizon]
     from_s = 0.02                        # from this time on (default: every node after
                                          # the first)
 
+    [[hold]]                             # a contact pair held from a time on: at every
+    pair = "pad/ball"                    # step's midpoint, a normal force of at least
+    from_s = 0.02                        # min_normal_force_n [N] and friction inside the
+    min_normal_force_n = 0.05            # cone shrunk by friction_margin
+    friction_margin = 0.2
+
     [[object]]                           # free objects and contact pairs: the schema
     [[contact]]                          # of musclefinger.ocp.scene_file
 
@@ -137,6 +143,7 @@ from ..muscles.io import read_muscle_file, toml_value
 from .objectives import objective_names
 from .problem import (
     AUTO_MOMENTA_NODES,
+    ContactHold,
     FinalConfiguration,
     FinalRest,
     FramePathBounds,
@@ -174,6 +181,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "final": ("rest", "configuration", "tolerance", "joints"),
     "joint_bounds": ("source", "ranges"),
     "path": ("frame", "components", "lower_m", "upper_m", "from_s"),
+    "hold": ("pair", "from_s", "min_normal_force_n", "friction_margin"),
     "objective": (),  # names of registered objectives
     "muscle": ("smooth", "rate_limit", "rule", "max_shortening", "activation_dynamics",
                "activation_rule", "tau_activation_s", "tau_deactivation_s",
@@ -188,7 +196,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
 #: The activation-dynamics entries of ``[muscle]`` at their defaults (written only when
 #: one differs, so that a problem without activation dynamics is written as before).
 _MUSCLE_DEFAULTS = {k: getattr(MuscleOptions(), k) for k in _SCHEMA["muscle"][4:]}
-_ARRAYS = ("torque", "target", "path", "object", "contact")  # arrays of tables: [[torque]], ...
+_ARRAYS = ("torque", "target", "path", "hold", "object", "contact")  # [[torque]], ...
 _REQUIRED = {"model": ("name",), "horizon": ("nodes", "dt_s")}
 _AXES = "xyz"
 
@@ -418,6 +426,11 @@ class _Reader:
                     self.require(t, "frame", where), self.require(t, "lower_m", where),
                     self.require(t, "upper_m", where), t.get("components", "xyz"),
                     t.get("from_s", 0.0)))
+        for i, t in enumerate(tables.get("hold", [])):
+            where = f"hold[{i}]"
+            with self.at(where, "hold"):
+                terms.append(ContactHold(self.require(t, "pair", where),
+                                         **{k: v for k, v in t.items() if k != "pair"}))
         objective = tables["objective"]
         for k in objective:
             if k not in objective_names():
@@ -684,6 +697,11 @@ def dump_problem(problem: Problem) -> str:
                  [("frame", t.frame, ""), ("components", t.components, ""),
                   ("lower_m", list(t.lower_m), "[m]"), ("upper_m", list(t.upper_m), "[m]")]
                  + ([("from_s", t.from_s, "from this time on [s]")] if t.from_s else []))
+    for t in p.terms_of(ContactHold):
+        _section(lines, "[[hold]]", f"contact {t.pair} held", [
+            ("pair", t.pair, ""), ("from_s", t.from_s, "from this time on [s]"),
+            ("min_normal_force_n", t.min_normal_force_n, "at every step's midpoint [N]"),
+            ("friction_margin", t.friction_margin, "|F_f| <= (1 - margin) mu_s F_n")])
     for header, comment, entries in scene_sections(p.objects, p.contacts):
         _section(lines, header, comment, entries)
     _section(lines, "[objective]", "weights of the registered objective terms (dimensionless)",

@@ -80,6 +80,7 @@ from ..symbolic import SymbolicModel
 from .excitation import add_activation_dynamics
 from .objectives import Node, Scales, Window, get_objective
 from .problem import (
+    ContactHold,
     FinalConfiguration,
     FramePathBounds,
     FrameTarget,
@@ -450,10 +451,14 @@ class Transcription:
             scale = self.length_scale(t.frame)
             pos = self.sym.frame_position(t.frame)(a["q"])
             expr = ca.vertcat(*[pos[i] for i in t.indices]) / scale
-            first = max(1, math.ceil(t.from_s / self.h - 1e-9))  # nodes at or after from_s
+            first = self._first(t)
             add(f"path_{k}_{t.frame}", 1, expr, N + 1 - first, first,
                 np.array(t.lower_m) / scale, np.array(t.upper_m) / scale, over_horizon=True,
                 term=True)
+        for k, t in enumerate(p.terms_of(ContactHold)):
+            add(f"hold_{k}", 2, self._hold_rows(t, a["q"], b["q"], h), N + 1 - self._first(t),
+                self._first(t) - 1, [t.min_normal_force_n, -np.inf], [np.inf, 0.0],
+                over_horizon=True, term=True)
         for t in p.terms_of(FinalConfiguration):
             expr, idx = self._final_configuration(t, a["q"])
             tol = t.tolerance
@@ -468,6 +473,22 @@ class Transcription:
                 self.angle_function, self.bounded_joints = f, names
                 add("joint_bounds", 1, f(a["q"]), N, 1, lo, hi, over_horizon=True, term=True)
         return rows
+
+    def _first(self, term) -> int:
+        """The first node at or after a term's ``from_s`` (at least node 1)."""
+        return max(1, math.ceil(term.from_s / self.h - 1e-9))
+
+    def _hold_rows(self, t, q0, q1, h):
+        """A :class:`~.problem.ContactHold`'s rows at the step ``q0 -> q1``: the normal force
+        [N] at the midpoint with the step's velocity, and ``|F_f|^2 - ((1 - m) mu_s F_n)^2``
+        scaled by the normal force's bound (or 1 N)."""
+        k = self.contacts.names.index(t.pair)
+        qm = self.sym.interpolate(q0, q1, 0.5)
+        rep = self.contacts.generalized_force_sx(self.sym, qm, self.sym.difference(q0, q1) / h)[1]
+        f_n, f_f = rep[2, k], rep[3:6, k]
+        cone = (1.0 - t.friction_margin) * self.contacts.pairs[k].parameters.static_friction
+        unit = max(t.min_normal_force_n, 1.0)
+        return ca.vertcat(f_n, (ca.dot(f_f, f_f) - (cone * f_n) ** 2) / unit**2)
 
     def _slot_derivatives(self, a, b):
         """``(D1, D2)`` of ``L_d(q0, q1)`` (with the step's damping forces) to differentiate.

@@ -8,13 +8,14 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from musclefinger.contact import ContactParameters, ContactPlane
 from musclefinger.dynamics import balance
 from musclefinger.errors import OCPError, ProblemFileError
-from musclefinger.ocp import DMOCC, FramePathBounds, FrameTarget, Horizon
+from musclefinger.ocp import DMOCC, ContactHold, FramePathBounds, FrameTarget, Horizon
 from musclefinger.ocp.dmocc import load_checked_problem, load_problem_models
 from musclefinger.ocp.problem_file import dump_problem, load_problem, loads_problem
 
@@ -114,3 +115,43 @@ def test_path_bounds_from_a_time_on_hold_the_nodes_after_it(tmp_path):
     with pytest.raises(OCPError) as err:
         DMOCC(model, muscles, held.replace(horizon=Horizon(nodes=6, dt_s=0.002)))
     assert err.value.field == "path[0].from_s"
+
+
+def test_a_contact_hold_keeps_the_normal_force_from_its_time_on():
+    """``ContactHold``: at every step from ``from_s`` on, the pair's normal force at the
+    step's midpoint (re-evaluated here with the contact set's own report) is at least the
+    bound; the cone row is the friction's excess over the shrunk cone. Its table reads
+    back, and an unknown pair is refused with a suggestion."""
+    problem, model, muscles = load_checked_problem(EXAMPLE)
+    c = np.array(problem.objects[0].position_m)
+    target = FrameTarget.point("ball", (c[0] - 0.00025, c[2] - 0.0005), 0.0002, "xz")
+    hold = ContactHold("pad/ball", from_s=0.01, min_normal_force_n=0.02)
+    p = problem.replace(horizon=Horizon(nodes=11, dt_s=0.002), terms=(target, hold))
+    solver = DMOCC(model, muscles, p)
+    sol = solver.solve()
+    assert sol.success, sol.status
+    sym, contacts, h = solver.sym, solver.tr.contacts, 0.002
+    q = sol.trajectory.q
+    qm = np.array([np.asarray(sym.interpolate(q[n], q[n + 1], 0.5)).ravel() for n in range(10)])
+    v = np.array([np.asarray(sym.difference(q[n], q[n + 1])).ravel() / h for n in range(10)])
+    rep = contacts.report(sym, qm, v)
+    normal = rep["normal_force_n"][:, 0]
+    assert np.all(normal[4:] >= 0.02 - 1e-8)  # steps 4..9 end at or after 0.01 s
+    assert normal[:4].min() < 0.02  # before it the bound does not hold the push
+    q0s, q1s = ca.SX.sym("q0", model.nq), ca.SX.sym("q1", model.nq)
+    cone = ContactHold("pad/ball", friction_margin=0.25)
+    fn = ca.Function("hold", [q0s, q1s], [solver.tr._hold_rows(cone, q0s, q1s, h)])
+    got = np.asarray(fn(q[6], q[7])).ravel()
+    friction = np.linalg.norm(rep["friction_force_n"][6, 0])
+    mu = 0.75 * contacts.pairs[0].parameters.static_friction
+    assert got[0] == pytest.approx(normal[6], rel=1e-12)
+    assert got[1] == pytest.approx(friction**2 - (mu * normal[6]) ** 2, rel=1e-9)
+    text = EXAMPLE.read_text() + ("\n[[hold]]\npair = \"pad/ball\"\nfrom_s = 0.01\n"
+                                  "min_normal_force_n = 0.02\nfriction_margin = 0.1\n")
+    held = loads_problem(text, EXAMPLE)
+    assert held.terms_of(ContactHold) == (ContactHold("pad/ball", 0.01, 0.02, 0.1),)
+    assert loads_problem(dump_problem(held.replace(source=None))) == held.replace(source=None)
+    misspelt = loads_problem(text.replace('pair = "pad/ball"', 'pair = "pad/bal"'), EXAMPLE)
+    with pytest.raises(OCPError) as err:
+        DMOCC(model, muscles, misspelt)
+    assert err.value.field == "hold[0].pair" and "pad/ball" in str(err.value)
