@@ -26,10 +26,10 @@ from .problem import (
     Horizon,
     JointBounds,
     Problem,
-    _bool,
 )
 from .problem_file import load_problem
 from .solution import Solution
+from .validation import check_bool
 
 __all__ = ["grasp_problem", "solve_grasp", "GRASP_OVERRIDES"]
 
@@ -178,7 +178,7 @@ def grasp_problem(**overrides: Any) -> Problem:
         changes["transcription"] = replace(p.transcription, momenta=o["momenta"])
     if {"guess", "guess_activation", "guess_fit"} & o.keys():
         kind = str(o.get("guess", p.guess.kind))
-        fit = _bool(o.get("guess_fit", p.guess.fit), "guess_fit") and kind == "forward"
+        fit = check_bool(o.get("guess_fit", p.guess.fit), "guess_fit") and kind == "forward"
         changes["guess"] = Guess(kind=kind, activation=o.get("guess_activation",
                                                              p.guess.activation),
                                  torque=p.guess.torque, fit=fit)

@@ -17,7 +17,6 @@ frames, joints and muscles are checked against the model when the problem is tra
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -33,6 +32,18 @@ from ..model.scene import SceneObject
 from ..muscles.activation_dynamics import ACTIVATION_RULES, ActivationDynamics
 from ..muscles.degroote2016 import MUSCLE_MODELS
 from .objectives import EXCITATION_OBJECTIVES, get_objective
+from .validation import (
+    AXES,
+    check_bool,
+    check_bool_or_auto,
+    check_bounds_pair,
+    check_choice,
+    check_components,
+    check_float,
+    check_int,
+    check_name,
+    check_vector,
+)
 
 __all__ = [
     "Horizon", "Start", "TorqueActuator", "FrameTarget", "FinalConfiguration", "FinalRest",
@@ -42,124 +53,6 @@ __all__ = [
     "Term", "check_against_model", "IPOPT_OPTION_TYPES", "AUTO_MOMENTA_NODES", "FIT_LEVELS",
     "FIT_SWEEPS",
 ]
-
-_AXES = "xyz"
-
-
-# --------------------------------------------------------------------------------------
-# validation helpers (one rule each, used by every field)
-# --------------------------------------------------------------------------------------
-def _where(owner: str, name: str) -> str:
-    return f"{owner}.{name}" if owner else name
-
-
-def _int(value: Any, name: str, *, lo: int | None = None, owner: str = "") -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise OCPError("must be an integer", field=_where(owner, name), value=value,
-                       valid=f"an integer >= {lo}" if lo is not None else "an integer")
-    if lo is not None and value < lo:
-        raise OCPError(f"must be at least {lo}", field=_where(owner, name), value=value,
-                       valid=f"an integer >= {lo}")
-    return int(value)
-
-
-def _float(value: Any, name: str, *, positive: bool = False, nonneg: bool = False,
-           owner: str = "", unit: str = "") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise OCPError("must be a number", field=_where(owner, name), value=value,
-                       valid=f"a finite number{' [' + unit + ']' if unit else ''}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise OCPError("must be finite", field=_where(owner, name), value=value,
-                       valid="a finite number")
-    if positive and v <= 0:
-        raise OCPError("must be positive", field=_where(owner, name), value=value,
-                       valid=f"> 0{' ' + unit if unit else ''}")
-    if nonneg and v < 0:
-        raise OCPError("must not be negative", field=_where(owner, name), value=value,
-                       valid=f">= 0{' ' + unit if unit else ''}")
-    return v
-
-
-def _vector(value: Any, name: str, *, size: int | None = None, owner: str = "",
-            allow_inf: bool = False) -> tuple[float, ...]:
-    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise OCPError("must be a list of numbers", field=_where(owner, name), value=value,
-                       valid="a list of numbers" + (f" of length {size}" if size else ""))
-    out = []
-    for i, x in enumerate(value):
-        if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-            raise OCPError("must be a number", field=f"{_where(owner, name)}[{i}]", value=x,
-                           valid="a number")
-        x = float(x)
-        if math.isnan(x) or (not allow_inf and not math.isfinite(x)):
-            raise OCPError("must be finite", field=f"{_where(owner, name)}[{i}]", value=x,
-                           valid="a finite number")
-        out.append(x)
-    if size is not None and len(out) != size:
-        raise OCPError(f"needs {size} entries", field=_where(owner, name), value=list(value),
-                       valid=f"a list of {size} numbers")
-    return tuple(out)
-
-
-def _bool(value: Any, name: str, owner: str = "") -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise OCPError("must be true or false", field=_where(owner, name), value=value,
-                       valid="true or false")
-    return bool(value)
-
-
-def _bool_or_auto(value: Any, name: str, owner: str = "") -> bool | str:
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, str) and value == "auto":
-        return "auto"
-    hint = closest(value.strip().lower(), ["auto", "true", "false"]) \
-        if isinstance(value, str) else None
-    if hint is not None:
-        hint = "did you mean 'auto'?" if hint == "auto" else \
-            f"did you mean the boolean {hint} (not a string)?"
-    raise OCPError("must be true, false or 'auto'", field=_where(owner, name), value=value,
-                   valid="true, false or 'auto'", hint=hint)
-
-
-def _choice(value: Any, name: str, choices: Sequence[Any], owner: str = "") -> Any:
-    if isinstance(value, bool) and not any(isinstance(c, bool) for c in choices):
-        ok = False
-    else:
-        ok = any(value is c or (type(value) is type(c) and value == c) for c in choices)
-    if not ok:
-        hint = closest(str(value), [str(c) for c in choices]) if isinstance(value, str) else None
-        raise OCPError("is not one of the choices", field=_where(owner, name), value=value,
-                       valid=", ".join(repr(c) for c in choices),
-                       hint=f"did you mean {hint!r}?" if hint else None)
-    return value
-
-
-def _name(value: Any, name: str, owner: str = "") -> str:
-    if not isinstance(value, str) or not value:
-        raise OCPError("must be a non-empty name", field=_where(owner, name), value=value,
-                       valid="a frame, joint or muscle name of the model")
-    return value
-
-
-def _components(value: Any, owner: str) -> str:
-    if not isinstance(value, str) or not value or any(c not in _AXES for c in value) \
-            or len(set(value)) != len(value):
-        raise OCPError("must be a set of world axes", field=_where(owner, "components"),
-                       value=value, valid="distinct letters of 'xyz', e.g. 'xz'")
-    return "".join(sorted(value))
-
-
-def _bounds_pair(lo: tuple[float, ...], hi: tuple[float, ...], owner: str,
-                 names: tuple[str, str] = ("lower", "upper"), strict: bool = True) -> None:
-    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
-        if (a >= b) if strict else (a > b):
-            raise OCPError("the range is empty" if strict else
-                           "the box is empty (a lower bound above its upper bound)",
-                           field=f"{owner}.{names[0]}/{names[1]}[{i}]", value=(a, b),
-                           valid=f"{names[0]} {'<' if strict else '<='} {names[1]}")
-
 
 # --------------------------------------------------------------------------------------
 # the parts of a problem
@@ -181,8 +74,8 @@ class Horizon:
     dt_s: float = 5e-4
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "nodes", _int(self.nodes, "nodes", lo=3, owner="horizon"))
-        object.__setattr__(self, "dt_s", _float(self.dt_s, "dt_s", positive=True,
+        object.__setattr__(self, "nodes", check_int(self.nodes, "nodes", lo=3, owner="horizon"))
+        object.__setattr__(self, "dt_s", check_float(self.dt_s, "dt_s", positive=True,
                                                 owner="horizon", unit="s"))
 
     @property
@@ -213,7 +106,7 @@ class Start:
         for name in ("configuration", "velocity"):
             val = getattr(self, name)
             if val is not None:
-                object.__setattr__(self, name, _vector(val, name, owner="start"))
+                object.__setattr__(self, name, check_vector(val, name, owner="start"))
 
 
 @dataclass(frozen=True)
@@ -238,19 +131,19 @@ class TorqueActuator:
 
     def __post_init__(self) -> None:
         owner = "torques"
-        _name(self.joint, "joint", owner)
+        check_name(self.joint, "joint", owner)
         for name in ("lower", "upper"):
-            val = getattr(self, name)
+            val, where = getattr(self, name), f"{owner}.{self.joint}"
             if isinstance(val, (Sequence, np.ndarray)) and not isinstance(val, str):
-                object.__setattr__(self, name, _vector(val, name, owner=f"{owner}.{self.joint}"))
+                object.__setattr__(self, name, check_vector(val, name, owner=where))
             else:
-                object.__setattr__(self, name, _float(val, name, owner=f"{owner}.{self.joint}"))
+                object.__setattr__(self, name, check_float(val, name, owner=where))
         lo, hi = self.lower, self.upper  # one number applies to every degree of freedom
         n = max(len(v) if isinstance(v, tuple) else 1 for v in (lo, hi))
         lo = lo if isinstance(lo, tuple) else (lo,) * n
         hi = hi if isinstance(hi, tuple) else (hi,) * n
         if len(lo) == len(hi):
-            _bounds_pair(lo, hi, f"{owner}.{self.joint}")
+            check_bounds_pair(lo, hi, f"{owner}.{self.joint}")
 
     def bounds(self, ndof: int) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) arrays of length ``ndof``."""
@@ -263,7 +156,7 @@ class TorqueActuator:
                                field=f"torques.{self.joint}.{name}", value=val,
                                valid=f"one number or a list of {ndof}")
             out.append(arr.astype(float))
-        _bounds_pair(tuple(out[0]), tuple(out[1]), f"torques.{self.joint}")
+        check_bounds_pair(tuple(out[0]), tuple(out[1]), f"torques.{self.joint}")
         return out[0], out[1]
 
 
@@ -288,13 +181,13 @@ class FrameTarget:
 
     def __post_init__(self) -> None:
         owner = "target"
-        _name(self.frame, "frame", owner)
-        comps = _components(self.components, owner)
+        check_name(self.frame, "frame", owner)
+        comps = check_components(self.components, owner)
         object.__setattr__(self, "components", comps)
         n = len(comps)
-        lo = _vector(self.lower_m, "lower_m", size=n, owner=owner)
-        hi = _vector(self.upper_m, "upper_m", size=n, owner=owner)
-        _bounds_pair(lo, hi, owner, ("lower_m", "upper_m"), strict=False)
+        lo = check_vector(self.lower_m, "lower_m", size=n, owner=owner)
+        hi = check_vector(self.upper_m, "upper_m", size=n, owner=owner)
+        check_bounds_pair(lo, hi, owner, ("lower_m", "upper_m"), strict=False)
         object.__setattr__(self, "lower_m", lo)
         object.__setattr__(self, "upper_m", hi)
 
@@ -302,9 +195,9 @@ class FrameTarget:
     def point(cls, frame: str, point_m: Sequence[float], tolerance_m: float = 0.0,
               components: str = "xyz") -> FrameTarget:
         """A point target with a tolerance per component [m] (a cube of half-width)."""
-        tol = _float(tolerance_m, "tolerance_m", nonneg=True, owner="target", unit="m")
-        comps = _components(components, "target")
-        p = _vector(point_m, "point_m", size=len(comps), owner="target")
+        tol = check_float(tolerance_m, "tolerance_m", nonneg=True, owner="target", unit="m")
+        comps = check_components(components, "target")
+        p = check_vector(point_m, "point_m", size=len(comps), owner="target")
         return cls(frame, tuple(x - tol for x in p), tuple(x + tol for x in p), comps)
 
     @classmethod
@@ -313,10 +206,10 @@ class FrameTarget:
         if not isinstance(box, Mapping) or not box:
             raise OCPError("a box needs at least one axis", field="target.box_m", value=box,
                            valid="e.g. {x = [0.07, 0.076], z = [-0.046, -0.04]}")
-        comps = _components("".join(box), "target")
+        comps = check_components("".join(box), "target")
         lo, hi = [], []
         for axis in comps:
-            pair = _vector(box[axis], f"box_m.{axis}", size=2, owner="target")
+            pair = check_vector(box[axis], f"box_m.{axis}", size=2, owner="target")
             lo.append(pair[0])
             hi.append(pair[1])
         return cls(frame, tuple(lo), tuple(hi), comps)
@@ -324,7 +217,7 @@ class FrameTarget:
     @property
     def indices(self) -> tuple[int, ...]:
         """World axes constrained (0 = x, 1 = y, 2 = z)."""
-        return tuple(_AXES.index(c) for c in self.components)
+        return tuple(AXES.index(c) for c in self.components)
 
 
 @dataclass(frozen=True)
@@ -340,15 +233,15 @@ class FinalConfiguration:
     joints: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "configuration", _vector(self.configuration, "configuration",
+        object.__setattr__(self, "configuration", check_vector(self.configuration, "configuration",
                                                           owner="final"))
-        object.__setattr__(self, "tolerance", _float(self.tolerance, "tolerance", nonneg=True,
+        object.__setattr__(self, "tolerance", check_float(self.tolerance, "tolerance", nonneg=True,
                                                      owner="final"))
         if self.joints is not None:
             if isinstance(self.joints, str) or not isinstance(self.joints, Sequence):
                 raise OCPError("must be a list of joint names", field="final.joints",
                                value=self.joints, valid="a list of joint names")
-            object.__setattr__(self, "joints", tuple(_name(j, "joints", "final")
+            object.__setattr__(self, "joints", tuple(check_name(j, "joints", "final")
                                                      for j in self.joints))
 
 
@@ -371,15 +264,15 @@ class JointBounds:
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        _choice(self.source, "source", ("model", None), owner="joint_bounds")
+        check_choice(self.source, "source", ("model", None), owner="joint_bounds")
         if not isinstance(self.ranges, Mapping):
             raise OCPError("must be a table joint -> [lo, hi]", field="joint_bounds.ranges",
                            value=self.ranges, valid="e.g. {pip = [0.0, 1.9]}")
         out = {}
         for k, v in self.ranges.items():
-            pair = _vector(v, str(k), size=2, owner="joint_bounds.ranges")
-            _bounds_pair((pair[0],), (pair[1],), f"joint_bounds.ranges.{k}")
-            out[_name(k, "ranges", "joint_bounds")] = pair
+            pair = check_vector(v, str(k), size=2, owner="joint_bounds.ranges")
+            check_bounds_pair((pair[0],), (pair[1],), f"joint_bounds.ranges.{k}")
+            out[check_name(k, "ranges", "joint_bounds")] = pair
         object.__setattr__(self, "ranges", out)
 
 
@@ -397,21 +290,21 @@ class FramePathBounds:
 
     def __post_init__(self) -> None:
         owner = "path"
-        _name(self.frame, "frame", owner)
-        object.__setattr__(self, "from_s", _float(self.from_s, "from_s", nonneg=True,
+        check_name(self.frame, "frame", owner)
+        object.__setattr__(self, "from_s", check_float(self.from_s, "from_s", nonneg=True,
                                                   owner=owner, unit="s"))
-        comps = _components(self.components, owner)
+        comps = check_components(self.components, owner)
         object.__setattr__(self, "components", comps)
-        lo = _vector(self.lower_m, "lower_m", size=len(comps), owner=owner, allow_inf=True)
-        hi = _vector(self.upper_m, "upper_m", size=len(comps), owner=owner, allow_inf=True)
-        _bounds_pair(lo, hi, owner, ("lower_m", "upper_m"))
+        lo = check_vector(self.lower_m, "lower_m", size=len(comps), owner=owner, allow_inf=True)
+        hi = check_vector(self.upper_m, "upper_m", size=len(comps), owner=owner, allow_inf=True)
+        check_bounds_pair(lo, hi, owner, ("lower_m", "upper_m"))
         object.__setattr__(self, "lower_m", lo)
         object.__setattr__(self, "upper_m", hi)
 
     @property
     def indices(self) -> tuple[int, ...]:
         """World axes constrained (0 = x, 1 = y, 2 = z)."""
-        return tuple(_AXES.index(c) for c in self.components)
+        return tuple(AXES.index(c) for c in self.components)
 
 
 @dataclass(frozen=True)
@@ -433,12 +326,12 @@ class ContactHold:
 
     def __post_init__(self) -> None:
         owner = "hold"
-        _name(self.pair, "pair", owner)
-        object.__setattr__(self, "from_s", _float(self.from_s, "from_s", nonneg=True,
+        check_name(self.pair, "pair", owner)
+        object.__setattr__(self, "from_s", check_float(self.from_s, "from_s", nonneg=True,
                                                   owner=owner, unit="s"))
-        object.__setattr__(self, "min_normal_force_n", _float(
+        object.__setattr__(self, "min_normal_force_n", check_float(
             self.min_normal_force_n, "min_normal_force_n", nonneg=True, owner=owner, unit="N"))
-        margin = _float(self.friction_margin, "friction_margin", nonneg=True, owner=owner)
+        margin = check_float(self.friction_margin, "friction_margin", nonneg=True, owner=owner)
         if margin >= 1.0:
             raise OCPError("the friction margin leaves no cone", field="hold.friction_margin",
                            value=margin, valid="0 <= margin < 1")
@@ -542,19 +435,19 @@ class MuscleOptions:
 
     def __post_init__(self) -> None:
         for name in ("smooth", "rate_limit", "activation_dynamics"):
-            object.__setattr__(self, name, _bool(getattr(self, name), name, "muscle"))
-        _choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
-        _choice(self.elastic, "elastic", ELASTIC_FORMS, owner="muscle")
-        _choice(self.model, "model", MUSCLE_MODELS, owner="muscle")
-        _choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
+            object.__setattr__(self, name, check_bool(getattr(self, name), name, "muscle"))
+        check_choice(self.rule, "rule", ("trapezoid", "backward_euler"), owner="muscle")
+        check_choice(self.elastic, "elastic", ELASTIC_FORMS, owner="muscle")
+        check_choice(self.model, "model", MUSCLE_MODELS, owner="muscle")
+        check_choice(self.activation_rule, "activation_rule", ACTIVATION_RULES, owner="muscle")
         for name, unit in (("tau_activation_s", "s"), ("tau_deactivation_s", "s"),
                            ("activation_smoothing", "")):
             if getattr(self, name) is not None:
-                object.__setattr__(self, name, _float(getattr(self, name), name,
+                object.__setattr__(self, name, check_float(getattr(self, name), name,
                                                       positive=True, owner="muscle",
                                                       unit=unit))
         if self.max_shortening is not None:
-            c = _float(self.max_shortening, "max_shortening", owner="muscle")
+            c = check_float(self.max_shortening, "max_shortening", owner="muscle")
             if c < 1.0:
                 raise OCPError("must be at least 1 (a multiple of v_max)",
                                field="muscle.max_shortening", value=self.max_shortening,
@@ -647,7 +540,7 @@ class TranscriptionOptions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "momenta",
-                           _bool_or_auto(self.momenta, "momenta", "transcription"))
+                           check_bool_or_auto(self.momenta, "momenta", "transcription"))
 
     def uses_momenta(self, nodes: int) -> bool:
         """Whether a horizon of ``nodes`` nodes gets the momenta as variables."""
@@ -715,22 +608,22 @@ class Guess:
         if isinstance(act, Mapping):
             out = {}
             for k, v in act.items():
-                a = _float(v, str(k), owner="guess.activation")
+                a = check_float(v, str(k), owner="guess.activation")
                 if not 0.0 <= a <= 1.0:
                     raise OCPError("an activation lies in [A0, 1]", field=f"guess.activation.{k}",
                                    value=v, valid="0 <= A <= 1")
-                out[_name(k, "activation", "guess")] = a
+                out[check_name(k, "activation", "guess")] = a
             object.__setattr__(self, "activation", out)
         elif act is not None:
-            vec = _vector(act, "activation", owner="guess")
+            vec = check_vector(act, "activation", owner="guess")
             bad = [a for a in vec if not 0.0 <= a <= 1.0]
             if bad:
                 raise OCPError("an activation lies in [A0, 1]", field="guess.activation",
                                value=bad[0], valid="0 <= A <= 1")
             object.__setattr__(self, "activation", vec)
         if self.torque is not None:
-            object.__setattr__(self, "torque", _vector(self.torque, "torque", owner="guess"))
-        object.__setattr__(self, "fit", _bool(self.fit, "fit", owner="guess"))
+            object.__setattr__(self, "torque", check_vector(self.torque, "torque", owner="guess"))
+        object.__setattr__(self, "fit", check_bool(self.fit, "fit", owner="guess"))
         if self.fit and self.kind not in ("forward", "auto"):
             raise OCPError("only a forward guess is fitted", field="guess.fit", value=True,
                            valid=f"false, or guess.kind 'forward' (not {self.kind!r})")
@@ -822,28 +715,28 @@ class SolverOptions:
 
     def __post_init__(self) -> None:
         o = "solver"
-        object.__setattr__(self, "max_iter", _int(self.max_iter, "max_iter", lo=0, owner=o))
-        object.__setattr__(self, "tol", _float(self.tol, "tol", positive=True, owner=o))
-        object.__setattr__(self, "hybrid_tol", _float(self.hybrid_tol, "hybrid_tol",
+        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", lo=0, owner=o))
+        object.__setattr__(self, "tol", check_float(self.tol, "tol", positive=True, owner=o))
+        object.__setattr__(self, "hybrid_tol", check_float(self.hybrid_tol, "hybrid_tol",
                                                       positive=True, owner=o))
         if self.objective_scaling != "guess":
             if isinstance(self.objective_scaling, str):
                 raise OCPError("must be a positive number or 'guess'",
                                field="solver.objective_scaling", value=self.objective_scaling,
                                valid="a number > 0 or 'guess'")
-            object.__setattr__(self, "objective_scaling", _float(
+            object.__setattr__(self, "objective_scaling", check_float(
                 self.objective_scaling, "objective_scaling", positive=True, owner=o))
-        object.__setattr__(self, "objective_scaling_target", _float(
+        object.__setattr__(self, "objective_scaling_target", check_float(
             self.objective_scaling_target, "objective_scaling_target", positive=True,
             owner=o))
-        pl = _int(self.print_level, "print_level", lo=0, owner=o)
+        pl = check_int(self.print_level, "print_level", lo=0, owner=o)
         if pl > 12:
             raise OCPError("IPOPT's print level is 0 .. 12", field="solver.print_level",
                            value=pl, valid="0 .. 12")
         object.__setattr__(self, "print_level", pl)
-        _choice(self.hessian, "hessian", ("exact", "gauss-newton", "hybrid"), owner=o)
-        _choice(self.compile, "compile", (True, False, "auto"), owner=o)
-        _choice(self.solver, "solver", ("ipopt",), owner=o)
+        check_choice(self.hessian, "hessian", ("exact", "gauss-newton", "hybrid"), owner=o)
+        check_choice(self.compile, "compile", (True, False, "auto"), owner=o)
+        check_choice(self.solver, "solver", ("ipopt",), owner=o)
         if not isinstance(self.ipopt, Mapping):
             raise OCPError("must be a table of IPOPT options", field="solver.ipopt",
                            value=self.ipopt, valid="e.g. {mu_strategy = 'adaptive'}")
@@ -858,9 +751,9 @@ class SolverOptions:
                                valid="one of IPOPT's options (see IPOPT_OPTION_TYPES)",
                                hint=f"did you mean {hint!r}?" if hint else None)
             if typ is float:
-                v = _float(v, key, owner="solver.ipopt")
+                v = check_float(v, key, owner="solver.ipopt")
             elif typ is int:
-                v = _int(v, key, owner="solver.ipopt")
+                v = check_int(v, key, owner="solver.ipopt")
             elif not isinstance(v, str):
                 raise OCPError("must be a string", field=f"solver.ipopt.{key}", value=v,
                                valid="a string option value")
@@ -955,15 +848,15 @@ class Problem:
     def __post_init__(self) -> None:
         if isinstance(self.model, Path):
             object.__setattr__(self, "model", str(self.model))
-        _name(self.model, "model")
+        check_name(self.model, "model")
         if self.muscles is not None:
             if isinstance(self.muscles, Path):
                 object.__setattr__(self, "muscles", str(self.muscles))
-            _name(self.muscles, "muscles")
+            check_name(self.muscles, "muscles")
         if self.passive is not None:
             if isinstance(self.passive, Path):
                 object.__setattr__(self, "passive", str(self.passive))
-            _name(self.passive, "passive")
+            check_name(self.passive, "passive")
             if self.muscles is None:
                 raise OCPError("passive joint properties act with a muscle set",
                                field="passive", value=self.passive,
@@ -1009,7 +902,7 @@ class Problem:
         obj = {}
         for k, v in self.objective.items():
             get_objective(k)  # unknown names fail with a suggestion
-            obj[str(k)] = _float(v, str(k), nonneg=True, owner="objective")
+            obj[str(k)] = check_float(v, str(k), nonneg=True, owner="objective")
         if not any(w > 0 for w in obj.values()):
             raise OCPError("every weight is zero", field="objective", value=obj,
                            valid="at least one positive weight")
@@ -1020,7 +913,7 @@ class Problem:
                                valid="muscle.activation_dynamics = true, or an activation "
                                      "term (e.g. 'activations')")
         object.__setattr__(self, "objective", obj)
-        _name(self.name, "name")
+        check_name(self.name, "name")
         object.__setattr__(self, "locked", _locked(self.locked))
         for name, typ in (("objects", SceneObject), ("contacts", ContactPair)):
             items = getattr(self, name)
@@ -1035,7 +928,7 @@ class Problem:
             object.__setattr__(self, name, items)
         if self.gravity_m_s2 is not None:
             object.__setattr__(self, "gravity_m_s2",
-                               _vector(self.gravity_m_s2, "gravity_m_s2", size=3,
+                               check_vector(self.gravity_m_s2, "gravity_m_s2", size=3,
                                        owner="model"))
         names = [o.name for o in self.objects]
         if len(set(names)) != len(names):
@@ -1080,15 +973,15 @@ def _locked(value: Any) -> dict[str, float | tuple[float, ...]]:
                        valid="{joint: value [rad or m], ...}")
     out: dict[str, float | tuple[float, ...]] = {}
     for k, v in value.items():
-        _name(k, str(k), owner="locked")
+        check_name(k, str(k), owner="locked")
         if isinstance(v, (list, tuple)):
             if not v:
                 raise OCPError("must be a number or a non-empty list of numbers",
                                field=f"locked.{k}", value=list(v),
                                valid="a finite number [rad or m], or nq numbers")
-            out[k] = tuple(_float(x, str(k), owner="locked") for x in v)
+            out[k] = tuple(check_float(x, str(k), owner="locked") for x in v)
         else:
-            out[k] = _float(v, str(k), owner="locked")
+            out[k] = check_float(v, str(k), owner="locked")
     return out
 
 
