@@ -75,27 +75,6 @@ def test_bad_object_table_and_a_model_without_the_objects():
         problem.replace(objects=problem.objects[0])  # one object, not a sequence
 
 
-def test_a_push_of_a_free_ball_solves_and_verifies():
-    """The example on a short horizon (10 steps of 2 ms, the ball 0.5 mm down and 0.25 mm
-    back): IPOPT's optimum is re-simulated by the forward integrator with the same contact
-    law to round-off, and the ball ends in its target."""
-    problem, model, muscles = load_checked_problem(EXAMPLE)
-    c = np.array(problem.objects[0].position_m)
-    target = FrameTarget.point("ball", (c[0] - 0.00025, c[2] - 0.0005), 0.0002, "xz")
-    problem = problem.replace(horizon=Horizon(nodes=11, dt_s=0.002), terms=(target,))
-    sol = DMOCC(model, muscles, problem).solve()
-    s = sol.summary()
-    assert sol.success, s["status"]
-    assert s["verification_ok"] and s["resim_gap_m"] < 1e-9
-    traj = sol.trajectory
-    ball = traj.q[-1, -7:-4]
-    assert abs(ball[0] - (c[0] - 0.00025)) <= 0.0002 + 1e-9
-    assert abs(ball[2] - (c[2] - 0.0005)) <= 0.0002 + 1e-9
-    assert s["contacts"]["pad/ball"]["peak_normal_force_n"] > 0.01
-    assert s["object_displacement_m"]["ball"][2] == pytest.approx(ball[2] - c[2])
-    assert balance(traj).momentum_max_rel < 1e-8
-
-
 def test_path_bounds_from_a_time_on_hold_the_nodes_after_it(tmp_path):
     """``[[path]] from_s``: the box binds the nodes at or after ``from_s`` only (a hold
     phase), read from a problem file and written back; past the horizon it is refused."""
@@ -117,11 +96,14 @@ def test_path_bounds_from_a_time_on_hold_the_nodes_after_it(tmp_path):
     assert err.value.field == "path[0].from_s"
 
 
-def test_a_contact_hold_keeps_the_normal_force_from_its_time_on():
-    """``ContactHold``: at every step from ``from_s`` on, the pair's normal force at the
-    step's midpoint (re-evaluated here with the contact set's own report) is at least the
-    bound; the cone row is the friction's excess over the shrunk cone. Its table reads
-    back, and an unknown pair is refused with a suggestion."""
+def test_a_push_of_a_free_ball_with_a_contact_hold_solves_and_verifies():
+    """The example on a short horizon (10 steps of 2 ms, the ball 0.5 mm down and 0.25 mm
+    back) with a ``ContactHold`` from 10 ms on. IPOPT's optimum is re-simulated by the
+    forward integrator with the same contact law to round-off and the ball ends in its
+    target. At every step from ``from_s`` the pair's normal force at the step's midpoint
+    (re-evaluated here with the contact set's own report) is at least the bound; the cone
+    row is the friction's excess over the shrunk cone. The hold's table reads back, and an
+    unknown pair is refused with a suggestion."""
     problem, model, muscles = load_checked_problem(EXAMPLE)
     c = np.array(problem.objects[0].position_m)
     target = FrameTarget.point("ball", (c[0] - 0.00025, c[2] - 0.0005), 0.0002, "xz")
@@ -129,7 +111,16 @@ def test_a_contact_hold_keeps_the_normal_force_from_its_time_on():
     p = problem.replace(horizon=Horizon(nodes=11, dt_s=0.002), terms=(target, hold))
     solver = DMOCC(model, muscles, p)
     sol = solver.solve()
-    assert sol.success, sol.status
+    s = sol.summary()
+    assert sol.success, s["status"]
+    assert s["verification_ok"] and s["resim_gap_m"] < 1e-9
+    traj = sol.trajectory
+    ball = traj.q[-1, -7:-4]
+    assert abs(ball[0] - (c[0] - 0.00025)) <= 0.0002 + 1e-9
+    assert abs(ball[2] - (c[2] - 0.0005)) <= 0.0002 + 1e-9
+    assert s["contacts"]["pad/ball"]["peak_normal_force_n"] > 0.02
+    assert s["object_displacement_m"]["ball"][2] == pytest.approx(ball[2] - c[2])
+    assert balance(traj).momentum_max_rel < 1e-8
     sym, contacts, h = solver.sym, solver.tr.contacts, 0.002
     q = sol.trajectory.q
     qm = np.array([np.asarray(sym.interpolate(q[n], q[n + 1], 0.5)).ravel() for n in range(10)])
