@@ -70,10 +70,10 @@ Every step returns the largest scaled residual of all its equations at the retur
 trapezoid by |v_max|), which the run checks (:mod:`.variational`, "Acceptance"). The
 fallbacks are a deeper iteration (:attr:`VariationalStep.step_deep`: exact Newton
 Jacobian, more iterations; an MX function calling the fast step's pieces, so cheap to
-build; with contacts a damped Newton, each iteration taking the fraction 1, 1/2, ...,
-1/32 of the Newton step with the smallest residual, four times as many iterations:
-friction saturating above its transition speed has a flat linearisation there, and plain
-Newton bounces between slip directions where a fingertip comes to stick) and CasADi's
+build; with contacts a damped Newton, each iteration taking the fraction 1, 1/2, 1/4 or
+1/8 of the Newton step with the smallest residual: friction saturating above its
+transition speed has a flat linearisation there, and plain Newton bounces between slip
+directions where a fingertip comes to stick) and CasADi's
 iterating Newton rootfinder on the coupled system (:attr:`VariationalStep.step_robust`).
 
 Speed
@@ -126,10 +126,11 @@ _BIG = 1e6
 #: Scaled force-balance residual at which a muscle's iteration stops moving (far below
 #: any tolerance; above the round-off of the residual, ~1e-16).
 _SETTLED = 1e-13
-#: With contacts, the deep fallback's damped Newton: its step fractions after the whole
-#: step, and its iterations as a multiple of the plain deep step's.
-_DAMPING = (0.5, 0.25, 0.125, 0.0625, 0.03125)
-_CONTACT_DEEP_FACTOR = 4
+#: With contacts, the step fractions the deep fallback's damped Newton tries after the
+#: whole step. Down to 1/32 and with four times the iterations, the same steps converged
+#: (the finger pressing a ball, a fingertip coming to stick on a free ball) at five times
+#: the cost (13.8 against 2.7 ms a fallback).
+_DAMPING = (0.5, 0.25, 0.125)
 
 #: Rules for the CC state between nodes: the paper's trapezoidal rule (22), and backward
 #: Euler ``(dl_CC(n+1) - dl_CC(n)) / h = v_CC(n+1)`` (L-stable; the DMOCC default, see
@@ -671,7 +672,7 @@ class VariationalStep:
         jac, res, lengths, newton = self._iteration_functions
         u = 2 * X[xs["u"]] - X[xs["u_prev"]]
         if exact and self.contacts is not None:  # damped Newton (module docstring)
-            for _ in range(_CONTACT_DEEP_FACTOR * n_del):
+            for _ in range(n_del):
                 r, j = jac(u, X)
                 u = self._damped(u, ca.solve(j, r), lambda w: res(w, X))
         elif exact:  # Newton with a fresh Jacobian every iteration
@@ -696,7 +697,7 @@ class VariationalStep:
 
     @staticmethod
     def _damped(u, du, residual):
-        """The Newton step ``u - a du`` of the fractions ``a`` = 1, 1/2, ..., 1/32 with the
+        """The Newton step ``u - a du`` of the fractions ``a`` = 1, 1/2, 1/4, 1/8 with the
         smallest residual norm (a step that raises it everywhere is still taken whole, so
         a point at round-off stays)."""
         best = u - du
@@ -736,8 +737,7 @@ class VariationalStep:
             return v1
 
         solve = None
-        for _ in range(_CONTACT_DEEP_FACTOR * n_del if exact and self.contacts is not None
-                       else n_del):
+        for _ in range(n_del):
             v1 = balance(u, v1)
             dl1 = dl0 + h * v1
             if exact:  # the exact Jacobian (the fast step's is Gauss-Newton in the springs)
