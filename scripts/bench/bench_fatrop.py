@@ -36,6 +36,7 @@ import numpy as np
 
 import musclefinger as mf
 from musclefinger.dynamics.discrete import DiscreteMechanics
+from musclefinger.fileio import atomic_write_json
 from musclefinger.symbolic import SymbolicModel
 
 PROBLEMS = (
@@ -143,7 +144,6 @@ def main(argv: list[str] | None = None) -> dict:
     if args.out is not None:
         from pathlib import Path
 
-        from musclefinger.fileio import atomic_write_json
 
         atomic_write_json(Path(args.out), out)
     return out

@@ -111,8 +111,11 @@ from musclefinger.dynamics.schedules import activation_on_grid
 from musclefinger.dynamics.variational import VariationalIntegrator
 from musclefinger.dynamics.variational_step import _BIG, _lu_solver
 from musclefinger.experiments import DEFAULT_DT_S, EXPERIMENTS, STIMULATED
+from musclefinger.fileio import atomic_write_json
 from musclefinger.model.myo import myo_available, myo_model_path
 from musclefinger.muscles.wrapping import SymbolicOps, wrap_segment
+from musclefinger.ocp.dmocc import DMOCC, load_checked_problem, load_problem_models
+from musclefinger.ocp.grasp import grasp_problem
 from musclefinger.symbolic import SymbolicModel
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -1156,8 +1159,6 @@ def measure_ocp(label: str, problem, model, muscles, repeat: int) -> dict:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_stages
 
-    from musclefinger.ocp.dmocc import DMOCC
-
     problem = problem.replace(solver=dataclasses.replace(problem.solver, compile=False))
     t0 = T()
     oc = DMOCC(model, muscles, problem)
@@ -1206,9 +1207,6 @@ def measure_ocp(label: str, problem, model, muscles, repeat: int) -> dict:
 
 
 def ocp_section(models: list[str], quick: bool, repeat: int) -> list[dict]:
-    from musclefinger.ocp.dmocc import load_checked_problem, load_problem_models
-    from musclefinger.ocp.grasp import grasp_problem
-
     out = []
     if "finger" in models:
         problem = grasp_problem(nodes=11, dt_s=0.005) if quick else grasp_problem()
@@ -1353,8 +1351,6 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
-
         atomic_write_json(args.out, out)
     return out
 

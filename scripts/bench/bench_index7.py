@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import musclefinger as mf
+from musclefinger.fileio import atomic_write_json
 from musclefinger.ocp.dmocc import DMOCC, load_problem_models
 from musclefinger.ocp.verify import forward_step_stability
 
@@ -132,7 +133,6 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--guess-fit", action="store_true",
                     help="fit the forward guesses' activations to the terms (Guess.fit)")
     args = ap.parse_args(argv)
-    from musclefinger.fileio import atomic_write_json
 
     rows: list[dict] = []
     out = {"benchmark": "index7_problems", "machine": platform.machine(),

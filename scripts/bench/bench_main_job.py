@@ -30,6 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from musclefinger.fileio import atomic_write_json
+
 
 def prepare(folder: Path, *, no_compiler: bool = False, problem: str = "grasp"
             ) -> tuple[list[str], dict[str, str]]:
@@ -118,8 +120,6 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(result, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
-
         atomic_write_json(args.out, result)
     return result
 

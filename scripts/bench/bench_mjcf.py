@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 
 import musclefinger as mf
+from musclefinger.dynamics.variational import VariationalIntegrator
+from musclefinger.experiments import prepare_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 WRAPS = ROOT / "tests" / "data" / "mjcf" / "wraps.xml"
@@ -139,8 +141,6 @@ def symbolic(name: str = "myohand") -> dict:
 def forward(t_end_s: float, dt_s: float, compile: bool = True) -> dict:
     """The myoHand forward experiment by the variational integrator (compiled, or on
     CasADi's virtual machine)."""
-    from musclefinger.dynamics.variational import VariationalIntegrator
-    from musclefinger.experiments import prepare_experiment
 
     exp = prepare_experiment("myohand")
     t0 = time.perf_counter()

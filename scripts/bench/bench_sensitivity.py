@@ -48,6 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_ocp  # noqa: E402  (the battery's problems, from this folder)
 
+from musclefinger.fileio import atomic_write_json
 from musclefinger.ocp.dmocc import DMOCC  # noqa: E402
 from musclefinger.ocp.solver import solve_nlp  # noqa: E402
 
@@ -202,8 +203,6 @@ def main(argv: list[str] | None = None) -> dict:
            "summary": summary(rows), "runs": rows}
     print(json.dumps(out["summary"], indent=2))
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
-
         atomic_write_json(args.out, out)
     return out
 

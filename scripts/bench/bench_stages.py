@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_ocp  # noqa: E402
 
+from musclefinger.fileio import atomic_write_json
 from musclefinger.ocp.assembly import lagrangian_windows, stage_derivatives  # noqa: E402
 from musclefinger.ocp.transcription import Transcription  # noqa: E402
 
@@ -98,8 +99,6 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     print(text)
     if args.out is not None:
-        from musclefinger.fileio import atomic_write_json
-
         atomic_write_json(args.out, out)
     return out
 
